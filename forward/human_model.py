@@ -190,7 +190,7 @@ def build_human_model(params: ModelParameters) -> pin.Model:
     for name, position in params.contact_points_m.items():
         if name not in CONTACT_POINTS:
             raise ValueError(f"unknown contact point {name!r}; known: {CONTACT_POINTS}")
-        add_point_frame(model, name, name.split("_")[0] + "_foot", np.asarray(position, float))
+        add_point_frame(model, name, segment_of_contact(name), np.asarray(position, float))
     return model
 
 

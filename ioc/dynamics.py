@@ -195,7 +195,7 @@ def _rnea(model: pin.Model, data: pin.Data, q: np.ndarray, v: np.ndarray, a: np.
     pin.forwardKinematics(model, data, q)  # the external forces are mapped with this frame's oMi
     tau = pin.rnea(model, data, q, v, a, _external_forces(model, data, loads, t))
     rotation = data.oMi[_ROOT].rotation
-    return tau.copy(), rotation @ tau[:3], rotation @ tau[3:6]
+    return tau, rotation @ tau[:3], rotation @ tau[3:6]
 
 
 def inverse_dynamics(

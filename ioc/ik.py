@@ -47,6 +47,7 @@ class IkResult:
     q: np.ndarray
     errors_m: np.ndarray
     iterations: np.ndarray
+    outliers: np.ndarray
 
 
 class MarkerIK:
@@ -169,31 +170,68 @@ class MarkerIK:
         return step
 
     def solve_trial(self, q0: np.ndarray, markers_m: np.ndarray, backtrack_frames: int = 20,
-                    progress=None) -> IkResult:
+                    outlier_m: float = 0.08, progress=None) -> IkResult:
         """Solve every frame of markers_m (T, n_points, 3), each warm-started from the previous one.
 
         The first frames are then solved again backwards from frame `backtrack_frames`: the
         static pose that starts the forward pass can be far from the first walking pose (arms,
-        a rotated thigh) and leave those frames in a poorer local minimum.
+        a rotated thigh) and leave those frames in a poorer local minimum. A marker left more
+        than `outlier_m` from its model point (several times the usual error: a swapped label
+        or a knocked marker) is dropped from its frame, which is solved again; `IkResult.outliers`
+        says where.
         """
         n_frames = markers_m.shape[0]
+        targets = markers_m.copy()
         qs = np.empty((n_frames, self.model.nq))
         errors = np.empty((n_frames, markers_m.shape[1]))
         iterations = np.empty(n_frames, dtype=int)
+        outliers = np.zeros(markers_m.shape[:2], dtype=bool)
         q = q0
         for t in range(n_frames):
-            q, err, it = self.solve_frame(q, markers_m[t])
-            qs[t], errors[t], iterations[t] = q, err, it
+            # A marker dropped in the previous frame stays out until its model point is back
+            # within outlier_m of it: re-testing it by a second solve every frame costs 3x.
+            if t > 0:
+                carried = outliers[t - 1] & np.isfinite(markers_m[t]).all(axis=1)
+                back = self._point_errors(qs[t - 1], markers_m[t]) <= outlier_m
+                outliers[t] = carried & ~back
+                targets[t, outliers[t]] = np.nan
+            q, errors[t], iterations[t] = self._solve_robust(q, targets[t], outliers[t], outlier_m)
+            qs[t] = q
             if progress is not None:
                 progress(t)
-        q = qs[min(backtrack_frames, n_frames - 1)]
-        for t in range(min(backtrack_frames, n_frames - 1) - 1, -1, -1):
-            q, err, it = self.solve_frame(q, markers_m[t])
+        start = min(backtrack_frames, n_frames - 1)
+        q = qs[start]
+        for t in range(start - 1, -1, -1):
+            trial_out = np.zeros_like(outliers[t])
+            q, err, it = self._solve_robust(q, markers_m[t].copy(), trial_out, outlier_m)
             if _weighted_sse(err, self.points.weights) < _weighted_sse(errors[t], self.points.weights):
-                qs[t], errors[t] = q, err
+                qs[t], errors[t], outliers[t] = q, err, trial_out
             iterations[t] += it
-        errors[~np.isfinite(markers_m).all(axis=2)] = np.nan
-        return IkResult(qs, errors, iterations)
+        errors[~np.isfinite(markers_m).all(axis=2) | outliers] = np.nan
+        return IkResult(qs, errors, iterations, outliers)
+
+    def _point_errors(self, q: np.ndarray, targets_m: np.ndarray) -> np.ndarray:
+        """Distance of every model point to its target at q (NaN where the target is missing)."""
+        data = self.data
+        pin.forwardKinematics(self.model, data, q)
+        pts = self.points
+        world = np.empty((len(pts.names), 3))
+        for j, idx in pts._groups:
+            world[idx] = data.oMi[j].translation + pts.local_m[idx] @ data.oMi[j].rotation.T
+        return np.linalg.norm(world - targets_m, axis=1)
+
+    def _solve_robust(self, q: np.ndarray, targets: np.ndarray, outliers: np.ndarray, outlier_m: float):
+        """Solve a frame, dropping (in place, in targets and outliers) markers beyond outlier_m."""
+        total = 0
+        for _ in range(4):
+            q, err, it = self.solve_frame(q, targets)
+            total += it
+            worst = int(np.nanargmax(np.where(np.isfinite(targets).all(axis=1), err, -1.0)))
+            if err[worst] <= outlier_m:
+                break
+            targets[worst] = np.nan
+            outliers[worst] = True
+        return q, err, total
 
 
 def _weighted_sse(errors_m: np.ndarray, weights: np.ndarray) -> float:

@@ -33,7 +33,8 @@ TOE_TOLERANCE_M = 0.02
 # Low percentile of a point's z over its stance: its loaded level, robust to a few low frames.
 LEVEL_PERCENTILE = 10.0
 # The dataset's plate signals are zeroed below ~50 N, so any threshold under that marks the
-# 50 N crossing; toe-off events (picked at 5 N before that zeroing) trail it by up to 0.1 s.
+# 50 N crossing; the c3d toe offs trail it by up to 0.08 s (the zeroing hides the end of the
+# push-off), hence the wide window pairing a plate crossing with an event.
 PLATE_THRESHOLD_N = 20.0
 PLATE_MATCH_S = 0.15
 # Horizontal COP distance to the foot's heel-toe segment under which the plate carries that foot.
@@ -42,7 +43,10 @@ PLATE_REACH_M = 0.10
 POINTS = ("right_heel", "right_toe", "left_heel", "left_toe")
 _SIDES = {"r": "right", "l": "left"}
 _SWING_SUFFIX = {"right": "RF", "left": "LF"}
-_PATTERN = [("A", "strike"), ("B", "off"), ("B", "strike"), ("A", "off"), ("A", "strike"), ("B", "off"), ("B", "strike")]  # fmt: skip
+_PATTERN = [
+    ("A", "strike"), ("B", "off"), ("B", "strike"), ("A", "off"),
+    ("A", "strike"), ("B", "off"), ("B", "strike"),
+]  # fmt: skip
 
 
 class PhaseDetectionError(IocError):
@@ -71,7 +75,7 @@ class GaitCycle:
     end_s: float
     phases: list[Phase]
     boundaries: list[dict]  # event, time_s, source, plate_onset_s, plate_diff_s (plate - event)
-    stance_fraction: dict[str, float]  # share of the cycle each foot spends in contact, by the phases
+    stance_fraction: dict[str, float]  # "r"/"l": share of the cycle in contact, by the phases
     events_stance_fraction: dict[str, float]  # (off - strike) / (next strike - strike), c3d events
 
 
@@ -87,7 +91,8 @@ def detect_cycle(
 ) -> GaitCycle:
     """Detect the 8 contact phases of side A's cycle from the c3d events and the heel/toe points."""
     time_s = np.asarray(time_s, dtype=float)
-    strike_a1, off_b1, strike_b, off_a, strike_a2, off_b2, strike_b2 = _cycle_events(events, time_s, source)
+    cycle_events = _cycle_events(events, time_s, source)
+    strike_a1, off_b1, strike_b, off_a, strike_a2, off_b2, strike_b2 = cycle_events
     a, b = _SIDES[strike_a1.side], _SIDES[off_b1.side]
     z = _heights(points, time_s, strike_a1.time_s, source)
     end = float(time_s[-1])
@@ -113,17 +118,18 @@ def detect_cycle(
     times = [float(t) for _, t, _ in marks]
     phases = _half_cycle(a, b, times[:5]) + _half_cycle(b, a, times[4:])
     boundaries = [_boundary(name, t, event, time_s, points, plates) for name, t, event in marks]
+    event_fractions = {
+        strike_a1.side: _stance_fraction(strike_a1, off_a, strike_a2),
+        strike_b.side: _stance_fraction(strike_b, off_b2, strike_b2),
+    }
     return GaitCycle(
         first_side=a,
         start_s=times[0],
         end_s=times[-1],
         phases=phases,
         boundaries=boundaries,
-        stance_fraction={side: _contact_fraction(phases, _SIDES[side]) for side in _SIDES},
-        events_stance_fraction={
-            strike_a1.side: (off_a.time_s - strike_a1.time_s) / (strike_a2.time_s - strike_a1.time_s),
-            strike_b.side: (off_b2.time_s - strike_b.time_s) / (strike_b2.time_s - strike_b.time_s),
-        },
+        stance_fraction={side: _contact_fraction(phases, name) for side, name in _SIDES.items()},
+        events_stance_fraction={side: event_fractions[side] for side in _SIDES},
     )
 
 
@@ -133,9 +139,8 @@ def _cycle_events(events: Sequence[GaitEvent], time_s: np.ndarray, source: str) 
     for first in range(len(events) - len(_PATTERN) + 1):
         window = events[first : first + len(_PATTERN)]
         side_of = {"A": window[0].side, "B": window[1].side}
-        if side_of["A"] != side_of["B"] and all(
-            event.side == side_of[role] and event.kind == kind for event, (role, kind) in zip(window, _PATTERN)
-        ):
+        expected = [(side_of[role], kind) for role, kind in _PATTERN]
+        if side_of["A"] != side_of["B"] and [(event.side, event.kind) for event in window] == expected:
             break
     else:
         found = ", ".join(f"{event.side} {event.kind} {event.time_s:.3f} s" for event in events) or "none"
@@ -154,7 +159,9 @@ def _cycle_events(events: Sequence[GaitEvent], time_s: np.ndarray, source: str) 
     return window
 
 
-def _heights(points: dict[str, np.ndarray], time_s: np.ndarray, start_s: float, source: str) -> dict[str, np.ndarray]:
+def _heights(
+    points: dict[str, np.ndarray], time_s: np.ndarray, start_s: float, source: str
+) -> dict[str, np.ndarray]:
     """The z of the four contact points, checked present and gap-free from the cycle's first strike."""
     missing = [name for name in POINTS if name not in points]
     if missing:
@@ -185,22 +192,27 @@ def _stance_threshold(
     return frames, z[frames] <= threshold, threshold
 
 
-def _first_down(time_s: np.ndarray, z: np.ndarray, start_s: float, stop_s: float, tolerance_m: float) -> float:
+def _first_down(
+    time_s: np.ndarray, z: np.ndarray, start_s: float, stop_s: float, tolerance_m: float
+) -> float:
     """Time the point first comes down to its stance level + tolerance after start_s (a foot flat)."""
     frames, down, threshold = _stance_threshold(time_s, z, start_s, stop_s, tolerance_m)
-    k = int(np.argmax(down))  # the level is a percentile of these frames, so some are down
-    if k == 0:
+    # The level is a percentile of these frames, so some of them are down.
+    before = frames[int(np.argmax(down))] - 1
+    if z[before] <= threshold:
         return start_s  # already down at the strike: the order check reports the flat landing
-    return _crossing(time_s, z, frames[k - 1], threshold)
+    return max(start_s, _crossing(time_s, z, before, threshold))
 
 
-def _last_up(time_s: np.ndarray, z: np.ndarray, start_s: float, stop_s: float, tolerance_m: float) -> float:
+def _last_up(
+    time_s: np.ndarray, z: np.ndarray, start_s: float, stop_s: float, tolerance_m: float
+) -> float:
     """Time the point rises above its stance level + tolerance for good before stop_s (a heel off)."""
     frames, down, threshold = _stance_threshold(time_s, z, start_s, stop_s, tolerance_m)
-    k = len(down) - 1 - int(np.argmax(down[::-1]))
-    if k == len(down) - 1:
+    last = frames[len(down) - 1 - int(np.argmax(down[::-1]))]
+    if last + 1 == len(z) or z[last + 1] <= threshold:
         return stop_s  # still down at the toe off: the order check reports it
-    return _crossing(time_s, z, frames[k], threshold)
+    return min(stop_s, _crossing(time_s, z, last, threshold))
 
 
 def _crossing(time_s: np.ndarray, signal: np.ndarray, frame: int, level: float) -> float:
@@ -215,7 +227,7 @@ def _check_order(marks: list[tuple[str, float, GaitEvent | None]], source: str) 
         if t < next_t:
             continue
         origin = ", ".join(
-            f"{label} from the {'c3d events' if ev else 'heel/toe point heights'}"
+            f"{label} from the {'heel/toe point heights' if ev is None else 'c3d events'}"
             for label, ev in ((name, event), (next_name, next_event))
         )
         raise PhaseDetectionError(
@@ -235,23 +247,25 @@ def _half_cycle(stance: str, swing: str, times: list[float]) -> list[Phase]:
         ("landing_heel", {f"{stance}_toe": "6D"}),
         ("landing_toes", {f"{stance}_toe": "3D", f"{swing}_heel": "3D"}),
     ]
-    return [Phase(f"{name}_{suffix}", times[i], times[i + 1], contacts) for i, (name, contacts) in enumerate(specs)]
+    spans = zip(specs, times, times[1:])
+    return [Phase(f"{name}_{suffix}", start, end, contacts) for (name, contacts), start, end in spans]
 
 
 def _contact_fraction(phases: list[Phase], side: str) -> float:
     """Share of the cycle during which any point of the foot is in contact."""
-    loaded = sum(p.end_s - p.start_s for p in phases if any(point.startswith(side + "_") for point in p.contacts))
+    loaded = sum(p.end_s - p.start_s for p in phases if any(c.startswith(side + "_") for c in p.contacts))
     return loaded / (phases[-1].end_s - phases[0].start_s)
 
 
+def _stance_fraction(strike: GaitEvent, off: GaitEvent, next_strike: GaitEvent) -> float:
+    """Stance time over stride time of one foot, from its c3d events."""
+    return (off.time_s - strike.time_s) / (next_strike.time_s - strike.time_s)
+
+
 def _boundary(
-    name: str,
-    time: float,
-    event: GaitEvent | None,
-    time_s: np.ndarray,
-    points: dict[str, np.ndarray],
-    plates: Sequence[ForcePlate],
-) -> dict:
+    name: str, time: float, event: GaitEvent | None,
+    time_s: np.ndarray, points: dict[str, np.ndarray], plates: Sequence[ForcePlate],
+) -> dict:  # fmt: skip
     """A boundary's record, with the plate loading (strike) or unloading (off) time if one sees the foot."""
     plate_s = None if event is None else _plate_time(event, time_s, points, plates)
     return {
@@ -263,7 +277,9 @@ def _boundary(
     }
 
 
-def _plate_time(event: GaitEvent, time_s: np.ndarray, points: dict[str, np.ndarray], plates: Sequence[ForcePlate]) -> float | None:
+def _plate_time(
+    event: GaitEvent, time_s: np.ndarray, points: dict[str, np.ndarray], plates: Sequence[ForcePlate]
+) -> float | None:
     """Nearest threshold crossing, in the event's direction, of a plate whose COP is under that foot."""
     side = _SIDES[event.side]
     heel, toe = (np.asarray(points[f"{side}_{part}"], dtype=float)[:, :2] for part in ("heel", "toe"))

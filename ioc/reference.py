@@ -76,7 +76,7 @@ class Reference:
         from ioc.angles import TABLE_I
 
         frame_rms = np.sqrt(np.nanmean(self.marker_errors_m**2, axis=1)) * 1e3
-        worst = int(np.nanargmax(np.nanmax(self.marker_errors_m, axis=0)))
+        worst = int(np.argmax(np.max(np.nan_to_num(self.marker_errors_m, nan=-1.0), axis=0)))
         cyc = self.cycle_mask()
         meas = cyc & self.all_measured
         weight = self.body_mass_kg * 9.81

@@ -69,7 +69,7 @@ def track_markers(sm: SubjectModel, model: pin.Model, static: Trial, trial: Tria
     result = ik.solve_trial(q0, targets)
     ms = (time.perf_counter() - start) * 1e3 / len(targets)
     return {"names": names, "absent": absent, "q": result.q, "errors": result.errors_m,
-            "excluded": excluded, "ms_per_frame": ms}
+            "excluded": excluded | result.outliers, "ms_per_frame": ms}
 
 
 def contact_point_paths(model: pin.Model, q: np.ndarray) -> dict[str, np.ndarray]:

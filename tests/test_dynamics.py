@@ -27,15 +27,18 @@ G = 9.81
 
 @pytest.fixture(scope="module")
 def model() -> pin.Model:
+    """The subject-sized model with the generic contact points."""
     return build_human_model(ModelParameters(1.77, 72.5, "m", contact_points_m=default_contact_points(1.77)))
 
 
 def _rot_x(angle: float) -> np.ndarray:
+    """Rotation about x."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]])
 
 
 def _rot_z(angle: float) -> np.ndarray:
+    """Rotation about z."""
     c, s = np.cos(angle), np.sin(angle)
     return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
@@ -79,6 +82,7 @@ def _state(model: pin.Model, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 
 def _motion(model: pin.Model) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """q, v, a (T, ·) of the synthetic motion sampled every DT."""
     states = [_state(model, k * DT) for k in range(N_FRAMES)]
     return tuple(np.array(x) for x in zip(*states))
 
@@ -93,7 +97,9 @@ def _fext(model: pin.Model, data: pin.Data, wrenches: dict[str, tuple[np.ndarray
 
 
 def _foot_centre(model: pin.Model, data: pin.Data, side: str) -> np.ndarray:
-    points = [pin.updateFramePlacement(model, data, model.getFrameId(f"{side}_{p}")).translation for p in ("heel", "toe")]
+    """Midpoint of a foot's heel and toe contact points, after forwardKinematics."""
+    ids = [model.getFrameId(f"{side}_{part}") for part in ("heel", "toe")]
+    points = [pin.updateFramePlacement(model, data, i).translation for i in ids]
     return np.mean(points, axis=0)
 
 
@@ -127,6 +133,7 @@ def balanced(model: pin.Model):
 
 
 def _moments_about_origin(load: FootLoad) -> np.ndarray:
+    """Per-frame moments of a load about the world origin."""
     return np.array([load.moment_about_origin(t) for t in range(len(load.force_n))])
 
 
@@ -213,6 +220,7 @@ def test_torque_per_kg_and_mass(model: pin.Model) -> None:
 
 
 def test_bad_shapes_are_rejected(model: pin.Model, balanced) -> None:
+    """Mismatched q, v, a lengths raise a ValueError that gives the expected shapes."""
     q, v, a, left, right, _ = balanced
     contact = {side: np.ones(N_FRAMES, bool) for side in FEET}
     with pytest.raises(ValueError, match="must be"):
@@ -220,6 +228,7 @@ def test_bad_shapes_are_rejected(model: pin.Model, balanced) -> None:
 
 
 def _plate(cop: np.ndarray, force: np.ndarray, free: np.ndarray) -> ForcePlate:
+    """A force plate with the given COP, force and free moment (corners are irrelevant here)."""
     corners = np.array([[0.3, 0.2, 0.0], [-0.3, 0.2, 0.0], [-0.3, -0.2, 0.0], [0.3, -0.2, 0.0]])
     return ForcePlate(force_n=force, free_moment_nm=free, cop_m=cop, corners_m=corners)
 
@@ -297,7 +306,9 @@ def s02_walk():
     markers = filtfilt(b, a, markers, axis=0)
     pelvis = ("R_IAS", "L_IAS", "R_IPS", "L_IPS")
     q0 = np.array(calibrated.static_q)
-    q0[:3] += markers[0, [names.index(n) for n in pelvis]].mean(axis=0) - np.mean([static_markers[n] for n in pelvis], axis=0)
+    # Start from the static pose carried to where the pelvis is at the first frame.
+    first = markers[0, [names.index(n) for n in pelvis]].mean(axis=0)
+    q0[:3] += first - np.mean([static_markers[n] for n in pelvis], axis=0)
     ik = MarkerIK(model, calibrated.point_targets(model, names), locked_joints=LOCKED_JOINTS)
     q = ik.solve_trial(q0, markers).q
     contact = {side: _contact_from_events(trial, side) for side in FEET}

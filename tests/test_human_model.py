@@ -23,15 +23,18 @@ HEIGHT_M, MASS_KG = 1.77, 72.5
 
 @pytest.fixture(scope="module")
 def y_up() -> pin.Model:
+    """HumanLoader's model as shipped."""
     return load_human_y_up(HEIGHT_M, MASS_KG, "m")
 
 
 @pytest.fixture(scope="module")
 def z_up(y_up: pin.Model) -> pin.Model:
+    """The same model rebased to z-up."""
     return rebase_z_up(y_up)
 
 
 def _random_state(model: pin.Model, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Random base pose, joint angles, velocities and accelerations."""
     q = pin.neutral(model)
     q[:3] = rng.uniform(-1.0, 1.0, 3)
     q[3:7] = pin.Quaternion(rng.normal(size=4)).normalized().coeffs()
@@ -86,6 +89,7 @@ def test_rebase_puts_the_standing_model_upright(z_up: pin.Model) -> None:
 
 
 def test_rebase_does_not_modify_its_input(y_up: pin.Model) -> None:
+    """rebase_z_up works on a copy."""
     before = y_up.jointPlacements[1].copy()
     rebase_z_up(y_up)
     assert y_up.jointPlacements[1].isApprox(before)
@@ -110,6 +114,7 @@ def test_scale_segment_keeps_mass_and_scales_children(z_up: pin.Model) -> None:
 
 
 def test_isotropic_scale_multiplies_the_inertia_by_s_squared(z_up: pin.Model) -> None:
+    """An isotropic scale s multiplies the inertia about the centre of mass by s²."""
     model = z_up.copy()
     for segment in ("pelvis", "left_forearm", "head"):
         joint = model.getJointId(SEGMENT_JOINT[segment])
@@ -125,9 +130,11 @@ def test_anisotropic_scale_matches_a_scaled_point_cloud(z_up: pin.Model) -> None
     masses = rng.uniform(0.1, 0.3, 50)
 
     def cloud_inertia(p: np.ndarray) -> pin.Inertia:
+        """Inertia of the point masses at positions p."""
         com = masses @ p / masses.sum()
         r = p - com
-        rot = np.sum(masses[:, None, None] * (np.einsum("ij,ij->i", r, r)[:, None, None] * np.eye(3) - r[:, :, None] * r[:, None, :]), axis=0)
+        outer = r[:, :, None] * r[:, None, :]
+        rot = np.einsum("i,ijk->jk", masses, np.trace(outer, axis1=1, axis2=2)[:, None, None] * np.eye(3) - outer)
         return pin.Inertia(masses.sum(), com, rot)
 
     model = z_up.copy()
@@ -141,7 +148,9 @@ def test_anisotropic_scale_matches_a_scaled_point_cloud(z_up: pin.Model) -> None
 
 
 def test_build_adds_world_aligned_contact_frames_below_the_ankles() -> None:
-    model = build_human_model(ModelParameters(HEIGHT_M, MASS_KG, "m", contact_points_m=default_contact_points(HEIGHT_M)))
+    """The four contact frames ride on the feet, world-aligned at q0, under and around the ankles."""
+    params = ModelParameters(HEIGHT_M, MASS_KG, "m", contact_points_m=default_contact_points(HEIGHT_M))
+    model = build_human_model(params)
     data = model.createData()
     pin.framesForwardKinematics(model, data, pin.neutral(model))
     for name in CONTACT_POINTS:
@@ -160,6 +169,7 @@ def test_build_adds_world_aligned_contact_frames_below_the_ankles() -> None:
 
 
 def test_parameters_round_trip_through_json(tmp_path) -> None:
+    """Parameters survive to_json/from_json and their joint overrides reach the model."""
     params = ModelParameters(
         HEIGHT_M, MASS_KG, "f", {"right_thigh": [1.1, 1.05, 1.0]}, {"left_hip_Z": [0.0, 0.09, -0.07]},
         default_contact_points(HEIGHT_M, "f"),
@@ -181,5 +191,6 @@ def test_parameters_round_trip_through_json(tmp_path) -> None:
     ],
 )
 def test_bad_parameters_raise_a_clear_value_error(params: ModelParameters, message: str) -> None:
+    """Unknown segments, contact points, joints and genders are named in a ValueError."""
     with pytest.raises(ValueError, match=message):
         build_human_model(params)

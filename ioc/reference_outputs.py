@@ -44,7 +44,6 @@ def write_reference_outputs(ref: Reference, out_dir: Path) -> list[Path]:
         write_reference_figures(ref, staging, tables)
         names = sorted(p.name for p in staging.iterdir())
         if out_dir.exists():
-            out_dir.mkdir(exist_ok=True)
             for name in names:
                 os.replace(staging / name, out_dir / name)
         else:
@@ -146,10 +145,9 @@ def write_reference_figures(ref: Reference, out_dir: Path,
     """Draw gait_angles.png, grf.png, marker_error.png and torques.png into out_dir."""
     # The tables carry the per-kg torques, whose joint names need the (slow to build) model.
     tables = tables or reference_tables(ref)
+    # Figures without pyplot render with Agg and leave an interactive session's backend alone.
     import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure
 
     style = {"font.size": 9, "axes.titlesize": 10, "axes.spines.top": False,
              "axes.spines.right": False, "axes.grid": True, "grid.alpha": 0.3,
@@ -157,13 +155,11 @@ def write_reference_figures(ref: Reference, out_dir: Path,
     figures = {"gait_angles.png": _plot_angles, "grf.png": _plot_grf,
                "marker_error.png": _plot_marker_error, "torques.png": _plot_torques}
     paths = []
-    with plt.rc_context(style):
+    with matplotlib.rc_context(style):
         for name, plot in figures.items():
-            fig = plot(ref, tables, plt)
-            try:
-                fig.savefig(out_dir / name, bbox_inches="tight")
-            finally:
-                plt.close(fig)
+            fig = Figure(layout="constrained")
+            plot(fig, ref, tables)
+            fig.savefig(out_dir / name, bbox_inches="tight")
             paths.append(out_dir / name)
     return paths
 
@@ -181,14 +177,13 @@ def _cycle_frames(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
     return idx, 100.0 * (ref.time_s[idx] - start) / (end - start)
 
 
-def _shade_phases(ax, ref: Reference, to_x, numbered: bool = True) -> None:
+def _shade_phases(ax, ref: Reference, to_x) -> None:
     """Shade the 8 phases in alternating colours, numbered 1-8 at the top of the axes."""
     for i, p in enumerate(ref.phases):
         a, b = to_x(p["start_s"]), to_x(p["end_s"])
         ax.axvspan(a, b, color=PHASE_COLOURS[i % 2], zorder=0, lw=0)
-        if numbered:
-            ax.text((a + b) / 2, 1.0, str(i + 1), transform=ax.get_xaxis_transform(),
-                    ha="center", va="bottom", fontsize=7, color="0.35")
+        ax.text((a + b) / 2, 1.0, str(i + 1), transform=ax.get_xaxis_transform(),
+                ha="center", va="bottom", fontsize=7, color="0.35")
 
 
 def _phase_key(ref: Reference) -> str:
@@ -202,11 +197,12 @@ def _cycle_axis(ax) -> None:
     ax.set_xticks(range(0, 101, 20))
 
 
-def _plot_angles(ref: Reference, tables: dict[str, pd.DataFrame], plt):
+def _plot_angles(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
     """2x3 grid: hip, knee, ankle sagittal angles over the cycle, right row then left row."""
     idx, pct = _cycle_frames(ref)
     to_pct = _pct_of(ref)
-    fig, axes = plt.subplots(2, 3, figsize=(11, 5.6), sharex=True, constrained_layout=True)
+    fig.set_size_inches(11, 5.6)
+    axes = fig.subplots(2, 3, sharex=True)
     for r, (side, s) in enumerate(zip(SIDES, "rl")):
         for c, (title, template) in enumerate(SAGITTAL):
             ax = axes[r, c]
@@ -220,7 +216,6 @@ def _plot_angles(ref: Reference, tables: dict[str, pd.DataFrame], plt):
                 ax.set_xlabel("gait cycle (%)")
     fig.suptitle(_title(ref, f"sagittal joint angles, cycle from {ref.cycle['first_side']} foot flat"))
     fig.supxlabel("phases: " + _phase_key(ref), fontsize=7.5, color="0.3")
-    return fig
 
 
 def _pct_of(ref: Reference):
@@ -248,11 +243,12 @@ def _progression(ref: Reference) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _plot_grf(ref: Reference, tables: dict[str, pd.DataFrame], plt):
+def _plot_grf(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
     """Vertical and antero-posterior GRF of both feet (body weights) over the trial."""
     t, weight, forward = _time(ref), ref.body_mass_kg * G, _progression(ref)
     t0 = ref.time_s[0]
-    fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True, constrained_layout=True)
+    fig.set_size_inches(10, 6)
+    axes = fig.subplots(2, 1, sharex=True)
     for ax, what in zip(axes, ("vertical", "antero-posterior")):
         _shade_phases(ax, ref, lambda s: s - t0)
         for side in SIDES:
@@ -269,16 +265,15 @@ def _plot_grf(ref: Reference, tables: dict[str, pd.DataFrame], plt):
     axes[1].set_xlabel("time from the trial's first frame (s)")
     fig.suptitle(_title(ref, f"ground reaction forces (1 BW = {weight:.0f} N)"))
     fig.supxlabel("shaded: the cycle's phases " + _phase_key(ref), fontsize=7.5, color="0.3")
-    return fig
 
 
-def _plot_marker_error(ref: Reference, tables: dict[str, pd.DataFrame], plt):
+def _plot_marker_error(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
     """Per-frame RMS and max marker error over time, and the markers with the largest errors."""
     table = tables["markers_error.csv"]
     per_marker = table[ref.marker_names]
     t0 = ref.time_s[0]
-    fig, (ax, bars) = plt.subplots(1, 2, figsize=(11, 4.2), width_ratios=(2.3, 1),
-                                   constrained_layout=True)
+    fig.set_size_inches(11, 4.2)
+    ax, bars = fig.subplots(1, 2, width_ratios=(2.3, 1))
     ax.axvspan(ref.cycle["start_s"] - t0, ref.cycle["end_s"] - t0, color=PHASE_COLOURS[0], lw=0,
                zorder=0, label="gait cycle")
     ax.plot(table["time_s"], table["rms_mm"], color="#1f6fb4", lw=1.8, label="RMS over markers")
@@ -307,15 +302,15 @@ def _plot_marker_error(ref: Reference, tables: dict[str, pd.DataFrame], plt):
     absent = f", absent: {', '.join(ref.absent_markers)}" if ref.absent_markers else ""
     fig.suptitle(_title(ref, f"IK marker errors ({len(ref.marker_names)} markers, "
                              f"{excluded} excluded marker-frames{absent})"))
-    return fig
 
 
-def _plot_torques(ref: Reference, tables: dict[str, pd.DataFrame], plt):
+def _plot_torques(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
     """Hip, knee and ankle flexion torques (N·m/kg) of both sides over the cycle."""
     idx, pct = _cycle_frames(ref)
     torques, mapping = tables["torques.csv"], joint_angle_map()
     measured = np.asarray(ref.all_measured, dtype=bool)[idx]
-    fig, axes = plt.subplots(1, 3, figsize=(11, 3.8), sharex=True, constrained_layout=True)
+    fig.set_size_inches(11, 3.8)
+    axes = fig.subplots(1, 3, sharex=True)
     for ax, (title, template) in zip(axes, SAGITTAL):
         _shade_phases(ax, ref, _pct_of(ref))
         for side, s in zip(SIDES, "rl"):
@@ -330,4 +325,3 @@ def _plot_torques(ref: Reference, tables: dict[str, pd.DataFrame], plt):
     axes[0].legend(loc="lower left")
     fig.suptitle(_title(ref, "joint torques (dashed: a foot's load estimated, not from a plate)"))
     fig.supxlabel("phases: " + _phase_key(ref), fontsize=7.5, color="0.3")
-    return fig

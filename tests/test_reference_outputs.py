@@ -170,7 +170,7 @@ def test_times_from_first_frame_and_marker_gaps(ref: Reference, written, tmp_pat
     assert (markers.loc[30:39, "worst_marker"] != left_out).all()
     assert markers.loc[50, ref.marker_names].isna().all()
     assert np.isnan(markers["rms_mm"][50]) and np.isnan(markers["max_mm"][50])
-    assert markers["worst_marker"][50] == "" and (markers["worst_marker"].drop(50) != "").all()
+    assert pd.isna(markers["worst_marker"][50]) and markers["worst_marker"].drop(50).notna().all()
     line = (out / "markers_error.csv").read_text().splitlines()[51]
     assert line.endswith("," * len(ref.marker_names))
 

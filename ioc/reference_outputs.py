@@ -280,9 +280,11 @@ def _plot_marker_error(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> 
     ax.plot(table["time_s"], table["max_mm"], color="#d1462f", lw=1.2, label="max over markers")
     if table["max_mm"].notna().any():
         k = int(table["max_mm"].idxmax())
+        # Aligned inwards near the ends so the label stays inside the axes.
+        ha = "right" if k > 0.85 * len(table) else "left" if k < 0.15 * len(table) else "center"
         ax.annotate(f"{table['worst_marker'][k]} {table['max_mm'][k]:.1f} mm",
                     (table["time_s"][k], table["max_mm"][k]), xytext=(0, 8),
-                    textcoords="offset points", ha="center", fontsize=8, color="#d1462f")
+                    textcoords="offset points", ha=ha, fontsize=8, color="#d1462f")
     ax.set_ylim(0, 1.15 * max(table["max_mm"].max(), 1.0))
     ax.set_xlim(table["time_s"].iloc[0], table["time_s"].iloc[-1])
     ax.set_xlabel("time from the trial's first frame (s)")

@@ -13,6 +13,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from forward.human_model import SEGMENT_JOINT
 from ioc.angles import PELVIS_ANGLES, TABLE_I, angle_names, angles_deg, joint_angle_map
 from ioc.mocap import read_trial
 from ioc.scaling import calibrate
@@ -69,8 +70,6 @@ def neutral_q(subject_model) -> np.ndarray:
 
 
 def _pose(subject_model, q: np.ndarray) -> Pose:
-    from forward.human_model import SEGMENT_JOINT
-
     sm, model = subject_model
     return Pose(model, sm.markers, SEGMENT_JOINT, q)
 

@@ -34,6 +34,7 @@ def written(ref: Reference, tmp_path_factory: pytest.TempPathFactory) -> tuple[P
 
 
 def _read(written: tuple[Path, list[Path]], name: str) -> pd.DataFrame:
+    """One of the written CSVs."""
     return pd.read_csv(written[0] / name)
 
 
@@ -160,8 +161,8 @@ def test_times_from_first_frame_and_marker_gaps(ref: Reference, written, tmp_pat
     write_reference_outputs(shifted, out)
     for name in ("angles.csv", "markers_error.csv", "torques.csv", "grf.csv"):
         pd.testing.assert_series_equal(pd.read_csv(out / name)["time_s"], _read(written, name)["time_s"])
-    phases = pd.read_csv(out / "phases.csv")
-    np.testing.assert_allclose(phases[["start_s", "end_s"]], _read(written, "phases.csv")[["start_s", "end_s"]],
+    spans = ["start_s", "end_s"]
+    np.testing.assert_allclose(pd.read_csv(out / "phases.csv")[spans], _read(written, "phases.csv")[spans],
                                atol=1e-5)
     markers = pd.read_csv(out / "markers_error.csv", keep_default_na=False, na_values=[""])
     gap, left_out = ref.marker_names[3], ref.marker_names[5]

@@ -136,3 +136,21 @@ def test_cli_json_summary(s02, tmp_path):
                 "body_weight_n", "peak_torque_nm_per_kg", "ik_ms_per_frame"):
         assert key in summary
     assert summary["frames"] == len(s02.time_s)
+
+
+@pytest.mark.slow
+def test_every_trial_gives_a_reference():
+    """All 36 walking trials: 8 contiguous phases and marker errors within the acceptance bars."""
+    from ioc.subjects import load_subjects
+
+    medians = []
+    for subject in load_subjects():
+        for trial in ("normal", "fast"):
+            summary = build_reference(subject.id, trial).summary()
+            assert len(summary["phases"]) == 8, (subject.id, trial)
+            assert summary["marker_rms_mm"]["median"] < 20.0, (subject.id, trial)
+            assert summary["marker_max_mm"] < 60.0, (subject.id, trial)
+            first = summary["first_side"][0]
+            assert abs(summary["stance_fraction"][first] - summary["events_stance_fraction"][first]) < 0.025
+            medians.append(summary["marker_rms_mm"]["median"])
+    assert np.median(medians) < 13.0

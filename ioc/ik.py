@@ -83,6 +83,9 @@ class MarkerIK:
                 self._limited_v.append(model.idx_vs[jid])
         self._limited_q = np.array(self._limited_q)
         self._limited_v = np.array(self._limited_v)
+        # Position of each limited joint among the free coordinates (-1 if locked).
+        free_pos = {v: k for k, v in enumerate(self.free_v)}
+        self._limited_free = np.array([free_pos.get(v, -1) for v in self._limited_v])
         self._lower = model.lowerPositionLimit[self._limited_q]
         self._upper = model.upperPositionLimit[self._limited_q]
 
@@ -152,8 +155,7 @@ class MarkerIK:
         g = J.T @ r
         H[np.diag_indices_from(H)] += self.damping
         active = np.zeros(len(free), dtype=bool)
-        pos = {v: k for k, v in enumerate(free)}
-        lim_k = np.array([pos.get(v, -1) for v in self._limited_v])
+        lim_k = self._limited_free
         qv = q[self._limited_q]
         for _ in range(4):
             keep = ~active

@@ -57,6 +57,8 @@ class Reference:
     subject_model: dict
     ik_ms_per_frame: float
     absent_markers: list[str] = field(default_factory=list)
+    # Building the model loads the URDF (~1 s): summaries, tables and figures share one.
+    _model: object = field(default=None, init=False, repr=False, compare=False)
 
     @property
     def phases(self) -> list[dict]:
@@ -68,8 +70,12 @@ class Reference:
         return (self.time_s >= self.cycle["start_s"] - 1e-9) & (self.time_s <= self.cycle["end_s"] + 1e-9)
 
     def model(self):
-        """The subject's pin.Model (rebuilt from the saved parameters)."""
-        return _subject_model(self.subject_model).build()
+        """The subject's pin.Model, built once from the saved parameters."""
+        if self._model is None:
+            from ioc.scaling import SubjectModel
+
+            self._model = SubjectModel.from_dict(self.subject_model).build()
+        return self._model
 
     def summary(self) -> dict:
         """The JSON summary printed by `ioc reference --json`."""
@@ -123,13 +129,6 @@ def lower_limb_columns(model) -> list[int]:
 def _rms(x: np.ndarray) -> float:
     """RMS of the norms of the rows of x (NaN if x is empty)."""
     return float(np.sqrt(np.mean(np.sum(x**2, axis=1)))) if len(x) else float("nan")
-
-
-def _subject_model(raw: dict):
-    from forward.human_model import ModelParameters
-    from ioc.scaling import SubjectModel
-
-    return SubjectModel(**{**raw, "parameters": ModelParameters(**raw["parameters"])})
 
 
 def cache_key(subject: Subject, trial: str, options: ReferenceOptions) -> str:

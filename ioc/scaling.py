@@ -240,11 +240,14 @@ class SubjectModel:
         tmp.replace(path)
 
     @classmethod
+    def from_dict(cls, raw: dict) -> "SubjectModel":
+        """A subject model from its `dataclasses.asdict` form."""
+        return cls(**{**raw, "parameters": ModelParameters(**raw["parameters"])})
+
+    @classmethod
     def from_json(cls, path: Path) -> "SubjectModel":
         """Read a subject model written by `to_json`."""
-        raw = json.loads(Path(path).read_text())
-        raw["parameters"] = ModelParameters(**raw["parameters"])
-        return cls(**raw)
+        return cls.from_dict(json.loads(Path(path).read_text()))
 
 
 def calibrate(subject: str, height_m: float, mass_kg: float, gender: str,

@@ -86,7 +86,7 @@ class ModelParameters:
         tmp.replace(path)
 
     @classmethod
-    def from_json(cls, path: Path) -> "ModelParameters":
+    def from_json(cls, path: Path) -> ModelParameters:
         """Read parameters written by `to_json`."""
         return cls(**json.loads(Path(path).read_text()))
 

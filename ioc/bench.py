@@ -26,3 +26,41 @@ def run_bench(subject_id: str = "s02") -> list[dict]:
     n = len(trial.time_s)
     rows.append({"what": f"IK over {n} frames", "value": tracked["ms_per_frame"], "unit": "ms/frame"})
     return rows
+
+
+def talos_biped_cycle(nthreads: int = 2) -> dict[str, float]:
+    """Crocoddyl's own SimpleBipedGaitProblem walking cycle on Talos: the speed anchor."""
+    import crocoddyl
+    import example_robot_data
+    import numpy as np
+    from crocoddyl.utils.biped import SimpleBipedGaitProblem
+
+    # The clock starts after the imports: they are paid once per process, not per problem.
+    start = time.perf_counter()
+    # Crocoddyl's biped examples all walk the legs-only Talos, not the full humanoid.
+    model = example_robot_data.load("talos_legs").model
+    x0 = np.concatenate([model.referenceConfigurations["half_sitting"], np.zeros(model.nv)])
+    gait = SimpleBipedGaitProblem(model, "right_sole_link", "left_sole_link")
+    # stepLength, stepHeight, timeStep, stepKnots, supportKnots: one walking cycle (two steps).
+    problem = gait.createWalkingProblem(x0, 0.6, 0.1, 0.03, 25, 2)
+    if hasattr(problem, "nthreads"):
+        problem.nthreads = nthreads
+    solver = crocoddyl.SolverFDDP(problem)
+    solver.th_stop = 1e-7  # the example's threshold, looser than the 1e-9 default
+    xs = [x0] * (problem.T + 1)
+    us = problem.quasiStatic([x0] * problem.T)
+    build_s = time.perf_counter() - start
+
+    start = time.perf_counter()
+    converged = solver.solve(xs, us, 100, False)
+    solve_s = time.perf_counter() - start
+    return {
+        "build_s": build_s,
+        "solve_s": solve_s,
+        "iterations": solver.iter,
+        "ms_per_iteration": 1e3 * solve_s / max(solver.iter, 1),
+        "knots": problem.T,
+        "nv": model.nv,
+        "converged": bool(converged),
+        "stop": solver.stop,
+    }

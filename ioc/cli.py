@@ -137,6 +137,76 @@ def _add_reference(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_reference)
 
 
+def _print_simulation(report: dict) -> None:
+    """Human-readable digest of `ioc simulate`."""
+    status = "converged" if report["converged"] else f"NOT converged ({report['reason']})"
+    lines = [
+        f"{report['subject']} {report['trial']}, weights {report['weights_name']}: {status}",
+        f"  {report['iterations']} FDDP iterations in {report['solve_time_s']:.1f} s, stop {report['stop']:.2g}, "
+        f"max dynamics gap {report['dynamics_gap_max']:.1e}",
+        f"  RMSE of the 12 Table I rotations {report['rmse_deg']:.1f} deg, "
+        f"mean |ROM difference| {report['mean_abs_rom_diff_deg']:.1f} deg",
+        f"  min normal force {report['min_normal_force_n']:.1f} N, friction cone violation "
+        f"{report['max_friction_cone_violation_n']:.2f} N, min swing clearance "
+        f"{1000 * report['min_swing_clearance_m']:.1f} mm, max torque {report['max_abs_torque_nm_per_kg']:.2f} N·m/kg",
+        f"  CoM error at phase ends max {100 * report['com_error_m']['max']:.1f} cm; stride "
+        f"{report['stride_length_m']['sim']:.3f} m (reference {report['stride_length_m']['ref']:.3f} m)",
+        f"  {'rotation':<22} {'sim':>6} {'ref':>6} {'diff':>6}  (ROM, deg)",
+    ]
+    for name, rom in report["rom_sim_deg"].items():
+        lines.append(f"  {name:<22} {rom:6.1f} {report['rom_ref_deg'][name]:6.1f} "
+                     f"{report['rom_diff_deg'][name]:+6.1f}")
+    lines.append("  cost terms: " + ", ".join(f"{k} {v:.3g}" for k, v in report["cost_terms"].items()))
+    print("\n".join(lines))
+
+
+def _cmd_simulate(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ioc.simulate import simulate
+    from ioc.weights import load_weights
+
+    weights = load_weights(args.weights)
+    print(f"simulating {args.subject} ({args.trial} trial) with weights {args.weights}...", file=sys.stderr)
+    sim, solution = simulate(args.subject, args.trial, weights, args.dt, use_cache=not args.no_cache,
+                             progress=not args.json)
+    if not args.json and sys.stderr.isatty():
+        print(file=sys.stderr)
+    report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights,
+              "weights": weights.as_dict(), "dt_s": args.dt, **sim.report(solution)}
+    if args.out and solution.converged:
+        from ioc.simulate_outputs import write_simulation_outputs
+
+        written = write_simulation_outputs(sim, solution, report, Path(args.out))
+        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+    elif args.out:
+        print(f"not writing {args.out}: the solve did not converge", file=sys.stderr)
+    if args.json:
+        json.dump(report, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        _print_simulation(report)
+    return 0 if solution.converged else 3
+
+
+def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "simulate",
+        help="generate a subject's gait cycle with FDDP from weighted costs",
+        description="Solve the paper's 8-phase gait OCP on the subject's scaled model (Crocoddyl "
+        "FDDP) and compare it with the MoCap reference. Exit status 3 if FDDP does not converge.",
+    )
+    p.add_argument("--subject", required=True, help="subject id, e.g. s02")
+    p.add_argument("--trial", default="normal", choices=("normal", "fast"))
+    p.add_argument("--weights", default="paper",
+                   help="paper | paper-e6 | paper-e0 (models/cost_weights.json) or a JSON file")
+    p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds (default 0.01)")
+    p.add_argument("--out", help="directory for CSV tables and PNG figures")
+    p.add_argument("--json", action="store_true", help="print the report as JSON")
+    p.add_argument("--no-cache", action="store_true", help="solve even if a solution is cached")
+    p.set_defaults(func=_cmd_simulate)
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from ioc.bench import run_bench
 
@@ -159,7 +229,9 @@ def _add_bench(subparsers: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_bench)
 
 
-_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_subjects, _add_reference, _add_bench]
+_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _add_subjects, _add_reference, _add_simulate, _add_bench,
+]
 
 
 def _build_parser() -> argparse.ArgumentParser:

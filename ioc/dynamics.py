@@ -30,14 +30,14 @@ class FootLoad:
     measured: np.ndarray  # (T,) bool: a plate measured this foot's load
 
     @classmethod
-    def zeros(cls, n_frames: int) -> "FootLoad":
+    def zeros(cls, n_frames: int) -> FootLoad:
         """No load at any frame."""
         return cls(
             np.zeros((n_frames, 3)), np.full((n_frames, 3), np.nan), np.zeros((n_frames, 3)),
             np.zeros(n_frames, dtype=bool),
         )
 
-    def copy(self) -> "FootLoad":
+    def copy(self) -> FootLoad:
         """An independent copy (the arrays are copied)."""
         return FootLoad(self.force_n.copy(), self.cop_m.copy(), self.free_moment_nm.copy(), self.measured.copy())
 

@@ -6,6 +6,8 @@ import numpy as np
 import pinocchio as pin
 from scipy.signal import butter, filtfilt
 
+from ioc.mocap import COP_MIN_FORCE_N, ForcePlate
+
 # A 2nd-order Butterworth run forwards and backwards: the zero-lag, 4th-order filter of gait
 # analysis (Winter), whose cut-off is corrected for the double pass.
 _PASSES_ORDER = 2
@@ -49,3 +51,26 @@ def configuration_derivatives(model: pin.Model, q: np.ndarray, rate_hz: float) -
     a = (fwd + bwd) / dt**2
     a[0], a[-1] = a[1], a[-2]
     return v, a
+
+
+def filter_plate(plate: ForcePlate, rate_hz: float, cutoff_hz: float = 6.0) -> ForcePlate:
+    """Low-pass a plate's wrench at the kinematics' cut-off (consistent inverse dynamics).
+
+    Force and moment about the world origin are filtered, since the COP is undefined off load,
+    then split again into the COP on the plate's surface and the free moment about it.
+    """
+    loaded = np.isfinite(plate.cop_m).all(axis=1)
+    moment = np.cross(np.where(loaded[:, None], plate.cop_m, 0.0), plate.force_n) + plate.free_moment_nm
+    moment[~loaded] = 0.0
+    force = butter_zero_lag(plate.force_n, rate_hz, cutoff_hz)
+    moment = butter_zero_lag(moment, rate_hz, cutoff_hz)
+    z0 = float(plate.corners_m[:, 2].mean())
+    ok = force[:, 2] > COP_MIN_FORCE_N
+    cop = np.full_like(force, np.nan)
+    cop[ok, 0] = (z0 * force[ok, 0] - moment[ok, 1]) / force[ok, 2]
+    cop[ok, 1] = (moment[ok, 0] + z0 * force[ok, 1]) / force[ok, 2]
+    cop[ok, 2] = z0
+    free = np.zeros_like(force)
+    free[ok, 2] = moment[ok, 2] - (cop[ok, 0] * force[ok, 1] - cop[ok, 1] * force[ok, 0])
+    force[~ok] = 0.0
+    return ForcePlate(force, free, cop, plate.corners_m)

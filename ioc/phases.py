@@ -76,7 +76,10 @@ class GaitCycle:
     phases: list[Phase]
     boundaries: list[dict]  # event, time_s, source, plate_onset_s, plate_diff_s (plate - event)
     stance_fraction: dict[str, float]  # "r"/"l": share of the cycle in contact, by the phases
-    events_stance_fraction: dict[str, float]  # (off - strike) / (next strike - strike), c3d events
+    # Stance over stride time, c3d events, of the stride the cycle holds: A strike to strike, B toe
+    # off to toe off (B's strike-to-strike stride lies half outside the cycle, and successive
+    # strides of one foot differ by up to 0.08 in these trials).
+    events_stance_fraction: dict[str, float]
 
 
 def detect_cycle(
@@ -92,7 +95,7 @@ def detect_cycle(
     """Detect the 8 contact phases of side A's cycle from the c3d events and the heel/toe points."""
     time_s = np.asarray(time_s, dtype=float)
     cycle_events = _cycle_events(events, time_s, source)
-    strike_a1, off_b1, strike_b, off_a, strike_a2, off_b2, strike_b2 = cycle_events
+    strike_a1, off_b1, strike_b, off_a, strike_a2, off_b2, _ = cycle_events
     a, b = _SIDES[strike_a1.side], _SIDES[off_b1.side]
     z = _heights(points, time_s, strike_a1.time_s, source)
     end = float(time_s[-1])
@@ -119,8 +122,8 @@ def detect_cycle(
     phases = _half_cycle(a, b, times[:5]) + _half_cycle(b, a, times[4:])
     boundaries = [_boundary(name, t, event, time_s, points, plates) for name, t, event in marks]
     event_fractions = {
-        strike_a1.side: _stance_fraction(strike_a1, off_a, strike_a2),
-        strike_b.side: _stance_fraction(strike_b, off_b2, strike_b2),
+        strike_a1.side: (off_a.time_s - strike_a1.time_s) / (strike_a2.time_s - strike_a1.time_s),
+        strike_b.side: (off_b2.time_s - strike_b.time_s) / (off_b2.time_s - off_b1.time_s),
     }
     return GaitCycle(
         first_side=a,
@@ -199,9 +202,16 @@ def _first_down(
     frames, down, threshold = _stance_threshold(time_s, z, start_s, stop_s, tolerance_m)
     # The level is a percentile of these frames, so some of them are down.
     before = frames[int(np.argmax(down))] - 1
-    if z[before] <= threshold:
-        return start_s  # already down at the strike: the order check reports the flat landing
-    return max(start_s, _crossing(time_s, z, before, threshold))
+    if z[before] > threshold:
+        return max(start_s, _crossing(time_s, z, before, threshold))
+    # Already within the tolerance at the strike but still landing: the middle of what is left of
+    # the descent, rather than the strike itself, which would make the phase vanish.
+    level = threshold - tolerance_m
+    halfway = level + 0.5 * (z[frames[0]] - level)
+    below = np.flatnonzero(z[frames] <= halfway)
+    if below.size == 0 or below[0] == 0:
+        return start_s  # a flat-foot landing: the order check reports it
+    return _crossing(time_s, z, frames[below[0]] - 1, halfway)
 
 
 def _last_up(
@@ -255,11 +265,6 @@ def _contact_fraction(phases: list[Phase], side: str) -> float:
     """Share of the cycle during which any point of the foot is in contact."""
     loaded = sum(p.end_s - p.start_s for p in phases if any(c.startswith(side + "_") for c in p.contacts))
     return loaded / (phases[-1].end_s - phases[0].start_s)
-
-
-def _stance_fraction(strike: GaitEvent, off: GaitEvent, next_strike: GaitEvent) -> float:
-    """Stance time over stride time of one foot, from its c3d events."""
-    return (off.time_s - strike.time_s) / (next_strike.time_s - strike.time_s)
 
 
 def _boundary(

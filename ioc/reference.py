@@ -17,7 +17,7 @@ import numpy as np
 from ioc.subjects import Subject
 
 # Bump when the pipeline's numbers change, so stale cache entries are not read.
-PIPELINE_VERSION = 1
+PIPELINE_VERSION = 3
 
 
 @dataclass(frozen=True)
@@ -79,7 +79,7 @@ class Reference:
 
     def summary(self) -> dict:
         """The JSON summary printed by `ioc reference --json`."""
-        from ioc.angles import TABLE_I
+        from forward.angles import TABLE_I
 
         frame_rms = np.sqrt(np.nanmean(self.marker_errors_m**2, axis=1)) * 1e3
         worst = int(np.argmax(np.max(np.nan_to_num(self.marker_errors_m, nan=-1.0), axis=0)))
@@ -92,7 +92,7 @@ class Reference:
             "subject": self.subject,
             "trial": self.trial,
             "source": self.source,
-            "frames": int(len(self.time_s)),
+            "frames": len(self.time_s),
             "cycle_frames": int(cyc.sum()),
             "first_side": self.cycle["first_side"],
             "marker_rms_mm": {"median": float(np.median(frame_rms)), "max": float(np.max(frame_rms))},

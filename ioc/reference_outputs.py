@@ -7,15 +7,13 @@ body weights. Missing or excluded markers are empty cells, as in OpenSim's IK er
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from ioc.angles import angle_names, joint_angle_map
+from forward.angles import angle_names, joint_angle_map
+from ioc.atomic import write_directory
 from ioc.reference import Reference
 
 G = 9.81
@@ -31,26 +29,14 @@ SAGITTAL = (("Hip flexion", "hip_{s}_flexion"), ("Knee flexion", "knee_{s}_flexi
 
 def write_reference_outputs(ref: Reference, out_dir: Path) -> list[Path]:
     """Write the CSV tables and PNG figures of a reference into out_dir; all files or none."""
-    out_dir = Path(out_dir)
-    if out_dir.exists() and not out_dir.is_dir():
-        raise NotADirectoryError(f"{out_dir} exists and is not a directory")
-    out_dir.parent.mkdir(parents=True, exist_ok=True)
-    # Built next to out_dir (same file system) so that the final moves are renames.
-    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".partial", dir=out_dir.parent))
-    try:
+
+    def fill(staging: Path) -> None:
         tables = reference_tables(ref)
         for name, table in tables.items():
             table.to_csv(staging / name, index=False, float_format=FLOAT_FORMAT)
         write_reference_figures(ref, staging, tables)
-        names = sorted(p.name for p in staging.iterdir())
-        if out_dir.exists():
-            for name in names:
-                os.replace(staging / name, out_dir / name)
-        else:
-            staging.rename(out_dir)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return [out_dir / name for name in names]
+
+    return write_directory(out_dir, fill)
 
 
 def reference_tables(ref: Reference) -> dict[str, pd.DataFrame]:

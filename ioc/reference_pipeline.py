@@ -8,11 +8,16 @@ from dataclasses import asdict
 import numpy as np
 import pinocchio as pin
 
+from forward.angles import angles_deg
 from forward.human_model import CONTACT_POINTS
-from ioc.angles import angles_deg
 from ioc.dynamics import assign_plates, inverse_dynamics
 from ioc.errors import IocError
-from ioc.filtering import butter_zero_lag, configuration_derivatives, filter_configurations
+from ioc.filtering import (
+    butter_zero_lag,
+    configuration_derivatives,
+    filter_configurations,
+    filter_plate,
+)
 from ioc.ik import MarkerIK, rigidity_outliers
 from ioc.mocap import PELVIS_MARKERS, Trial, read_trial
 from ioc.phases import detect_cycle
@@ -131,7 +136,10 @@ def compute_reference(subject: Subject, trial_name: str, options: ReferenceOptio
     cycle = detect_cycle(trial.time_s, trial.events, points, trial.plates,
                          f"{subject.id} {trial_name} trial {path.name}")
     contact = stance_masks(trial.time_s, trial.events)
-    loads = assign_plates(model, q, trial.plates, contact)
+    # Forces filtered as the kinematics are, else impact peaks the smoothed motion lacks show as
+    # residuals (Kristianslund et al. 2012).
+    plates = [filter_plate(plate, trial.rate_hz, options.cutoff_hz) for plate in trial.plates]
+    loads = assign_plates(model, q, plates, contact)
     dyn = inverse_dynamics(model, q, v, a, loads, contact)
     cycle_dict = asdict(cycle)
     cycle_dict["phases"] = phase_targets(model, trial.time_s, q, cycle.phases)

@@ -240,12 +240,12 @@ class SubjectModel:
         tmp.replace(path)
 
     @classmethod
-    def from_dict(cls, raw: dict) -> "SubjectModel":
+    def from_dict(cls, raw: dict) -> SubjectModel:
         """A subject model from its `dataclasses.asdict` form."""
         return cls(**{**raw, "parameters": ModelParameters(**raw["parameters"])})
 
     @classmethod
-    def from_json(cls, path: Path) -> "SubjectModel":
+    def from_json(cls, path: Path) -> SubjectModel:
         """Read a subject model written by `to_json`."""
         return cls.from_dict(json.loads(Path(path).read_text()))
 

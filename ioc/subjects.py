@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 from ioc.errors import DataFileError, IocError, UnknownSubjectError, UnknownTrialError
@@ -80,7 +80,7 @@ def _parse_row(row: dict[str, str]) -> Subject:
     )
 
 
-@lru_cache(maxsize=None)
+@cache
 def _load(csv_path: Path) -> tuple[Subject, ...]:
     try:
         with csv_path.open(newline="", encoding="utf-8") as f:

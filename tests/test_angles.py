@@ -1,4 +1,4 @@
-"""Tests of ioc.angles: the clinical sign of every named angle, checked against known poses.
+"""Tests of forward.angles: the clinical sign of every named angle, checked against known poses.
 
 Each check starts from the neutral pose of s02's calibrated model, standing with the base 1 m
 above the floor, sets one angle to +0.3 rad (through its model joint and the sign of
@@ -13,8 +13,14 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from forward.angles import (
+    PELVIS_ANGLES,
+    TABLE_I,
+    angle_names,
+    angles_deg,
+    joint_angle_map,
+)
 from forward.human_model import SEGMENT_JOINT
-from ioc.angles import PELVIS_ANGLES, TABLE_I, angle_names, angles_deg, joint_angle_map
 from ioc.mocap import read_trial
 from ioc.scaling import calibrate
 from ioc.subjects import get_subject
@@ -217,7 +223,7 @@ def test_pelvis_anterior_tilt(subject_model, neutral_q) -> None:
 
 
 def test_pelvis_obliquity_right_side_up(subject_model, neutral_q) -> None:
-    """Positive obliquity = right side up, as ioc/angles.py documents (a rotation about -x)."""
+    """Positive obliquity = right side up, as forward/angles.py documents (a rotation about -x)."""
     _, model = subject_model
     q = _with_base_rotation(neutral_q, pin.exp3(-ANGLE_RAD * EX))
     pose = _pose(subject_model, q)

@@ -7,7 +7,11 @@ import pinocchio as pin
 import pytest
 from scipy.signal import butter, filtfilt
 
-from forward.human_model import ModelParameters, build_human_model, default_contact_points
+from forward.human_model import (
+    ModelParameters,
+    build_human_model,
+    default_contact_points,
+)
 from ioc.dynamics import (
     FEET,
     FootLoad,

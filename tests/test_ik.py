@@ -17,7 +17,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from ioc.angles import TABLE_I, joint_angle_map
+from forward.angles import TABLE_I, joint_angle_map
+from ioc.filtering import butter_zero_lag, filter_configurations
 from ioc.ik import IkResult, MarkerIK, PointTargets, rigidity_outliers
 from ioc.mocap import PELVIS_MARKERS, read_trial
 from ioc.reference import ReferenceOptions
@@ -59,13 +60,15 @@ def _q_index(model: pin.Model, joint: str) -> int:
     return model.idx_qs[model.getJointId(joint)]
 
 
-def _walking_motion(model: pin.Model, static_q: np.ndarray) -> np.ndarray:
-    """A smooth gait-like motion: sinusoids about the static posture, one stride in N_FRAMES."""
+def _walking_motion(
+    model: pin.Model, static_q: np.ndarray, n_frames: int = N_FRAMES, rate_hz: float = RATE_HZ
+) -> np.ndarray:
+    """A smooth gait-like motion: sinusoids about the static posture, one stride per STRIDE_S."""
     static_rpy = pin.rpy.matrixToRpy(pin.Quaternion(static_q[3:7]).toRotationMatrix())
-    qs = np.tile(static_q, (N_FRAMES, 1))
+    qs = np.tile(static_q, (n_frames, 1))
     for k, q in enumerate(qs):
-        phase = 2.0 * np.pi * (k / RATE_HZ) / STRIDE_S
-        q[:3] = [SPEED_M_S * k / RATE_HZ, 0.02 * np.sin(phase), 0.95 + 0.015 * np.cos(2.0 * phase)]
+        phase = 2.0 * np.pi * (k / rate_hz) / STRIDE_S
+        q[:3] = [SPEED_M_S * k / rate_hz, 0.02 * np.sin(phase), 0.95 + 0.015 * np.cos(2.0 * phase)]
         rpy = [0.05 * np.sin(phase), static_rpy[1] + 0.03 * np.sin(2.0 * phase), 0.08 * np.sin(phase + 0.3)]
         q[3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(np.array(rpy))).coeffs()
 
@@ -281,6 +284,23 @@ def test_noisy_recovery_is_limited_by_the_noise_only(synthetic: Synthetic, cases
         assert rms < ceiling, rms
     position_m, rotation_deg = _base_errors(synthetic, result.q)
     assert position_m < 3 * np.sqrt(3) * NOISE_M and rotation_deg < 3.0
+
+
+def test_pipeline_recovery_of_a_noisy_trial(synthetic: Synthetic) -> None:
+    """As the reference pipeline runs: 2 strides at the trials' 100 Hz with 2 mm noise, markers
+    filtered at 6 Hz, IK, angles filtered at 6 Hz. The filter removes most of the white noise
+    (its band is ~6 of 50 Hz) and keeps the gait harmonics: < 0.5 deg RMS on every joint."""
+    rate_hz, n_frames = 100.0, 200
+    truth = _walking_motion(synthetic.model, np.array(synthetic.sm.static_q), n_frames, rate_hz)
+    data = synthetic.model.createData()
+    markers = np.array([_model_markers(synthetic.model, data, synthetic.points, q) for q in truth])
+    noisy = markers + np.random.default_rng(2020).normal(0.0, NOISE_M, markers.shape)
+    targets = butter_zero_lag(noisy, rate_hz)
+    q = _ik(synthetic).solve_trial(_initial_pose(synthetic, targets), targets).q
+    q = filter_configurations(synthetic.model, q, rate_hz)
+    for columns in (synthetic.revolute_q, _table_i_columns(synthetic)):
+        rms = float(np.degrees(np.sqrt(np.mean((q[:, columns] - truth[:, columns]) ** 2))))
+        assert rms < 0.5, rms
 
 
 def test_missing_markers_recovery(synthetic: Synthetic, cases) -> None:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import csv
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 import ezc3d
@@ -37,7 +37,7 @@ ALL_FILES = [
 S02_WEIGHT_N = G * next(mass for path, mass in ALL_FILES if path == S02_NORMAL)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _read(path: Path) -> Trial:
     return read_trial(path, require_events=not path.name.endswith("_ST.c3d"))
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import re
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
@@ -48,12 +48,12 @@ def _expected(first_side: str) -> tuple[list[tuple[str, dict[str, str]]], list[s
     return phases, [_mirror(name) for name in RIGHT_FIRST_BOUNDARIES]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _trial(subject_id: str, trial: str) -> Trial:
     return read_trial(get_subject(subject_id).trial_path(trial))
 
 
-@lru_cache(maxsize=None)
+@cache
 def _points(subject_id: str, trial: str) -> dict[str, np.ndarray]:
     """Heel (FCC) and toe (FM1/FM5 midpoint) points, lowered to their lowest height in the trial."""
     markers = _trial(subject_id, trial)
@@ -74,7 +74,7 @@ def _detect(subject_id: str, trial: str, events: list[GaitEvent] | None = None, 
     return detect_cycle(data.time_s, chosen, _points(subject_id, trial), data.plates, str(data.path), **options)
 
 
-@lru_cache(maxsize=None)
+@cache
 def _cycle(subject_id: str, trial: str) -> GaitCycle:
     return _detect(subject_id, trial)
 
@@ -133,15 +133,13 @@ def test_stance_fractions_match_the_events(subject_id: str, trial: str):
     cycle = _cycle(subject_id, trial)
     events = _trial(subject_id, trial).events
     a, b = events[0].side, events[1].side
-    strike_a1, off_b1, strike_b, off_a, strike_a2, off_b2, strike_b2 = (e.time_s for e in events)
+    strike_a1, off_b1, strike_b, off_a, strike_a2, off_b2, _ = (e.time_s for e in events)
     assert cycle.events_stance_fraction[a] == pytest.approx((off_a - strike_a1) / (strike_a2 - strike_a1))
-    assert cycle.events_stance_fraction[b] == pytest.approx((off_b2 - strike_b) / (strike_b2 - strike_b))
-    # Measured maxima 0.019 (A) and 0.021 (B). B's reference is its contact time over A's stride:
-    # its own stride's fraction differs from that by up to 0.085 in the c3d events alone (s11
-    # normal: double supports of 0.12 s then 0.19 s), which a one-stride cycle cannot follow.
-    assert abs(cycle.stance_fraction[a] - cycle.events_stance_fraction[a]) < 0.025
-    b_over_a_stride = (off_b1 - strike_a1 + strike_a2 - strike_b) / (strike_a2 - strike_a1)
-    assert abs(cycle.stance_fraction[b] - b_over_a_stride) < 0.025
+    # B's stride in the cycle runs toe off to toe off: its strike-to-strike stride lies half outside
+    # the cycle, and differs from this one by up to 0.08 (s11 normal: swings of 0.50 s, then 0.38 s).
+    assert cycle.events_stance_fraction[b] == pytest.approx((off_b2 - strike_b) / (off_b2 - off_b1))
+    for side in (a, b):
+        assert abs(cycle.stance_fraction[side] - cycle.events_stance_fraction[side]) < 0.02
 
 
 @pytest.mark.parametrize(("subject_id", "trial"), WALKS)

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ioc.angles import TABLE_I
+from forward.angles import TABLE_I
+from ioc.mocap import read_trial
 from ioc.reference import ReferenceOptions, build_reference, cache_key
 from ioc.scaling import SparseMarkerSetError, calibrate
-from ioc.mocap import read_trial
 from ioc.subjects import get_subject
 
 DATA = Path(__file__).resolve().parents[1] / "data"

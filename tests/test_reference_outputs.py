@@ -10,7 +10,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from ioc.angles import angle_names
+from forward.angles import angle_names
 from ioc.reference import Reference, build_reference, lower_limb_columns
 from ioc.reference_outputs import write_reference_outputs
 

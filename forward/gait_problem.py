@@ -1,0 +1,177 @@
+"""The paper's gait OCP as a Crocoddyl ShootingProblem: one action model per knot.
+
+Each phase of the plan becomes a run of knots that share its contact set (heel/toe points, 3D or
+6D, Baumgarte-stabilised) and integrate the contact dynamics by Euler; a heel strike inserts an
+impulse knot. The pelvis is unactuated (ActuationModelFloatingBase). Weights live apart from the
+built models, so `set_weights` re-weights in place and the problem is never rebuilt.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import crocoddyl
+import numpy as np
+import pinocchio as pin
+
+from forward.costs import KnotCosts, term_of
+from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec
+from forward.weights import CostWeights, PhysicalWeights
+
+# Contact velocity damping only: a position gain would pull a foot to where the reference put
+# it, which the simulated foot need not be (Crocoddyl's biped uses the same [0, 50]).
+BAUMGARTE_GAINS = np.array([0.0, 50.0])
+
+
+@dataclass
+class Knot:
+    """Where a knot sits in the cycle and what its action model contains."""
+
+    phase: int  # index in plan.phases
+    kind: str  # "running" | "impulse" | "terminal"
+    contacts: dict[str, str]
+    costs: KnotCosts
+
+
+class GaitProblem:
+    """The shooting problem of a phase plan on a model, with re-weightable cost terms."""
+
+    def __init__(self, model: pin.Model, plan: PhasePlan, weights: CostWeights,
+                 physical: PhysicalWeights | None = None, posture_final_factor: float = 100.0) -> None:
+        self.model = model
+        self.plan = plan
+        self.physical = physical or PhysicalWeights()
+        # The paper's posture weight at the last knot of a half cycle (10) over a6 (0.1).
+        self.posture_final_factor = posture_final_factor
+        self.state = crocoddyl.StateMultibody(model)
+        self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
+        self.nu = self.actuation.nu
+        self.knots: list[Knot] = []
+        self.ground_m = contact_levels(plan)
+        running = []
+        strikes = set(plan.heel_strikes())
+        for i, phase in enumerate(plan.phases):
+            if i in strikes:
+                running.append(self._impulse_knot(i, phase))
+            # The state at the end of the last phase is the terminal knot's: it takes that
+            # phase's end-of-half-cycle costs.
+            ends = phase.ends_half_cycle and i < len(plan.phases) - 1
+            for k in range(phase.knots):
+                running.append(self._running_knot(i, phase, half_cycle_end=ends and k == phase.knots - 1))
+        last = len(plan.phases) - 1
+        terminal = self._terminal_knot(last, plan.phases[last])
+        self.problem = crocoddyl.ShootingProblem(np.asarray(plan.x0, dtype=float), running, terminal)
+        self.set_weights(weights)
+
+    @property
+    def weights(self) -> CostWeights:
+        """The weights currently in the models."""
+        return self._weights
+
+    def set_weights(self, weights: CostWeights) -> None:
+        """Re-weight every cost item in place (a1..a6 times each item's knot multiplier)."""
+        values = weights.as_dict()
+        extras = {"joint_limits": self.physical.joint_limits, "friction_cone": self.physical.friction_cone,
+                  "floor": self.physical.floor, "state_reg": self.physical.state_reg}
+        for knot in self.knots:
+            for item, factor in knot.costs.multipliers.items():
+                term = term_of(item)
+                knot.costs.sum.costs[item].weight = factor * values.get(term, extras.get(term, 0.0))
+        self._weights = weights
+
+    def _contacts(self, contacts: dict[str, str]) -> crocoddyl.ContactModelMultiple:
+        group = crocoddyl.ContactModelMultiple(self.state, self.nu)
+        for point, kind in contacts.items():
+            fid = self.model.getFrameId(point)
+            if kind == "6D":
+                contact = crocoddyl.ContactModel6D(self.state, fid, pin.SE3.Identity(), pin.LOCAL_WORLD_ALIGNED,
+                                                   self.nu, BAUMGARTE_GAINS)
+            else:
+                contact = crocoddyl.ContactModel3D(self.state, fid, np.zeros(3), pin.LOCAL_WORLD_ALIGNED,
+                                                   self.nu, BAUMGARTE_GAINS)
+            group.addContact(point, contact)
+        return group
+
+    def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, nu: int) -> KnotCosts:
+        costs = KnotCosts(self.state, nu)
+        costs.com(phase.com_m)
+        tracked = phase.tracked_point
+        if tracked not in phase.contacts:
+            costs.swing_foot(tracked, phase.placements[tracked])
+        for point in phase.free_points:
+            if point.startswith(phase.swing_side):
+                costs.clearance(point, min(phase.placements[point][2, 3], self.ground_m[point]))
+            costs.floor(point)
+        if half_cycle_end:
+            costs.toe_velocity(f"{phase.swing_side}_toe")
+        costs.posture(phase.q_end, self.posture_final_factor if half_cycle_end else 1.0)
+        costs.joint_limits()
+        costs.state_reg()
+        return costs
+
+    def _running_knot(self, i: int, phase: PhaseSpec, half_cycle_end: bool) -> crocoddyl.ActionModelAbstract:
+        costs = self._phase_costs(phase, half_cycle_end, self.nu)
+        costs.torque()
+        for point in phase.contacts:
+            costs.friction_cone(point, self.physical.friction_mu)
+        dam = crocoddyl.DifferentialActionModelContactFwdDynamics(
+            self.state, self.actuation, self._contacts(phase.contacts), costs.sum, 0.0, True)
+        self.knots.append(Knot(i, "running", dict(phase.contacts), costs))
+        return crocoddyl.IntegratedActionModelEuler(dam, self.plan.dt_s)
+
+    def _terminal_knot(self, i: int, phase: PhaseSpec) -> crocoddyl.ActionModelAbstract:
+        costs = self._phase_costs(phase, phase.ends_half_cycle, self.nu)
+        dam = crocoddyl.DifferentialActionModelContactFwdDynamics(
+            self.state, self.actuation, self._contacts(phase.contacts), costs.sum, 0.0, True)
+        self.knots.append(Knot(i, "terminal", dict(phase.contacts), costs))
+        return crocoddyl.IntegratedActionModelEuler(dam, 0.0)
+
+    def _impulse_knot(self, i: int, phase: PhaseSpec) -> crocoddyl.ActionModelAbstract:
+        """The heel strike: velocities jump so that the new phase's contact points stop."""
+        impulses = crocoddyl.ImpulseModelMultiple(self.state)
+        for point, kind in phase.contacts.items():
+            fid = self.model.getFrameId(point)
+            model = (crocoddyl.ImpulseModel6D if kind == "6D" else crocoddyl.ImpulseModel3D)(
+                self.state, fid, pin.LOCAL_WORLD_ALIGNED)
+            impulses.addImpulse(point, model)
+        costs = KnotCosts(self.state, 0)
+        previous = self.plan.phases[i - 1]
+        landing = previous.tracked_point
+        costs.swing_foot(landing, previous.placements[landing])
+        costs.joint_limits()
+        costs.state_reg()
+        self.knots.append(Knot(i, "impulse", dict(phase.contacts), costs))
+        return crocoddyl.ActionModelImpulseFwdDynamics(self.state, impulses, costs.sum, 0.0, 1e-12, True)
+
+
+def contact_levels(plan: PhasePlan) -> dict[str, float]:
+    """Each point's height when it stands on the ground: the median over the phases ending in contact."""
+    levels = {}
+    for point in FOOT_POINTS:
+        z = [p.placements[point][2, 3] for p in plan.phases if point in p.contacts]
+        levels[point] = float(np.median(z)) if z else 0.0
+    return levels
+
+
+def interpolated_guess(model: pin.Model, plan: PhasePlan, problem: crocoddyl.ShootingProblem) -> list[np.ndarray]:
+    """States moving from x0 through each phase-end posture in turn (the problem's own targets).
+
+    A standing guess leaves the CoM half a metre behind its targets and costs FDDP a hundred
+    iterations to catch up; this one starts walking. Velocities are the interpolation's.
+    """
+    strikes = set(plan.heel_strikes())
+    qs = []
+    q_start = np.asarray(plan.x0[: model.nq])
+    for i, phase in enumerate(plan.phases):
+        if i in strikes:
+            qs.append(q_start)  # the impulse knot: same configuration, before the jump
+        for k in range(phase.knots):
+            qs.append(pin.interpolate(model, q_start, phase.q_end, k / phase.knots))
+        q_start = phase.q_end
+    qs.append(q_start)
+    assert len(qs) == problem.T + 1
+    xs = [np.asarray(plan.x0, dtype=float)]
+    for a, b in zip(qs[1:], qs[2:] + [qs[-1]]):
+        v = pin.difference(model, a, b) / plan.dt_s
+        xs.append(np.concatenate([a, v]))
+    return xs

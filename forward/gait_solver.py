@@ -1,0 +1,98 @@
+"""Solve a gait problem with Crocoddyl's FDDP, cold or warm, and read the solution out."""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+
+import crocoddyl
+import numpy as np
+
+from forward.costs import term_of
+from forward.gait_problem import GaitProblem, interpolated_guess
+from forward.phase_plan import FOOT_POINTS
+from forward.solution import Solution
+from forward.weights import CostWeights
+
+
+class GaitSolver:
+    """FDDP on a built GaitProblem; re-weighting and re-solving reuse the same problem."""
+
+    def __init__(self, problem: GaitProblem, max_iterations: int = 400, th_stop: float = 1e-5,
+                 nthreads: int = 2) -> None:
+        self.problem = problem
+        self.max_iterations = max_iterations
+        problem.problem.nthreads = nthreads
+        self.fddp = crocoddyl.SolverFDDP(problem.problem)
+        self.fddp.th_stop = th_stop
+        self.last: Solution | None = None
+
+    def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
+              callback: crocoddyl.CallbackAbstract | None = None) -> Solution:
+        """Solve from a warm start (a previous solution) or from the phase-end-posture guess."""
+        if weights is not None:
+            self.problem.set_weights(weights)
+        shooting = self.problem.problem
+        if warm is not None:
+            xs = [np.asarray(x) for x in warm.xs]
+            us = [np.zeros(0) if k != "running" else np.asarray(u)
+                  for u, k in zip(warm.us[:-1], warm.kinds[:-1])]
+        else:
+            xs = interpolated_guess(self.problem.model, self.problem.plan, shooting)
+            us = list(shooting.quasiStatic(xs[:-1]))
+        self.fddp.setCallbacks([callback] if callback else [])
+        start = time.perf_counter()
+        converged = bool(self.fddp.solve(xs, us, self.max_iterations, warm is not None))
+        elapsed = time.perf_counter() - start
+        self.last = self._read(converged, elapsed)
+        return self.last
+
+    def _read(self, converged: bool, elapsed: float) -> Solution:
+        gp, shooting, fddp = self.problem, self.problem.problem, self.fddp
+        shooting.calc(list(fddp.xs), list(fddp.us))
+        models = list(shooting.runningModels) + [shooting.terminalModel]
+        datas = list(shooting.runningDatas) + [shooting.terminalData]
+        n, nu = len(models), gp.nu
+        us = np.full((n, nu), np.nan)
+        forces = {p: np.zeros((n, 3)) for p in FOOT_POINTS}
+        terms: dict[str, float] = defaultdict(float)
+        time_s = np.zeros(n)
+        t = 0.0
+        for k, (knot, model, data) in enumerate(zip(gp.knots, models, datas)):
+            time_s[k] = t
+            if knot.kind == "running":
+                cost_datas, dt = data.differential.costs.costs, model.dt
+                self._contact_forces(knot, data, k, forces)
+                us[k] = fddp.us[k]
+                t += model.dt
+            else:
+                # An impulse knot's "force" is an impulse (N s) and a terminal knot has no
+                # dynamics: neither has a contact force.
+                for f in forces.values():
+                    f[k] = np.nan
+                cost_datas = data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs
+                dt = 1.0
+            for item in knot.costs.multipliers:
+                terms[term_of(item)] += dt * knot.costs.sum.costs[item].weight * cost_datas[item].cost
+        gap = max((float(np.max(np.abs(f))) for f in fddp.fs if len(f)), default=0.0)
+        reason = "" if converged else (
+            f"FDDP stopped on its iteration limit ({self.max_iterations}) with stop {fddp.stop:.3g} "
+            f"> th_stop {fddp.th_stop:.3g}")
+        return Solution(
+            time_s=time_s, xs=np.array([np.asarray(x) for x in fddp.xs]), us=us, forces_n=forces,
+            kinds=[k.kind for k in gp.knots], contacts=[dict(k.contacts) for k in gp.knots], phase_index=np.array([k.phase for k in gp.knots]),
+            cost_terms=dict(terms), converged=converged, iterations=int(fddp.iter), stop=float(fddp.stop),
+            solve_time_s=elapsed, dynamics_gap_max=gap, reason=reason, nq=gp.model.nq,
+        )
+
+    @staticmethod
+    def _contact_forces(knot, data, k: int, forces: dict[str, np.ndarray]) -> None:
+        """World-frame contact forces of a knot from the constrained dynamics' multipliers."""
+        # Pinocchio's lambda_c stacks each contact's force (3 or 6 rows, in the contact's
+        # LOCAL_WORLD_ALIGNED frame) in the order of Crocoddyl's sorted contact map.
+        lam = np.asarray(data.differential.pinocchio.lambda_c)
+        row = 0
+        for point in sorted(knot.contacts):
+            size = 6 if knot.contacts[point] == "6D" else 3
+            forces[point][k] = lam[row : row + 3]
+            row += size

@@ -1,0 +1,101 @@
+"""A gait cycle as plain data: phases of knots with their contacts and phase-end targets.
+
+This is all the optimal-control problem is told about a person (Sec. III of the paper): the
+contact sequence, the phase durations, and at each phase's end the CoM, the heel and toe
+placements and the posture. The reference trajectory itself never enters the problem.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+CONTACT_KINDS = ("3D", "6D")
+FOOT_POINTS = ("right_heel", "right_toe", "left_heel", "left_toe")
+# The swinging foot's point that tracks its phase-end placement, by the phase's first word.
+_TRACKED_PART = {"swinging_heel": "heel", "flexing": "toe", "landing_heel": "heel", "landing_toes": "toe"}
+_SWING_SIDE = {"LF": "left", "RF": "right"}
+
+
+@dataclass(frozen=True)
+class PhaseSpec:
+    """One contact phase: its knots, contacts and the reference state at its end."""
+
+    name: str  # e.g. "flexing_LF": the phase kind and the swinging foot
+    knots: int
+    contacts: dict[str, str]  # point name -> "3D" | "6D"
+    com_m: np.ndarray  # (3,) CoM at the phase's end
+    placements: dict[str, np.ndarray]  # point name -> (4, 4) world placement at the phase's end
+    q_end: np.ndarray  # (nq,) posture at the phase's end
+
+    @property
+    def swing_side(self) -> str:
+        """The foot that swings in this half cycle ('left' for *_LF)."""
+        return _SWING_SIDE[self.name.rsplit("_", 1)[1]]
+
+    @property
+    def tracked_point(self) -> str:
+        """The swinging foot's heel or toe point that tracks its phase-end placement."""
+        kind = self.name.rsplit("_", 1)[0]
+        return f"{self.swing_side}_{_TRACKED_PART[kind]}"
+
+    @property
+    def free_points(self) -> list[str]:
+        """Heel and toe points not in contact during the phase."""
+        return [p for p in FOOT_POINTS if p not in self.contacts]
+
+    @property
+    def ends_half_cycle(self) -> bool:
+        """True for the landing_toes phases, whose last knot ends a half cycle (foot flat)."""
+        return self.name.startswith("landing_toes")
+
+
+@dataclass(frozen=True)
+class PhasePlan:
+    """A gait cycle: the initial state, the knot length and the phases in order."""
+
+    x0: np.ndarray  # (nq + nv,) the reference state at the cycle's start
+    dt_s: float
+    phases: tuple[PhaseSpec, ...]
+
+    def __post_init__(self) -> None:
+        if not self.phases:
+            raise ValueError("a phase plan needs at least one phase")
+        for phase in self.phases:
+            if phase.knots < 1:
+                raise ValueError(f"phase {phase.name}: {phase.knots} knots; every phase needs >= 1")
+            bad = {p: k for p, k in phase.contacts.items() if p not in FOOT_POINTS or k not in CONTACT_KINDS}
+            if bad:
+                raise ValueError(f"phase {phase.name}: unknown contacts {bad}; points are "
+                                 f"{', '.join(FOOT_POINTS)}, kinds {', '.join(CONTACT_KINDS)}")
+            missing = [p for p in FOOT_POINTS if p not in phase.placements]
+            if missing:
+                raise ValueError(f"phase {phase.name}: no phase-end placement for {', '.join(missing)}")
+
+    @property
+    def n_knots(self) -> int:
+        """Running knots over the cycle (impulse knots excluded)."""
+        return sum(p.knots for p in self.phases)
+
+    def heel_strikes(self) -> list[int]:
+        """Indices of the phases that start with a heel landing (a heel contact the previous lacks)."""
+        out = []
+        for i in range(1, len(self.phases)):
+            new = set(self.phases[i].contacts) - set(self.phases[i - 1].contacts)
+            if any(p.endswith("_heel") for p in new):
+                out.append(i)
+        return out
+
+    def phase_times_s(self) -> list[tuple[float, float]]:
+        """Start and end time of each phase on the knot grid."""
+        out, t = [], 0.0
+        for phase in self.phases:
+            out.append((t, t + phase.knots * self.dt_s))
+            t += phase.knots * self.dt_s
+        return out
+
+
+def knots_for(duration_s: float, dt_s: float) -> int:
+    """A phase duration rounded to whole knots (at least one)."""
+    return max(1, round(duration_s / dt_s))

@@ -1,0 +1,85 @@
+"""A solved gait: states, torques, contact forces and the value of each cost term, per knot."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+
+from forward.angles import angles_deg
+from forward.phase_plan import FOOT_POINTS
+
+
+@dataclass
+class Solution:
+    """The FDDP solution of a gait problem, on the running knots plus the terminal state."""
+
+    time_s: np.ndarray  # (K+1,) knot times (an impulse knot shares its time with the next)
+    xs: np.ndarray  # (K+1, nq+nv)
+    us: np.ndarray  # (K+1, nu): joint torques, NaN on impulse and terminal knots
+    forces_n: dict[str, np.ndarray]  # point -> (K+1, 3) ground-on-foot force, world frame, 0 off contact
+    kinds: list[str]  # "running" | "impulse" | "terminal" per knot
+    contacts: list[dict[str, str]]  # the contact set of each knot
+    phase_index: np.ndarray  # (K+1,) the phase each knot belongs to
+    cost_terms: dict[str, float]  # weighted value of each term over the cycle
+    converged: bool
+    iterations: int
+    stop: float
+    solve_time_s: float
+    dynamics_gap_max: float
+    reason: str = ""  # why it did not converge, when it did not
+    nq: int = field(default=0)
+
+    def q(self) -> np.ndarray:
+        """Configurations (K+1, nq)."""
+        return self.xs[:, : self.nq]
+
+    def angles_deg(self, model: pin.Model) -> dict[str, np.ndarray]:
+        """The named joint angles (Table I's first), degrees, at every knot."""
+        return angles_deg(model, self.q())
+
+    def torque_nm_per_kg(self, mass_kg: float) -> np.ndarray:
+        """Joint torques normalised by body mass (K+1, nu), NaN where a knot has no control."""
+        return self.us / mass_kg
+
+    def vertical_grf_n(self) -> np.ndarray:
+        """Total vertical ground reaction force per knot (both feet)."""
+        return sum(f[:, 2] for f in self.forces_n.values())
+
+    @property
+    def cost(self) -> float:
+        """Total cost (sum of the terms)."""
+        return float(sum(self.cost_terms.values()))
+
+    def point_paths_m(self, model: pin.Model) -> dict[str, np.ndarray]:
+        """World positions (K+1, 3) of the heel and toe points."""
+        data = model.createData()
+        ids = {p: model.getFrameId(p) for p in FOOT_POINTS}
+        out = {p: np.zeros((len(self.xs), 3)) for p in FOOT_POINTS}
+        for k, q in enumerate(self.q()):
+            pin.framesForwardKinematics(model, data, q)
+            for p, fid in ids.items():
+                out[p][k] = data.oMf[fid].translation
+        return out
+
+    def physics(self, model: pin.Model, mu: float) -> dict[str, float]:
+        """The checks that make a gait physical: pushing contacts inside the cone, feet above ground."""
+        normal, cone = np.inf, -np.inf
+        for k, contacts in enumerate(self.contacts):
+            if self.kinds[k] != "running":
+                continue
+            for point in contacts:
+                f = self.forces_n[point][k]
+                normal = min(normal, f[2])
+                cone = max(cone, float(np.hypot(f[0], f[1]) - mu * f[2]))
+        paths = self.point_paths_m(model)
+        clearance = min(float(paths[p][k, 2]) for k, c in enumerate(self.contacts) for p in FOOT_POINTS
+                        if p not in c)
+        mass = float(pin.computeTotalMass(model))
+        return {
+            "min_normal_force_n": float(normal),
+            "max_friction_cone_violation_n": max(float(cone), 0.0),
+            "min_swing_clearance_m": clearance,
+            "max_abs_torque_nm_per_kg": float(np.nanmax(np.abs(self.us))) / mass,
+        }

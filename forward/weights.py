@@ -1,0 +1,68 @@
+"""The weights of the paper's six costs and of the terms that keep a solution physical."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+
+# The six criteria of Sec. V, in the paper's order; these names are the cost terms' names.
+COST_NAMES = ("a1_com", "a2_swing_foot", "a3_clearance", "a4_toe_velocity", "a5_torque", "a6_posture")
+
+
+def _check(values: dict[str, float], names: tuple[str, ...], what: str) -> None:
+    """Raise ValueError naming the first weight that is missing, not a number or negative."""
+    for name in names:
+        value = values.get(name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise ValueError(f"{what}: weight {name!r} must be a number, got {value!r}")
+        if not math.isfinite(value) or value < 0.0:
+            raise ValueError(f"{what}: weight {name!r} must be finite and >= 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class CostWeights:
+    """a1..a6 of the paper (Sec. V), one per named cost term."""
+
+    a1_com: float
+    a2_swing_foot: float
+    a3_clearance: float
+    a4_toe_velocity: float
+    a5_torque: float
+    a6_posture: float
+
+    def __post_init__(self) -> None:
+        _check(asdict(self), COST_NAMES, "CostWeights")
+
+    def as_dict(self) -> dict[str, float]:
+        """The six weights by name."""
+        return {name: float(getattr(self, name)) for name in COST_NAMES}
+
+    @classmethod
+    def from_dict(cls, values: dict, what: str = "weights") -> CostWeights:
+        """Weights from a mapping with exactly the six names (a clear ValueError otherwise)."""
+        unknown = sorted(set(values) - set(COST_NAMES))
+        if unknown:
+            raise ValueError(f"{what}: unknown weight(s) {', '.join(unknown)}; expected {', '.join(COST_NAMES)}")
+        _check(values, COST_NAMES, what)
+        return cls(**{name: float(values[name]) for name in COST_NAMES})
+
+    def scaled(self, factors: dict[str, float]) -> CostWeights:
+        """A copy with some weights multiplied by the given factors."""
+        values = self.as_dict()
+        for name, factor in factors.items():
+            values[name] *= factor
+        return CostWeights(**values)
+
+
+@dataclass(frozen=True)
+class PhysicalWeights:
+    """Terms outside the paper's six that keep the motion physical, reported apart."""
+
+    joint_limits: float = 1e5  # quadratic barrier on the model's joint ranges (rad)
+    friction_cone: float = 1e3  # barrier on the linearised cone (N), mu below
+    floor: float = 1e6  # barrier z >= 0 on every heel/toe point not in contact (m)
+    state_reg: float = 1e-2  # velocities towards zero (rad/s, m/s): damps what no cost sees
+    friction_mu: float = 0.8
+
+    def __post_init__(self) -> None:
+        _check(asdict(self), tuple(f.name for f in fields(self)), "PhysicalWeights")

@@ -1,0 +1,44 @@
+"""Atomic outputs: a directory of results or a cache file appears whole or not at all."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import tempfile
+from collections.abc import Callable
+from pathlib import Path
+
+
+def write_directory(out_dir: Path, fill: Callable[[Path], None]) -> list[Path]:
+    """Let fill write files into a staging directory, then move them all into out_dir."""
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise NotADirectoryError(f"{out_dir} exists and is not a directory")
+    out_dir.parent.mkdir(parents=True, exist_ok=True)
+    # Built next to out_dir (same file system) so that the final moves are renames.
+    staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".partial", dir=out_dir.parent))
+    try:
+        fill(staging)
+        names = sorted(p.name for p in staging.iterdir())
+        if out_dir.exists():
+            for name in names:
+                os.replace(staging / name, out_dir / name)
+        else:
+            staging.rename(out_dir)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return [out_dir / name for name in names]
+
+
+def write_file(path: Path, fill: Callable[[Path], None]) -> None:
+    """Let fill write a temporary file beside path, then rename it onto path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+    os.close(fd)
+    try:
+        fill(Path(tmp))
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)

@@ -1,0 +1,91 @@
+"""A simulated gait against its human reference: Table I's ROM, angle RMSE, CoM and stride."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+from forward.angles import TABLE_I
+from forward.phase_plan import PhasePlan
+from forward.solution import Solution
+from ioc.reference import Reference
+
+CYCLE_SAMPLES = 101  # 0, 1, ..., 100 % of the cycle
+
+
+def cycle_percent(n: int = CYCLE_SAMPLES) -> np.ndarray:
+    """The common gait-cycle axis in percent."""
+    return np.linspace(0.0, 100.0, n)
+
+
+def simulated_angles(solution: Solution, model: pin.Model) -> dict[str, np.ndarray]:
+    """Each named angle of the simulation on the cycle axis (impulse knots dropped)."""
+    keep = np.array([k != "impulse" for k in solution.kinds])
+    t = solution.time_s[keep]
+    pct = 100.0 * t / t[-1]
+    return {n: np.interp(cycle_percent(), pct, a[keep]) for n, a in solution.angles_deg(model).items()}
+
+
+def reference_angles(reference: Reference) -> dict[str, np.ndarray]:
+    """Each named angle of the reference's cycle on the cycle axis."""
+    mask = reference.cycle_mask()
+    t = reference.time_s[mask]
+    pct = 100.0 * (t - t[0]) / (t[-1] - t[0])
+    return {n: np.interp(cycle_percent(), pct, a[mask]) for n, a in reference.angles_deg.items()}
+
+
+def rom_deg(angles: dict[str, np.ndarray]) -> dict[str, float]:
+    """Range of motion (max - min) of Table I's rotations."""
+    return {n: float(np.ptp(angles[n])) for n in TABLE_I}
+
+
+def rmse_deg(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> float:
+    """RMS difference over the cycle and Table I's 12 rotations."""
+    return float(np.sqrt(np.mean([(a[n] - b[n]) ** 2 for n in TABLE_I])))
+
+
+def phase_end_com_errors_m(solution: Solution, model: pin.Model, plan: PhasePlan) -> list[float]:
+    """Distance of the simulated CoM to each phase's target CoM at the phase's end."""
+    data = model.createData()
+    q = solution.q()
+    errors = []
+    for i, phase in enumerate(plan.phases):
+        after = np.flatnonzero(solution.phase_index > i)
+        # The end of a phase is the first knot of the next (its impulse knot, if any: same q).
+        k = int(after[0]) if after.size else len(q) - 1
+        errors.append(float(np.linalg.norm(pin.centerOfMass(model, data, q[k]) - phase.com_m)))
+    return errors
+
+
+def stride_lengths_m(solution: Solution, model: pin.Model, reference: Reference) -> dict[str, float]:
+    """Forward travel of the first foot's heel over the cycle, simulated and in the reference."""
+    heel = f"{reference.cycle['first_side']}_heel"
+    sim = solution.point_paths_m(model)[heel]
+    mask = np.flatnonzero(reference.cycle_mask())
+    ref = reference.contact_points_m[heel]
+    return {"sim": float(sim[-1, 0] - sim[0, 0]), "ref": float(ref[mask[-1], 0] - ref[mask[0], 0])}
+
+
+def evaluate(solution: Solution, reference: Reference, model: pin.Model, plan: PhasePlan,
+             mu: float) -> dict:
+    """Every number `ioc simulate` reports about a solution, as plain JSON-able data."""
+    sim, ref = simulated_angles(solution, model), reference_angles(reference)
+    rom_sim, rom_ref = rom_deg(sim), rom_deg(ref)
+    com = phase_end_com_errors_m(solution, model, plan)
+    return {
+        "converged": solution.converged,
+        "reason": solution.reason,
+        "iterations": solution.iterations,
+        "solve_time_s": solution.solve_time_s,
+        "stop": solution.stop,
+        "dynamics_gap_max": solution.dynamics_gap_max,
+        "rom_sim_deg": rom_sim,
+        "rom_ref_deg": rom_ref,
+        "rom_diff_deg": {n: rom_sim[n] - rom_ref[n] for n in TABLE_I},
+        "mean_abs_rom_diff_deg": float(np.mean([abs(rom_sim[n] - rom_ref[n]) for n in TABLE_I])),
+        "rmse_deg": rmse_deg(sim, ref),
+        **solution.physics(model, mu),
+        "com_error_m": {"max": max(com), "per_phase": com},
+        "stride_length_m": stride_lengths_m(solution, model, reference),
+        "cost_terms": solution.cost_terms,
+    }

@@ -1,0 +1,130 @@
+"""Forward simulation of a subject's gait cycle with given weights: set-up, solve, cache, report."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from forward.solution import Solution
+from forward.weights import CostWeights, PhysicalWeights
+from ioc.atomic import write_file
+from ioc.paths import cache_dir, models_dir
+
+FORWARD_VERSION = 1
+
+
+@dataclass
+class Simulation:
+    """Everything built once for a subject's trial: reference, model, plan, problem and solver."""
+
+    reference: object  # ioc.reference.Reference
+    model: object  # pinocchio.Model
+    plan: object  # forward.phase_plan.PhasePlan
+    problem: object  # forward.gait_problem.GaitProblem
+    solver: object  # forward.gait_solver.GaitSolver
+    reference_key: str
+
+    def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
+              progress: bool = False) -> Solution:
+        """Solve with these weights (the problem is re-weighted, never rebuilt)."""
+        show = progress and sys.stderr.isatty()  # a \r-updated line is noise in a log file
+        return self.solver.solve(weights, warm=warm, callback=progress_callback() if show else None)
+
+    def report(self, solution: Solution) -> dict:
+        """The evaluation of a solution against this reference."""
+        from ioc.evaluation import evaluate
+
+        return evaluate(solution, self.reference, self.model, self.plan, self.problem.physical.friction_mu)
+
+
+def posture_final_factor() -> float:
+    """The paper's final-knot posture weight over a6, from models/cost_weights.json."""
+    from ioc.weights import WEIGHTS_FILE
+
+    return float(json.loads((models_dir() / WEIGHTS_FILE).read_text())["posture_final_factor"])
+
+
+def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
+                     max_iterations: int = 400, nthreads: int = 2) -> Simulation:
+    """Reference (cached), scaled model, phase plan and the FDDP problem for one trial."""
+    from forward.gait_problem import GaitProblem
+    from forward.gait_solver import GaitSolver
+    from ioc.gait_plan import plan_from_reference
+    from ioc.reference import ReferenceOptions, build_reference, cache_key
+    from ioc.subjects import get_subject
+
+    reference = build_reference(subject_id, trial)
+    model = reference.model()
+    plan = plan_from_reference(reference, dt_s)
+    problem = GaitProblem(model, plan, weights, PhysicalWeights(), posture_final_factor())
+    solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
+    key = cache_key(get_subject(subject_id), trial, ReferenceOptions())
+    return Simulation(reference, model, plan, problem, solver, key)
+
+
+def solution_key(sim: Simulation, weights: CostWeights) -> str:
+    """Hash of everything a solution depends on."""
+    import crocoddyl
+
+    payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(sim.problem.physical),
+               sim.problem.posture_final_factor, sim.solver.max_iterations, sim.solver.fddp.th_stop,
+               FORWARD_VERSION, crocoddyl.__version__]
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
+             use_cache: bool = True, progress: bool = False) -> tuple[Simulation, Solution]:
+    """Solve the subject's cycle from the standard guess; a converged solution is cached."""
+    sim = build_simulation(subject_id, trial, weights, dt_s)
+    path = cache_dir() / "simulation" / f"{subject_id}_{trial}_{solution_key(sim, weights)[:20]}.npz"
+    if use_cache and path.exists():
+        return sim, load_solution(path)
+    solution = sim.solve(progress=progress)
+    if solution.converged:
+        save_solution(solution, path)
+    return sim, solution
+
+
+_ARRAYS = ("time_s", "xs", "us", "phase_index")
+_HEADER = ("kinds", "contacts", "cost_terms", "converged", "iterations", "stop", "solve_time_s",
+           "dynamics_gap_max", "reason", "nq")
+
+
+def save_solution(solution: Solution, path: Path) -> None:
+    """One .npz (arrays + JSON header), written to a temporary file and renamed."""
+    arrays = {k: getattr(solution, k) for k in _ARRAYS}
+    arrays.update({f"force:{p}": f for p, f in solution.forces_n.items()})
+    header = json.dumps({k: getattr(solution, k) for k in _HEADER})
+
+    def fill(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, header=np.array(header), **arrays)
+
+    write_file(path, fill)
+
+
+def load_solution(path: Path) -> Solution:
+    """Read a solution written by `save_solution`."""
+    with np.load(path, allow_pickle=False) as z:
+        header = json.loads(str(z["header"]))
+        arrays = {k: z[k] for k in _ARRAYS}
+        forces = {k.split(":", 1)[1]: z[k] for k in z.files if k.startswith("force:")}
+    return Solution(forces_n=forces, **arrays, **header)
+
+
+def progress_callback():
+    """A Crocoddyl callback writing a one-line FDDP progress report on stderr."""
+    import crocoddyl
+
+    class FddpProgress(crocoddyl.CallbackAbstract):
+        def __call__(self, solver) -> None:
+            sys.stderr.write(f"\r  FDDP iteration {solver.iter:4d}  cost {solver.cost:12.6g}  "
+                             f"stop {solver.stop:9.3g}")
+            sys.stderr.flush()
+
+    return FddpProgress()

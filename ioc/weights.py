@@ -1,0 +1,46 @@
+"""Named weight sets (models/cost_weights.json) and user weight files, checked on the way in."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from forward.weights import CostWeights
+from ioc.errors import IocError
+from ioc.paths import models_dir
+
+WEIGHTS_FILE = "cost_weights.json"
+
+
+class WeightsError(IocError):
+    """A weight set that does not exist or a weights file that is not valid."""
+
+
+def weight_sets() -> dict[str, dict[str, float]]:
+    """The named weight sets shipped in models/cost_weights.json."""
+    return json.loads((models_dir() / WEIGHTS_FILE).read_text())["sets"]
+
+
+def load_weights(name_or_path: str) -> CostWeights:
+    """A named set ('paper', 'paper-e6', 'paper-e0') or a JSON file of the six weights."""
+    sets = weight_sets()
+    if name_or_path in sets:
+        return CostWeights.from_dict(sets[name_or_path], f"weight set {name_or_path!r}")
+    path = Path(name_or_path)
+    if path.suffix.lower() != ".json" and not path.exists():
+        raise WeightsError(f"unknown weight set {name_or_path!r}: use one of {', '.join(sets)} "
+                           "or the path of a JSON file with a1_com ... a6_posture")
+    try:
+        values = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise WeightsError(f"weights file {path} does not exist") from None
+    except json.JSONDecodeError as error:
+        raise WeightsError(f"weights file {path} is not valid JSON: {error}") from None
+    if isinstance(values, dict) and isinstance(values.get("weights"), dict):
+        values = values["weights"]  # the weights.json that `ioc fit --out` writes
+    if not isinstance(values, dict):
+        raise WeightsError(f"weights file {path} must hold a JSON object of the six weights")
+    try:
+        return CostWeights.from_dict(values, f"weights file {path}")
+    except ValueError as error:
+        raise WeightsError(f"{error}; the file needs all of a1_com ... a6_posture, numbers >= 0") from None

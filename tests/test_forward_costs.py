@@ -1,0 +1,96 @@
+"""Each cost term's derivatives against finite differences, on a real knot of s02's gait problem.
+
+One term is weighted at a time (the others at zero), so a wrong residual, activation or weight
+multiplier shows as a mismatch between Crocoddyl's analytical Lx, Lu and the numerical ones.
+The state is pushed 4 cm into the ground with bent joints, so that the barriers are active.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from forward.gait_problem import GaitProblem
+from forward.phase_plan import PhasePlan
+from forward.weights import COST_NAMES, CostWeights, PhysicalWeights
+from ioc.gait_plan import plan_from_reference
+from ioc.reference import build_reference
+
+EXTRAS = ("joint_limits", "friction_cone", "floor", "state_reg")
+EPS = 1e-6
+
+
+@pytest.fixture(scope="module")
+def s02():
+    reference = build_reference("s02", "normal")
+    model = reference.model()
+    plan = plan_from_reference(reference)
+    return model, PhasePlan(plan.x0, plan.dt_s, plan.phases[:5])  # a heel strike, a half-cycle end
+
+
+def _problem(s02, term: str) -> GaitProblem:
+    model, plan = s02
+    weights = CostWeights(**{n: (1.0 if n == term else 0.0) for n in COST_NAMES})
+    physical = PhysicalWeights(**{n: (1.0 if n == term else 0.0) for n in EXTRAS})
+    return GaitProblem(model, plan, weights, physical)
+
+
+def _perturbed_state(gp: GaitProblem) -> np.ndarray:
+    rng = np.random.default_rng(3)
+    dx = np.concatenate([[0.0, 0.0, -0.04], 0.02 * rng.standard_normal(3), 0.3 * rng.standard_normal(gp.state.nv - 6),
+                         0.5 * rng.standard_normal(gp.state.nv)])
+    return gp.state.integrate(gp.plan.x0, dx)
+
+
+def _numerical_gradients(model, data, state, x, u):
+    def cost(xx, uu):
+        model.calc(data, xx, uu)
+        return data.cost
+
+    lx = np.zeros(state.ndx)
+    for i in range(state.ndx):
+        e = np.zeros(state.ndx)
+        e[i] = EPS
+        lx[i] = (cost(state.integrate(x, e), u) - cost(state.integrate(x, -e), u)) / (2 * EPS)
+    lu = np.zeros(len(u))
+    for i in range(len(u)):
+        e = np.zeros(len(u))
+        e[i] = EPS
+        lu[i] = (cost(x, u + e) - cost(x, u - e)) / (2 * EPS)
+    return lx, lu
+
+
+@pytest.mark.parametrize("term", COST_NAMES + EXTRAS)
+def test_term_derivatives_match_finite_differences(s02, term: str) -> None:
+    gp = _problem(s02, term)
+    k = next(i for i, knot in enumerate(gp.knots)
+             if knot.kind == "running" and any(item.split(":")[0] == term for item in knot.costs.multipliers))
+    model = gp.problem.runningModels[k]
+    data = model.createData()
+    x = _perturbed_state(gp)
+    u = np.random.default_rng(4).normal(0.0, 20.0, model.nu)
+    model.calc(data, x, u)
+    assert data.cost > 1e-8, f"{term} is not active at the test state: the check would be empty"
+    model.calcDiff(data, x, u)
+    lx, lu = _numerical_gradients(model, data, gp.state, x, u)
+    scale = max(np.max(np.abs(lx)), np.max(np.abs(lu)), 1e-8)
+    assert np.max(np.abs(data.Lx - lx)) < 1e-4 * scale, term
+    assert np.max(np.abs(data.Lu - lu)) < 1e-4 * scale, term
+
+
+def test_set_weights_rescales_terms_in_place(s02) -> None:
+    """Doubling a1 doubles the CoM cost of every knot, on the same built models."""
+    gp = _problem(s02, "a1_com")
+    models = list(gp.problem.runningModels)
+    x, u = _perturbed_state(gp), np.zeros(gp.nu)
+    before = []
+    for m in models[:5]:
+        d = m.createData()
+        m.calc(d, x, u)
+        before.append(d.cost)
+    gp.set_weights(gp.weights.scaled({"a1_com": 2.0}))
+    assert all(a is b for a, b in zip(models, gp.problem.runningModels))
+    for m, c in zip(models[:5], before):
+        d = m.createData()
+        m.calc(d, x, u)
+        assert d.cost == pytest.approx(2.0 * c, rel=1e-12)

@@ -1,0 +1,141 @@
+"""FDDP on short pieces of s02's gait: the physics of the solutions, warm starts, determinism.
+
+The weights are the 'paper-e0' reading, the one FDDP converges with (see README); a piece of the
+cycle is the plan's first phases, so these tests run in seconds. The full cycle is in the slow set.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from forward.gait_problem import GaitProblem
+from forward.gait_solver import GaitSolver
+from forward.phase_plan import PhasePlan
+from ioc.gait_plan import plan_from_reference
+from ioc.reference import build_reference
+from ioc.simulate import load_solution, save_solution
+from ioc.weights import load_weights
+
+MU = 0.8
+
+
+@pytest.fixture(scope="module")
+def s02():
+    reference = build_reference("s02", "normal")
+    return reference.model(), plan_from_reference(reference)
+
+
+def _solver(s02, n_phases: int) -> GaitSolver:
+    model, plan = s02
+    piece = PhasePlan(plan.x0, plan.dt_s, plan.phases[:n_phases])
+    return GaitSolver(GaitProblem(model, piece, load_weights("paper-e0")))
+
+
+@pytest.fixture(scope="module")
+def two_phases(s02):
+    solver = _solver(s02, 2)
+    return solver, solver.solve()
+
+
+@pytest.fixture(scope="module")
+def with_heel_strike(s02):
+    solver = _solver(s02, 5)
+    return solver, solver.solve()
+
+
+def _check_physics(model, solution) -> None:
+    physics = solution.physics(model, MU)
+    assert physics["min_normal_force_n"] >= -1.0, physics
+    assert physics["max_friction_cone_violation_n"] < 1.0, physics
+    assert physics["min_swing_clearance_m"] >= -0.005, physics
+
+
+def test_two_phases_converge_with_vanishing_gaps_and_pushing_contacts(s02, two_phases) -> None:
+    _, solution = two_phases
+    assert solution.converged, solution.reason
+    assert solution.dynamics_gap_max < 1e-6
+    _check_physics(s02[0], solution)
+
+
+def test_cost_decreases_from_the_initial_guess(s02, two_phases) -> None:
+    solver, solution = two_phases
+    shooting = solver.problem.problem
+    from forward.gait_problem import interpolated_guess
+
+    xs = interpolated_guess(s02[0], solver.problem.plan, shooting)
+    initial = shooting.calc(xs, list(shooting.quasiStatic(xs[:-1])))
+    assert solution.cost < 0.5 * initial
+    assert solution.cost == pytest.approx(shooting.calc(list(solution.xs), list(solver.fddp.us)), rel=1e-9)
+
+
+def test_contact_forces_carry_the_body(s02, two_phases) -> None:
+    """Newton on the whole body: the ground forces are m (g + CoM acceleration), knot by knot."""
+    model, plan = s02
+    _, solution = two_phases
+    data = model.createData()
+    mass = pin.computeTotalMass(model)
+    fz, residuals = solution.vertical_grf_n(), []
+    for k in range(len(solution.xs) - 1):
+        if solution.kinds[k] != "running":
+            continue
+        vcom = []
+        for x in solution.xs[k : k + 2]:
+            pin.centerOfMass(model, data, x[: model.nq], x[model.nq :])
+            vcom.append(data.vcom[0][2])
+        residuals.append(fz[k] - mass * (9.81 + (vcom[1] - vcom[0]) / plan.dt_s))
+    # Euler steps: the knot's force acts over the step; a few % of body weight at most.
+    assert np.max(np.abs(residuals)) < 0.1 * mass * 9.81
+    assert np.min(fz[: len(residuals)]) > 0.3 * mass * 9.81
+
+
+def test_heel_strike_lands_and_feet_stay_above_ground(s02, with_heel_strike) -> None:
+    model, plan = s02
+    _, solution = with_heel_strike
+    assert solution.converged, solution.reason
+    assert solution.dynamics_gap_max < 1e-6
+    _check_physics(model, solution)
+    impulse = solution.kinds.index("impulse")
+    landing = plan.phases[2].tracked_point  # the heel that strikes after landing_heel
+    heel_z = solution.point_paths_m(model)[landing][impulse, 2]
+    assert abs(heel_z - plan.phases[2].placements[landing][2, 3]) < 0.01
+    # After the impulse the new contacts do not move: the jump stopped them.
+    data = model.createData()
+    x = solution.xs[impulse + 1]
+    pin.forwardKinematics(model, data, x[: model.nq], x[model.nq :])
+    for point in solution.contacts[impulse]:
+        v = pin.getFrameVelocity(model, data, model.getFrameId(point), pin.LOCAL_WORLD_ALIGNED).linear
+        assert np.linalg.norm(v) < 0.05, (point, v)
+
+
+def test_warm_resolve_after_reweighting_is_faster_and_reuses_the_problem(two_phases) -> None:
+    solver, solution = two_phases
+    problem = solver.problem.problem
+    factors = np.random.default_rng(2019).uniform(0.8, 1.25, 6)
+    weights = solver.problem.weights.scaled(dict(zip(solver.problem.weights.as_dict(), factors)))
+    warm = solver.solve(weights, warm=solution)
+    cold = solver.solve(weights)
+    assert solver.problem.problem is problem
+    assert warm.converged and cold.converged
+    assert warm.iterations < cold.iterations
+    # Both stop at FDDP's tolerance, not at the same digits.
+    assert warm.cost == pytest.approx(cold.cost, rel=5e-3)
+
+
+def test_same_inputs_same_numbers(s02) -> None:
+    a, b = _solver(s02, 2).solve(), _solver(s02, 2).solve()
+    assert a.iterations == b.iterations
+    np.testing.assert_array_equal(a.xs, b.xs)
+
+
+def test_solution_round_trips_through_the_cache_file(tmp_path, two_phases) -> None:
+    _, solution = two_phases
+    path = tmp_path / "solution.npz"
+    save_solution(solution, path)
+    back = load_solution(path)
+    np.testing.assert_array_equal(back.xs, solution.xs)
+    np.testing.assert_array_equal(back.forces_n["right_toe"], solution.forces_n["right_toe"])
+    assert back.cost_terms == solution.cost_terms and back.kinds == solution.kinds
+    assert back.contacts == solution.contacts
+    assert [p.name for p in tmp_path.iterdir()] == ["solution.npz"]

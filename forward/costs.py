@@ -85,11 +85,18 @@ class KnotCosts:
         self._add("joint_limits", crocoddyl.ResidualModelState(self.state, self.nu),
                   crocoddyl.ActivationModelQuadraticBarrier(bounds))
 
-    def friction_cone(self, point: str, mu: float) -> None:
-        """Extra: the contact force within the linearised friction cone (normal force >= 0)."""
+    def friction_cone(self, point: str, frame: int, mu: float) -> None:
+        """Extra: a point contact's force within the linearised friction cone (normal force >= 0)."""
         # The inscribed pyramid: inside it, the force is inside the true circular cone.
         cone = crocoddyl.FrictionCone(np.eye(3), mu, 4, True)
-        residual = crocoddyl.ResidualModelContactFrictionCone(self.state, self.frame(point), cone, self.nu)
+        residual = crocoddyl.ResidualModelContactFrictionCone(self.state, frame, cone, self.nu)
+        bounds = crocoddyl.ActivationBounds(cone.lb, cone.ub)
+        self._add(f"friction_cone:{point}", residual, crocoddyl.ActivationModelQuadraticBarrier(bounds))
+
+    def wrench_cone(self, point: str, frame: int, mu: float, box_m: np.ndarray) -> None:
+        """Extra: a foot contact's wrench in the cone: friction, and the centre of pressure in the box."""
+        cone = crocoddyl.WrenchCone(np.eye(3), mu, np.asarray(box_m, dtype=float), 4, True)
+        residual = crocoddyl.ResidualModelContactWrenchCone(self.state, frame, cone, self.nu)
         bounds = crocoddyl.ActivationBounds(cone.lb, cone.ub)
         self._add(f"friction_cone:{point}", residual, crocoddyl.ActivationModelQuadraticBarrier(bounds))
 

@@ -21,6 +21,28 @@ from forward.weights import CostWeights, PhysicalWeights
 # Contact velocity damping only: a position gain would pull a foot to where the reference put
 # it, which the simulated foot need not be (Crocoddyl's biped uses the same [0, 50]).
 BAUMGARTE_GAINS = np.array([0.0, 50.0])
+# Support areas of a 6D contact, as fractions of the heel-toe distance (length, width): the sole
+# between heel and metatarsal heads for a flat foot, the forefoot around the toe point.
+SOLE_BOX = (1.0, 0.4)
+FOREFOOT_BOX = (0.3, 0.4)
+
+
+def with_sole_frames(model: pin.Model) -> pin.Model:
+    """A copy of the model with a `<side>_sole` frame midway between each foot's heel and toe.
+
+    A 6D contact fixes the whole foot wherever its frame is; placing it at the sole's centre lets
+    the wrench cone bound the centre of pressure to the sole, which a box centred on the heel
+    point could not.
+    """
+    model = pin.Model(model)
+    for side in ("right", "left"):
+        if model.existFrame(f"{side}_sole"):
+            continue
+        heel, toe = model.frames[model.getFrameId(f"{side}_heel")], model.frames[model.getFrameId(f"{side}_toe")]
+        placement = pin.SE3(heel.placement.rotation, 0.5 * (heel.placement.translation + toe.placement.translation))
+        model.addFrame(pin.Frame(f"{side}_sole", heel.parentJoint, heel.parentFrame, placement,
+                                 pin.FrameType.OP_FRAME))
+    return model
 
 
 @dataclass
@@ -38,12 +60,12 @@ class GaitProblem:
 
     def __init__(self, model: pin.Model, plan: PhasePlan, weights: CostWeights,
                  physical: PhysicalWeights | None = None, posture_final_factor: float = 100.0) -> None:
-        self.model = model
+        self.model = with_sole_frames(model)
         self.plan = plan
         self.physical = physical or PhysicalWeights()
         # The paper's posture weight at the last knot of a half cycle (10) over a6 (0.1).
         self.posture_final_factor = posture_final_factor
-        self.state = crocoddyl.StateMultibody(model)
+        self.state = crocoddyl.StateMultibody(self.model)
         self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
         self.nu = self.actuation.nu
         self.knots: list[Knot] = []
@@ -79,10 +101,22 @@ class GaitProblem:
                 knot.costs.sum.costs[item].weight = factor * values.get(term, extras.get(term, 0.0))
         self._weights = weights
 
+    def contact_frame(self, point: str, kind: str) -> int:
+        """The frame a contact acts on: a flat foot's sole centre, else the point itself."""
+        side, part = point.split("_")
+        return self.model.getFrameId(f"{side}_sole" if kind == "6D" and part == "heel" else point)
+
+    def support_box_m(self, point: str) -> np.ndarray:
+        """(length, width) of a 6D contact's support area."""
+        side, part = point.split("_")
+        heel = self.model.frames[self.model.getFrameId(f"{side}_heel")].placement.translation
+        toe = self.model.frames[self.model.getFrameId(f"{side}_toe")].placement.translation
+        return np.linalg.norm(toe - heel) * np.array(SOLE_BOX if part == "heel" else FOREFOOT_BOX)
+
     def _contacts(self, contacts: dict[str, str]) -> crocoddyl.ContactModelMultiple:
         group = crocoddyl.ContactModelMultiple(self.state, self.nu)
         for point, kind in contacts.items():
-            fid = self.model.getFrameId(point)
+            fid = self.contact_frame(point, kind)
             if kind == "6D":
                 contact = crocoddyl.ContactModel6D(self.state, fid, pin.SE3.Identity(), pin.LOCAL_WORLD_ALIGNED,
                                                    self.nu, BAUMGARTE_GAINS)
@@ -100,6 +134,8 @@ class GaitProblem:
             costs.swing_foot(tracked, phase.placements[tracked])
         for point in phase.free_points:
             if point.startswith(phase.swing_side):
+                # F3 keeps a point above its phase-end height; capped at the ground, since a
+                # mid-swing end height right after toe off makes the optimum whip the foot up.
                 costs.clearance(point, min(phase.placements[point][2, 3], self.ground_m[point]))
             costs.floor(point)
         if half_cycle_end:
@@ -112,8 +148,12 @@ class GaitProblem:
     def _running_knot(self, i: int, phase: PhaseSpec, half_cycle_end: bool) -> crocoddyl.ActionModelAbstract:
         costs = self._phase_costs(phase, half_cycle_end, self.nu)
         costs.torque()
-        for point in phase.contacts:
-            costs.friction_cone(point, self.physical.friction_mu)
+        for point, kind in phase.contacts.items():
+            frame = self.contact_frame(point, kind)
+            if kind == "6D":
+                costs.wrench_cone(point, frame, self.physical.friction_mu, self.support_box_m(point))
+            else:
+                costs.friction_cone(point, frame, self.physical.friction_mu)
         dam = crocoddyl.DifferentialActionModelContactFwdDynamics(
             self.state, self.actuation, self._contacts(phase.contacts), costs.sum, 0.0, True)
         self.knots.append(Knot(i, "running", dict(phase.contacts), costs))
@@ -130,7 +170,7 @@ class GaitProblem:
         """The heel strike: velocities jump so that the new phase's contact points stop."""
         impulses = crocoddyl.ImpulseModelMultiple(self.state)
         for point, kind in phase.contacts.items():
-            fid = self.model.getFrameId(point)
+            fid = self.contact_frame(point, kind)
             model = (crocoddyl.ImpulseModel6D if kind == "6D" else crocoddyl.ImpulseModel3D)(
                 self.state, fid, pin.LOCAL_WORLD_ALIGNED)
             impulses.addImpulse(point, model)

@@ -7,8 +7,16 @@ import time
 from ioc.reference import ReferenceOptions
 
 
-def run_bench(subject_id: str = "s02") -> list[dict]:
-    """Rows {what, value, unit}: c3d reading, calibration and IK speed on the normal trial."""
+def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = True) -> list[dict]:
+    """Rows {what, value, unit}: the reference pipeline's steps, then the forward solver's."""
+    rows = reference_rows(subject_id)
+    if solver:
+        rows += solver_rows(subject_id, weights)
+    return rows
+
+
+def reference_rows(subject_id: str) -> list[dict]:
+    """c3d reading, calibration and IK speed on the normal trial."""
     from ioc.mocap import read_trial
     from ioc.reference_pipeline import calibrate_subject, track_markers
     from ioc.subjects import get_subject
@@ -26,6 +34,38 @@ def run_bench(subject_id: str = "s02") -> list[dict]:
     n = len(trial.time_s)
     rows.append({"what": f"IK over {n} frames", "value": tracked["ms_per_frame"], "unit": "ms/frame"})
     return rows
+
+
+def solver_rows(subject_id: str, weights_name: str, seed: int = 0) -> list[dict]:
+    """FDDP on the subject's full cycle, cold and warm after a weight change, and Talos's cycle."""
+    import numpy as np
+
+    from ioc.simulate import build_simulation
+    from ioc.weights import load_weights
+
+    weights = load_weights(weights_name)
+    sim = build_simulation(subject_id, "normal", weights)
+    cold = sim.solve()
+    factors = np.random.default_rng(seed).uniform(0.8, 1.25, 6)
+    warm = sim.solve(weights.scaled(dict(zip(weights.as_dict(), factors))), warm=cold)
+    talos = talos_biped_cycle()
+    label = f"{subject_id} FDDP ({weights_name}, {sim.plan.n_knots} knots)"
+    per_iteration = 1e3 * cold.solve_time_s / max(cold.iterations, 1)
+    return [
+        {"what": f"{label} cold solve", "value": cold.solve_time_s, "unit": "s"},
+        {"what": f"{label} cold iterations", "value": cold.iterations, "unit": "iterations"},
+        {"what": f"{label} cold converged", "value": float(cold.converged), "unit": "1 = yes"},
+        {"what": f"{label} time per iteration", "value": per_iteration, "unit": "ms"},
+        {"what": f"{label} warm re-solve, weights x U[0.8, 1.25]", "value": warm.solve_time_s, "unit": "s"},
+        {"what": f"{label} warm iterations", "value": warm.iterations, "unit": "iterations"},
+        {"what": f"{label} warm converged", "value": float(warm.converged), "unit": "1 = yes"},
+        {"what": f"Crocoddyl Talos-legs biped cycle ({talos['knots']} knots, nv {talos['nv']})",
+         "value": talos["solve_s"], "unit": "s"},
+        {"what": "Talos iterations", "value": talos["iterations"], "unit": "iterations"},
+        {"what": "Talos time per iteration", "value": talos["ms_per_iteration"], "unit": "ms"},
+        {"what": "ours / Talos, time per iteration", "value": per_iteration / talos["ms_per_iteration"], "unit": "ratio"},
+        {"what": "ours / Talos, cold solve", "value": cold.solve_time_s / talos["solve_s"], "unit": "ratio"},
+    ]
 
 
 def talos_biped_cycle(nthreads: int = 2) -> dict[str, float]:

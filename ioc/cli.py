@@ -168,8 +168,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
     weights = load_weights(args.weights)
     print(f"simulating {args.subject} ({args.trial} trial) with weights {args.weights}...", file=sys.stderr)
-    sim, solution = simulate(args.subject, args.trial, weights, args.dt, use_cache=not args.no_cache,
-                             progress=not args.json)
+    sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations,
+                             use_cache=not args.no_cache, progress=not args.json)
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
     report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights,
@@ -201,16 +201,74 @@ def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", default="paper",
                    help="paper | paper-e6 | paper-e0 (models/cost_weights.json) or a JSON file")
     p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds (default 0.01)")
+    p.add_argument("--max-iterations", type=int, default=400, help="FDDP iteration budget (default 400)")
     p.add_argument("--out", help="directory for CSV tables and PNG figures")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--no-cache", action="store_true", help="solve even if a solution is cached")
     p.set_defaults(func=_cmd_simulate)
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ioc.report import markdown_table, run_cohort, table_i, write_report
+    from ioc.weights import load_weights
+
+    weights = load_weights(args.weights)
+    subjects = [get_subject(s).id for s in args.subjects] if args.subjects else [s.id for s in cohort(args.cohort)]
+    print(f"simulating {len(subjects)} subjects ({args.trial} trials) with weights "
+          f"{args.weights} on {args.workers} processes...", file=sys.stderr)
+    reports = run_cohort(subjects, args.trial, weights, args.dt, args.max_iterations, args.workers)
+    table = table_i(reports)
+    group = " ".join(subjects) if args.subjects else args.cohort
+    title = f"Table I, {group} {args.trial} trials, weights {args.weights}"
+    if args.out:
+        written = write_report(reports, table, Path(args.out), title)
+        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+    converged = [r["subject"] for r in reports if r["converged"]]
+    summary = {
+        "cohort": group, "trial": args.trial, "weights_name": args.weights, "weights": weights.as_dict(),
+        "table": table.to_dict(orient="records"),
+        "mean_abs_rom_diff_deg": float(table["abs_diff_mean_deg"].mean()),
+        "converged": converged,
+        "subjects": [{k: r[k] for k in ("subject", "converged", "reason", "iterations", "rmse_deg",
+                                        "mean_abs_rom_diff_deg", "com_error_m", "min_normal_force_n",
+                                        "max_friction_cone_violation_n", "min_swing_clearance_m",
+                                        "max_abs_torque_nm_per_kg", "stride_length_m")} for r in reports],
+    }
+    if args.json:
+        json.dump(summary, sys.stdout, indent=2)
+        sys.stdout.write("\n")
+    else:
+        print(f"# {title}\n\n" + markdown_table(table))
+        print(f"mean |ROM difference| {summary['mean_abs_rom_diff_deg']:.1f} deg; "
+              f"converged {len(converged)}/{len(reports)}")
+    return 0 if len(converged) == len(reports) else 3
+
+
+def _add_report(subparsers: argparse._SubParsersAction) -> None:
+    p = subparsers.add_parser(
+        "report",
+        help="reproduce Table I over a cohort (simulated vs reference ROM, t-test, Shapiro-Wilk)",
+        description="Simulate every subject of a cohort in parallel and tabulate the ROM of the 12 "
+        "Table I rotations: mean ± SD, paired Student t-test and Shapiro-Wilk of the differences.",
+    )
+    p.add_argument("--cohort", default="paper9", choices=COHORTS)
+    p.add_argument("--subjects", nargs="+", metavar="SUBJECT", help="these subjects instead of a cohort")
+    p.add_argument("--trial", default="normal", choices=("normal", "fast"))
+    p.add_argument("--weights", default="paper", help="weight set or JSON file (as for simulate)")
+    p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds")
+    p.add_argument("--max-iterations", type=int, default=200, help="FDDP iteration budget per subject")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes (one thread each)")
+    p.add_argument("--out", help="directory for table_i.csv/.md, subjects.csv and the figure")
+    p.add_argument("--json", action="store_true", help="print the table as JSON")
+    p.set_defaults(func=_cmd_report)
+
+
 def _cmd_bench(args: argparse.Namespace) -> int:
     from ioc.bench import run_bench
 
-    rows = run_bench(args.subject)
+    rows = run_bench(args.subject, args.weights, solver=not args.no_solver)
     if args.json:
         json.dump(rows, sys.stdout, indent=2)
         sys.stdout.write("\n")
@@ -225,12 +283,14 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 def _add_bench(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser("bench", help="time the pipeline's steps and print a table")
     p.add_argument("--subject", default="s02", help="subject whose normal trial is timed")
+    p.add_argument("--weights", default="paper", help="weight set of the timed FDDP solves")
+    p.add_argument("--no-solver", action="store_true", help="time the reference pipeline only")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(func=_cmd_bench)
 
 
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
-    _add_subjects, _add_reference, _add_simulate, _add_bench,
+    _add_subjects, _add_reference, _add_simulate, _add_report, _add_bench,
 ]
 
 

@@ -78,9 +78,10 @@ def solution_key(sim: Simulation, weights: CostWeights) -> str:
 
 
 def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
-             use_cache: bool = True, progress: bool = False) -> tuple[Simulation, Solution]:
+             max_iterations: int = 400, use_cache: bool = True, progress: bool = False,
+             nthreads: int = 2) -> tuple[Simulation, Solution]:
     """Solve the subject's cycle from the standard guess; a converged solution is cached."""
-    sim = build_simulation(subject_id, trial, weights, dt_s)
+    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads)
     path = cache_dir() / "simulation" / f"{subject_id}_{trial}_{solution_key(sim, weights)[:20]}.npz"
     if use_cache and path.exists():
         return sim, load_solution(path)

@@ -11,9 +11,8 @@ from forward.angles import TABLE_I, angle_names, joint_angle_map
 from forward.solution import Solution
 from ioc.atomic import write_directory
 from ioc.evaluation import cycle_percent, reference_angles, simulated_angles
-from ioc.reference_outputs import FLOAT_FORMAT, PHASE_COLOURS, SAGITTAL, SIDES
+from ioc.reference_outputs import FLOAT_FORMAT, PHASE_COLOURS, SAGITTAL, SIDES, G
 
-G = 9.81
 SIM_COLOUR, REF_COLOUR = "#1f6fb4", "0.25"
 
 

@@ -71,23 +71,26 @@ def test_cost_decreases_from_the_initial_guess(s02, two_phases) -> None:
 
 
 def test_contact_forces_carry_the_body(s02, two_phases) -> None:
-    """Newton on the whole body: the ground forces are m (g + CoM acceleration), knot by knot."""
+    """Newton on the whole body, knot by knot: sum of ground forces = m (CoM acceleration - g).
+
+    The knot's acceleration is exactly (v[k+1] - v[k]) / dt (semi-implicit Euler), so the CoM
+    acceleration from Pinocchio at (q, v, a) must match the contact forces to rounding.
+    """
     model, plan = s02
     _, solution = two_phases
     data = model.createData()
     mass = pin.computeTotalMass(model)
-    fz, residuals = solution.vertical_grf_n(), []
+    gravity = np.array([0.0, 0.0, -9.81])
+    nq = model.nq
     for k in range(len(solution.xs) - 1):
         if solution.kinds[k] != "running":
             continue
-        vcom = []
-        for x in solution.xs[k : k + 2]:
-            pin.centerOfMass(model, data, x[: model.nq], x[model.nq :])
-            vcom.append(data.vcom[0][2])
-        residuals.append(fz[k] - mass * (9.81 + (vcom[1] - vcom[0]) / plan.dt_s))
-    # Euler steps: the knot's force acts over the step; a few % of body weight at most.
-    assert np.max(np.abs(residuals)) < 0.1 * mass * 9.81
-    assert np.min(fz[: len(residuals)]) > 0.3 * mass * 9.81
+        x, x_next = solution.xs[k], solution.xs[k + 1]
+        a = (x_next[nq:] - x[nq:]) / plan.dt_s
+        pin.centerOfMass(model, data, x[:nq], x[nq:], a)
+        ground = sum(solution.forces_n[p][k] for p in solution.contacts[k])
+        np.testing.assert_allclose(ground, mass * (data.acom[0] - gravity), atol=1e-4 * mass * 9.81)
+        assert ground[2] > 0.3 * mass * 9.81
 
 
 def test_heel_strike_lands_and_feet_stay_above_ground(s02, with_heel_strike) -> None:
@@ -119,8 +122,8 @@ def test_warm_resolve_after_reweighting_is_faster_and_reuses_the_problem(two_pha
     assert solver.problem.problem is problem
     assert warm.converged and cold.converged
     assert warm.iterations < cold.iterations
-    # Both stop at FDDP's tolerance, not at the same digits.
-    assert warm.cost == pytest.approx(cold.cost, rel=5e-3)
+    # Non-convex: a warm start may find a better local optimum, never a much worse one.
+    assert warm.cost < 1.005 * cold.cost
 
 
 def test_same_inputs_same_numbers(s02) -> None:

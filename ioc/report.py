@@ -1,0 +1,144 @@
+"""`ioc report`: Table I over a cohort, simulated vs reference ROM with the paper's statistics."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from forward.angles import TABLE_I
+from forward.weights import CostWeights
+
+CURVES = ("hip_r_flexion", "knee_r_flexion", "ankle_r_dorsiflexion")
+
+
+def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int) -> dict:
+    """One subject's report and its sagittal curves (runs in a worker process, one thread)."""
+    from ioc.evaluation import reference_angles, simulated_angles
+    from ioc.simulate import simulate
+
+    sim, solution = simulate(subject_id, trial, CostWeights(**weights), dt_s, max_iterations, nthreads=1)
+    report = sim.report(solution)
+    sim_a, ref_a = simulated_angles(solution, sim.model), reference_angles(sim.reference)
+    report["curves"] = {n: {"sim": sim_a[n].tolist(), "ref": ref_a[n].tolist()} for n in CURVES}
+    report["subject"] = subject_id
+    return report
+
+
+def _progress(done: int, total: int, label: str) -> None:
+    width = 30
+    filled = int(width * done / total)
+    sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {done}/{total} {label:<24}")
+    if done == total:
+        sys.stderr.write("\n")
+    sys.stderr.flush()
+
+
+def run_cohort(subject_ids: list[str], trial: str, weights: CostWeights, dt_s: float = 0.01,
+               max_iterations: int = 400, workers: int = 2) -> list[dict]:
+    """Simulate every subject, `workers` processes at a time, in subject order."""
+    reports = {}
+    _progress(0, len(subject_ids), "")
+    # Each worker's OpenMP runtime must start with one thread: two processes whose idle OpenMP
+    # threads spin on 2 cores ran 50x slower (measured: 224 s instead of 4 s for 30 iterations).
+    saved = {k: os.environ.get(k) for k in _ONE_THREAD}
+    os.environ.update(_ONE_THREAD)
+    try:
+        context = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            futures = {pool.submit(_simulate_one, s, trial, weights.as_dict(), dt_s, max_iterations): s
+                       for s in subject_ids}
+            for future in as_completed(futures):
+                reports[futures[future]] = future.result()
+                _progress(len(reports), len(subject_ids), futures[future])
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+    return [reports[s] for s in subject_ids]
+
+
+_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+
+def table_i(reports: list[dict]) -> pd.DataFrame:
+    """Table I: ROM mean and SD, simulated and reference, the difference and the paper's tests."""
+    from scipy import stats
+
+    rows = []
+    for name in TABLE_I:
+        sim = np.array([r["rom_sim_deg"][name] for r in reports])
+        ref = np.array([r["rom_ref_deg"][name] for r in reports])
+        diff = sim - ref
+        enough = len(reports) >= 3
+        rows.append({
+            "rotation": name,
+            "sim_mean_deg": sim.mean(), "sim_sd_deg": sim.std(ddof=1) if len(sim) > 1 else np.nan,
+            "ref_mean_deg": ref.mean(), "ref_sd_deg": ref.std(ddof=1) if len(ref) > 1 else np.nan,
+            "diff_mean_deg": diff.mean(), "abs_diff_mean_deg": np.abs(diff).mean(),
+            "t_test_p": float(stats.ttest_rel(sim, ref).pvalue) if enough else np.nan,
+            "shapiro_p": float(stats.shapiro(diff).pvalue) if enough else np.nan,
+        })
+    return pd.DataFrame(rows)
+
+
+def markdown_table(table: pd.DataFrame) -> str:
+    """Table I as Markdown, as the paper lays it out (mean ± SD)."""
+    lines = ["| rotation | simulation (deg) | reference (deg) | difference (deg) | paired t-test p | Shapiro-Wilk p |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for r in table.itertuples():
+        lines.append(f"| {r.rotation} | {r.sim_mean_deg:.1f} ± {r.sim_sd_deg:.1f} | {r.ref_mean_deg:.1f} ± "
+                     f"{r.ref_sd_deg:.1f} | {r.diff_mean_deg:+.1f} | {r.t_test_p:.3f} | {r.shapiro_p:.3f} |")
+    return "\n".join(lines) + "\n"
+
+
+def write_report(reports: list[dict], table: pd.DataFrame, out_dir: Path, title: str) -> list[Path]:
+    """table_i.csv, table_i.md, subjects.csv and the mean ± SD curves figure; all or nothing."""
+    from ioc.atomic import write_directory
+    from ioc.reference_outputs import FLOAT_FORMAT
+
+    def fill(staging: Path) -> None:
+        table.to_csv(staging / "table_i.csv", index=False, float_format=FLOAT_FORMAT)
+        (staging / "table_i.md").write_text(f"# {title}\n\n" + markdown_table(table))
+        pd.DataFrame([{"subject": r["subject"], "converged": r["converged"], "iterations": r["iterations"],
+                       "rmse_deg": r["rmse_deg"], "mean_abs_rom_diff_deg": r["mean_abs_rom_diff_deg"],
+                       "com_error_max_m": r["com_error_m"]["max"], "min_normal_force_n": r["min_normal_force_n"],
+                       "max_abs_torque_nm_per_kg": r["max_abs_torque_nm_per_kg"]} for r in reports]
+                     ).to_csv(staging / "subjects.csv", index=False, float_format=FLOAT_FORMAT)
+        _curves_figure(reports, staging / "mean_sd_curves.png", title)
+
+    return write_directory(out_dir, fill)
+
+
+def _curves_figure(reports: list[dict], path: Path, title: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ioc.evaluation import cycle_percent
+
+    pct = cycle_percent()
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
+    for ax, name in zip(axes, CURVES):
+        for key, colour, label in (("ref", "0.3", "reference"), ("sim", "#1f6fb4", "simulation")):
+            curves = np.array([r["curves"][name][key] for r in reports])
+            mean, sd = curves.mean(axis=0), curves.std(axis=0)
+            ax.fill_between(pct, mean - sd, mean + sd, color=colour, alpha=0.2, lw=0)
+            ax.plot(pct, mean, color=colour, lw=2, label=f"{label} (mean ± SD)")
+        ax.set_title(name.replace("_", " "))
+        ax.set_xlabel("gait cycle (%)")
+        ax.set_ylabel("angle (deg)")
+        ax.set_xlim(0, 100)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)

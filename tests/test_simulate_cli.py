@@ -1,0 +1,88 @@
+"""`ioc simulate` on bad input: one clear message, a non-zero exit, nothing in the cache or --out."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from forward.weights import CostWeights
+from ioc.weights import WeightsError, load_weights
+
+PAPER = {"a1_com": 1.7e5, "a2_swing_foot": 1e5, "a3_clearance": 5e5, "a4_toe_velocity": 1e5,
+         "a5_torque": 1e-3, "a6_posture": 0.1}
+
+
+def _ioc(*args: str) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "ioc.cli", *args], capture_output=True, text=True,
+                          timeout=120, check=False)
+
+
+def _simulation_cache() -> Path:
+    return Path(os.environ["IOC_CACHE_DIR"]) / "simulation"
+
+
+def test_named_sets_are_the_three_readings_of_the_paper() -> None:
+    assert load_weights("paper").as_dict() == PAPER
+    assert load_weights("paper-e6").a1_com == 1.7e6
+    assert load_weights("paper-e0").as_dict() == {**PAPER, "a1_com": 1.7, "a2_swing_foot": 1.0,
+                                                  "a3_clearance": 50.0, "a4_toe_velocity": 1.0}
+
+
+def test_a_weights_file_round_trips(tmp_path) -> None:
+    path = tmp_path / "w.json"
+    path.write_text(json.dumps({"weights": PAPER}))  # the layout `ioc fit --out` writes
+    assert load_weights(str(path)) == CostWeights(**PAPER)
+
+
+@pytest.mark.parametrize(("content", "message"), [
+    ({k: v for k, v in PAPER.items() if k != "a3_clearance"}, "'a3_clearance' must be a number, got None"),
+    ({**PAPER, "a5_torque": -1.0}, "'a5_torque' must be finite and >= 0, got -1.0"),
+    ({**PAPER, "a1_com": "heavy"}, "'a1_com' must be a number, got 'heavy'"),
+    ({**PAPER, "a7_joy": 1.0}, "unknown weight(s) a7_joy"),
+])
+def test_bad_weights_files_are_refused_by_name(tmp_path, content, message) -> None:
+    path = tmp_path / "w.json"
+    path.write_text(json.dumps(content))
+    with pytest.raises(WeightsError) as error:
+        load_weights(str(path))
+    assert message in str(error.value) and str(path) in str(error.value)
+    res = _ioc("simulate", "--subject", "s02", "--weights", str(path), "--out", str(tmp_path / "out"))
+    assert res.returncode == 2 and message in res.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_unknown_weight_set_and_subject(tmp_path) -> None:
+    res = _ioc("simulate", "--subject", "s02", "--weights", "hand-tuned")
+    assert res.returncode == 2
+    assert "unknown weight set 'hand-tuned': use one of paper, paper-e6, paper-e0" in res.stderr
+    res = _ioc("simulate", "--subject", "s99", "--weights", "paper")
+    assert res.returncode == 2 and "s99" in res.stderr
+    assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())
+
+
+def test_invalid_json_names_the_file(tmp_path) -> None:
+    path = tmp_path / "w.json"
+    path.write_text("{a1_com: 1")
+    res = _ioc("simulate", "--subject", "s02", "--weights", str(path))
+    assert res.returncode == 2 and f"weights file {path} is not valid JSON" in res.stderr
+
+
+def test_a_solve_stopped_by_its_budget_says_so_and_caches_nothing(tmp_path) -> None:
+    out = tmp_path / "out"
+    res = _ioc("simulate", "--subject", "s02", "--weights", "paper-e0", "--max-iterations", "3",
+               "--json", "--out", str(out))
+    assert res.returncode == 3, res.stderr
+    report = json.loads(res.stdout)
+    assert report["converged"] is False and report["iterations"] == 3
+    assert "iteration limit (3)" in report["reason"]
+    for key in ("rom_sim_deg", "rom_ref_deg", "rom_diff_deg", "rmse_deg", "min_normal_force_n",
+                "min_swing_clearance_m", "max_abs_torque_nm_per_kg", "com_error_m", "stride_length_m",
+                "cost_terms", "dynamics_gap_max", "stop", "solve_time_s"):
+        assert key in report
+    assert not out.exists()
+    assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())

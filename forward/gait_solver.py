@@ -25,7 +25,6 @@ class GaitSolver:
         problem.problem.nthreads = nthreads
         self.fddp = crocoddyl.SolverFDDP(problem.problem)
         self.fddp.th_stop = th_stop
-        self.last: Solution | None = None
 
     def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
               callback: crocoddyl.CallbackAbstract | None = None) -> Solution:
@@ -43,9 +42,7 @@ class GaitSolver:
         self.fddp.setCallbacks([callback] if callback else [])
         start = time.perf_counter()
         converged = bool(self.fddp.solve(xs, us, self.max_iterations, warm is not None))
-        elapsed = time.perf_counter() - start
-        self.last = self._read(converged, elapsed)
-        return self.last
+        return self._read(converged, time.perf_counter() - start)
 
     def _read(self, converged: bool, elapsed: float) -> Solution:
         gp, shooting, fddp = self.problem, self.problem.problem, self.fddp
@@ -75,9 +72,14 @@ class GaitSolver:
             for item in knot.costs.multipliers:
                 terms[term_of(item)] += dt * knot.costs.sum.costs[item].weight * cost_datas[item].cost
         gap = max((float(np.max(np.abs(f))) for f in fddp.fs if len(f)), default=0.0)
-        reason = "" if converged else (
-            f"FDDP stopped on its iteration limit ({self.max_iterations}) with stop {fddp.stop:.3g} "
-            f"> th_stop {fddp.th_stop:.3g}")
+        if converged:
+            reason = ""
+        elif fddp.iter >= self.max_iterations:
+            reason = (f"FDDP stopped on its iteration limit ({self.max_iterations}) with stop "
+                      f"{fddp.stop:.3g} > th_stop {fddp.th_stop:.3g}")
+        else:
+            reason = (f"FDDP gave up after {fddp.iter} iterations: no step decreased the cost "
+                      f"(stop {fddp.stop:.3g} > th_stop {fddp.th_stop:.3g})")
         return Solution(
             time_s=time_s, xs=np.array([np.asarray(x) for x in fddp.xs]), us=us, forces_n=forces,
             kinds=[k.kind for k in gp.knots], contacts=[dict(k.contacts) for k in gp.knots], phase_index=np.array([k.phase for k in gp.knots]),

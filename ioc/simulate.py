@@ -7,6 +7,7 @@ import json
 import sys
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -15,6 +16,14 @@ from forward.weights import CostWeights, PhysicalWeights
 from ioc.atomic import write_file
 from ioc.paths import cache_dir, models_dir
 
+if TYPE_CHECKING:  # the solver stack is imported only when a simulation is built
+    import pinocchio as pin
+
+    from forward.gait_problem import GaitProblem
+    from forward.gait_solver import GaitSolver
+    from forward.phase_plan import PhasePlan
+    from ioc.reference import Reference
+
 FORWARD_VERSION = 1
 
 
@@ -22,11 +31,11 @@ FORWARD_VERSION = 1
 class Simulation:
     """Everything built once for a subject's trial: reference, model, plan, problem and solver."""
 
-    reference: object  # ioc.reference.Reference
-    model: object  # pinocchio.Model
-    plan: object  # forward.phase_plan.PhasePlan
-    problem: object  # forward.gait_problem.GaitProblem
-    solver: object  # forward.gait_solver.GaitSolver
+    reference: Reference
+    model: pin.Model
+    plan: PhasePlan
+    problem: GaitProblem
+    solver: GaitSolver
     reference_key: str
 
     def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,

@@ -50,10 +50,14 @@ class KnotCosts:
 
     def clearance(self, point: str, height_m: float) -> None:
         """a3: ||min(z - height, 0)||^2, the swinging point stays above a height (the paper's F3)."""
+        self._above(f"a3_clearance:{point}", point, height_m)
+
+    def _above(self, item: str, point: str, height_m: float) -> None:
+        """A quadratic barrier on a point's height: z >= height_m."""
         residual = crocoddyl.ResidualModelFrameTranslation(
             self.state, self.frame(point), np.array([0.0, 0.0, height_m]), self.nu)
         bounds = crocoddyl.ActivationBounds(np.array([-_INF, -_INF, 0.0]), np.full(3, _INF))
-        self._add(f"a3_clearance:{point}", residual, crocoddyl.ActivationModelQuadraticBarrier(bounds))
+        self._add(item, residual, crocoddyl.ActivationModelQuadraticBarrier(bounds))
 
     def toe_velocity(self, point: str) -> None:
         """a4: the landing toes come to rest (last knot of a half cycle)."""
@@ -102,9 +106,7 @@ class KnotCosts:
 
     def floor(self, point: str) -> None:
         """Extra: a point not in contact stays above the ground (z >= 0)."""
-        residual = crocoddyl.ResidualModelFrameTranslation(self.state, self.frame(point), np.zeros(3), self.nu)
-        bounds = crocoddyl.ActivationBounds(np.array([-_INF, -_INF, 0.0]), np.full(3, _INF))
-        self._add(f"floor:{point}", residual, crocoddyl.ActivationModelQuadraticBarrier(bounds))
+        self._above(f"floor:{point}", point, 0.0)
 
     def state_reg(self) -> None:
         """Extra: velocities towards zero, a light damping of what no criterion sees."""

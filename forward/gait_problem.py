@@ -8,7 +8,7 @@ built models, so `set_weights` re-weights in place and the problem is never rebu
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import crocoddyl
 import numpy as np
@@ -49,9 +49,8 @@ def with_sole_frames(model: pin.Model) -> pin.Model:
 class Knot:
     """Where a knot sits in the cycle and what its action model contains."""
 
-    phase: int  # index in plan.phases
+    phase: int  # index in plan.phases, whose contact set the knot has
     kind: str  # "running" | "impulse" | "terminal"
-    contacts: dict[str, str]
     costs: KnotCosts
 
 
@@ -92,13 +91,10 @@ class GaitProblem:
 
     def set_weights(self, weights: CostWeights) -> None:
         """Re-weight every cost item in place (a1..a6 times each item's knot multiplier)."""
-        values = weights.as_dict()
-        extras = {"joint_limits": self.physical.joint_limits, "friction_cone": self.physical.friction_cone,
-                  "floor": self.physical.floor, "state_reg": self.physical.state_reg}
+        values = {**asdict(self.physical), **weights.as_dict()}
         for knot in self.knots:
             for item, factor in knot.costs.multipliers.items():
-                term = term_of(item)
-                knot.costs.sum.costs[item].weight = factor * values.get(term, extras.get(term, 0.0))
+                knot.costs.sum.costs[item].weight = factor * values[term_of(item)]
         self._weights = weights
 
     def contact_frame(self, point: str, kind: str) -> int:
@@ -154,17 +150,19 @@ class GaitProblem:
                 costs.wrench_cone(point, frame, self.physical.friction_mu, self.support_box_m(point))
             else:
                 costs.friction_cone(point, frame, self.physical.friction_mu)
-        dam = crocoddyl.DifferentialActionModelContactFwdDynamics(
-            self.state, self.actuation, self._contacts(phase.contacts), costs.sum, 0.0, True)
-        self.knots.append(Knot(i, "running", dict(phase.contacts), costs))
-        return crocoddyl.IntegratedActionModelEuler(dam, self.plan.dt_s)
+        return self._integrated(i, "running", phase, costs, self.plan.dt_s)
 
     def _terminal_knot(self, i: int, phase: PhaseSpec) -> crocoddyl.ActionModelAbstract:
         costs = self._phase_costs(phase, phase.ends_half_cycle, self.nu)
+        return self._integrated(i, "terminal", phase, costs, 0.0)
+
+    def _integrated(self, i: int, kind: str, phase: PhaseSpec, costs: KnotCosts,
+                    dt_s: float) -> crocoddyl.ActionModelAbstract:
+        """The phase's contact dynamics with these costs, Euler-integrated over dt_s."""
         dam = crocoddyl.DifferentialActionModelContactFwdDynamics(
             self.state, self.actuation, self._contacts(phase.contacts), costs.sum, 0.0, True)
-        self.knots.append(Knot(i, "terminal", dict(phase.contacts), costs))
-        return crocoddyl.IntegratedActionModelEuler(dam, 0.0)
+        self.knots.append(Knot(i, kind, costs))
+        return crocoddyl.IntegratedActionModelEuler(dam, dt_s)
 
     def _impulse_knot(self, i: int, phase: PhaseSpec) -> crocoddyl.ActionModelAbstract:
         """The heel strike: velocities jump so that the new phase's contact points stop."""
@@ -180,7 +178,7 @@ class GaitProblem:
         costs.swing_foot(landing, previous.placements[landing])
         costs.joint_limits()
         costs.state_reg()
-        self.knots.append(Knot(i, "impulse", dict(phase.contacts), costs))
+        self.knots.append(Knot(i, "impulse", costs))
         return crocoddyl.ActionModelImpulseFwdDynamics(self.state, impulses, costs.sum, 0.0, 1e-12, True)
 
 

@@ -53,13 +53,14 @@ class GaitSolver:
         us = np.full((n, nu), np.nan)
         forces = {p: np.zeros((n, 3)) for p in FOOT_POINTS}
         terms: dict[str, float] = defaultdict(float)
+        contacts = [dict(gp.plan.phases[knot.phase].contacts) for knot in gp.knots]
         time_s = np.zeros(n)
         t = 0.0
         for k, (knot, model, data) in enumerate(zip(gp.knots, models, datas)):
             time_s[k] = t
             if knot.kind == "running":
                 cost_datas, dt = data.differential.costs.costs, model.dt
-                self._contact_forces(knot, data, k, forces)
+                self._contact_forces(contacts[k], data, k, forces)
                 us[k] = fddp.us[k]
                 t += model.dt
             else:
@@ -82,19 +83,19 @@ class GaitSolver:
                       f"(stop {fddp.stop:.3g} > th_stop {fddp.th_stop:.3g})")
         return Solution(
             time_s=time_s, xs=np.array([np.asarray(x) for x in fddp.xs]), us=us, forces_n=forces,
-            kinds=[k.kind for k in gp.knots], contacts=[dict(k.contacts) for k in gp.knots], phase_index=np.array([k.phase for k in gp.knots]),
+            kinds=[k.kind for k in gp.knots], contacts=contacts, phase_index=np.array([k.phase for k in gp.knots]),
             cost_terms=dict(terms), converged=converged, iterations=int(fddp.iter), stop=float(fddp.stop),
             solve_time_s=elapsed, dynamics_gap_max=gap, reason=reason, nq=gp.model.nq,
         )
 
     @staticmethod
-    def _contact_forces(knot, data, k: int, forces: dict[str, np.ndarray]) -> None:
+    def _contact_forces(contacts: dict[str, str], data, k: int, forces: dict[str, np.ndarray]) -> None:
         """World-frame contact forces of a knot from the constrained dynamics' multipliers."""
         # Pinocchio's lambda_c stacks each contact's force (3 or 6 rows, in the contact's
         # LOCAL_WORLD_ALIGNED frame) in the order of Crocoddyl's sorted contact map.
         lam = np.asarray(data.differential.pinocchio.lambda_c)
         row = 0
-        for point in sorted(knot.contacts):
-            size = 6 if knot.contacts[point] == "6D" else 3
+        for point in sorted(contacts):
+            size = 6 if contacts[point] == "6D" else 3
             forces[point][k] = lam[row : row + 3]
             row += size

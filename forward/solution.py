@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
@@ -28,8 +28,16 @@ class Solution:
     stop: float
     solve_time_s: float
     dynamics_gap_max: float
+    nq: int
     reason: str = ""  # why it did not converge, when it did not
-    nq: int = field(default=0)
+
+    def mask(self, *kinds: str) -> np.ndarray:
+        """Knots of the given kinds ("running", "impulse", "terminal")."""
+        return np.array([k in kinds for k in self.kinds])
+
+    def cycle_percent(self) -> np.ndarray:
+        """Each knot's time in % of the cycle."""
+        return 100.0 * self.time_s / self.time_s[-1]
 
     def q(self) -> np.ndarray:
         """Configurations (K+1, nq)."""
@@ -66,10 +74,8 @@ class Solution:
     def physics(self, model: pin.Model, mu: float) -> dict[str, float]:
         """The checks that make a gait physical: pushing contacts inside the cone, feet above ground."""
         normal, cone = np.inf, -np.inf
-        for k, contacts in enumerate(self.contacts):
-            if self.kinds[k] != "running":
-                continue
-            for point in contacts:
+        for k in np.flatnonzero(self.mask("running")):
+            for point in self.contacts[k]:
                 f = self.forces_n[point][k]
                 normal = min(normal, f[2])
                 cone = max(cone, float(np.hypot(f[0], f[1]) - mu * f[2]))

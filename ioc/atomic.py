@@ -42,3 +42,16 @@ def write_file(path: Path, fill: Callable[[Path], None]) -> None:
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def write_npz(path: Path, header: dict, arrays: dict) -> None:
+    """One compressed .npz of arrays plus a JSON header, written atomically (no pickles inside)."""
+    import json
+
+    import numpy as np
+
+    def fill(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:
+            np.savez_compressed(fh, header=np.array(json.dumps(header)), **arrays)
+
+    write_file(path, fill)

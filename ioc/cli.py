@@ -19,6 +19,12 @@ from ioc.errors import IocError
 from ioc.subjects import COHORTS, Subject, cohort, get_subject
 
 
+def _print_json(obj: object) -> None:
+    """Machine output: one indented JSON document on stdout."""
+    json.dump(obj, sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
 def _format_table(subjects: list[Subject]) -> str:
     header = ("id", "sex", "age", "height m", "mass kg", "cohort", "normal trial", "fast trial")
     rows = [
@@ -55,8 +61,7 @@ def _cmd_subjects(args: argparse.Namespace) -> int:
     else:
         subjects = cohort(args.cohort or "all")
     if args.json:
-        json.dump([dataclasses.asdict(s) for s in subjects], sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        _print_json([dataclasses.asdict(s) for s in subjects])
     else:
         print(_format_table(subjects))
     return 0
@@ -115,8 +120,7 @@ def _cmd_reference(args: argparse.Namespace) -> int:
         written = write_reference_outputs(ref, Path(args.out))
         print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
     if args.json:
-        json.dump(summary, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        _print_json(summary)
     else:
         _print_reference_summary(summary)
     return 0
@@ -182,8 +186,7 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     elif args.out:
         print(f"not writing {args.out}: the solve did not converge", file=sys.stderr)
     if args.json:
-        json.dump(report, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        _print_json(report)
     else:
         _print_simulation(report)
     return 0 if solution.converged else 3
@@ -237,8 +240,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
                                         "max_abs_torque_nm_per_kg", "stride_length_m")} for r in reports],
     }
     if args.json:
-        json.dump(summary, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        _print_json(summary)
     else:
         print(f"# {title}\n\n" + markdown_table(table))
         print(f"mean |ROM difference| {summary['mean_abs_rom_diff_deg']:.1f} deg; "
@@ -270,8 +272,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
     rows = run_bench(args.subject, args.weights, solver=not args.no_solver)
     if args.json:
-        json.dump(rows, sys.stdout, indent=2)
-        sys.stdout.write("\n")
+        _print_json(rows)
     else:
         width = max(len(r["what"]) for r in rows)
         print(f"{'what':<{width}}  {'value':>10}  unit")

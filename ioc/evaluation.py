@@ -20,18 +20,15 @@ def cycle_percent(n: int = CYCLE_SAMPLES) -> np.ndarray:
 
 def simulated_angles(solution: Solution, model: pin.Model) -> dict[str, np.ndarray]:
     """Each named angle of the simulation on the cycle axis (impulse knots dropped)."""
-    keep = np.array([k != "impulse" for k in solution.kinds])
-    t = solution.time_s[keep]
-    pct = 100.0 * t / t[-1]
+    keep = solution.mask("running", "terminal")
+    pct = solution.cycle_percent()[keep]
     return {n: np.interp(cycle_percent(), pct, a[keep]) for n, a in solution.angles_deg(model).items()}
 
 
 def reference_angles(reference: Reference) -> dict[str, np.ndarray]:
     """Each named angle of the reference's cycle on the cycle axis."""
-    mask = reference.cycle_mask()
-    t = reference.time_s[mask]
-    pct = 100.0 * (t - t[0]) / (t[-1] - t[0])
-    return {n: np.interp(cycle_percent(), pct, a[mask]) for n, a in reference.angles_deg.items()}
+    idx, pct = reference.cycle_frames()
+    return {n: np.interp(cycle_percent(), pct, a[idx]) for n, a in reference.angles_deg.items()}
 
 
 def rom_deg(angles: dict[str, np.ndarray]) -> dict[str, float]:
@@ -61,9 +58,9 @@ def stride_lengths_m(solution: Solution, model: pin.Model, reference: Reference)
     """Forward travel of the first foot's heel over the cycle, simulated and in the reference."""
     heel = f"{reference.cycle['first_side']}_heel"
     sim = solution.point_paths_m(model)[heel]
-    mask = np.flatnonzero(reference.cycle_mask())
+    idx, _ = reference.cycle_frames()
     ref = reference.contact_points_m[heel]
-    return {"sim": float(sim[-1, 0] - sim[0, 0]), "ref": float(ref[mask[-1], 0] - ref[mask[0], 0])}
+    return {"sim": float(sim[-1, 0] - sim[0, 0]), "ref": float(ref[idx[-1], 0] - ref[idx[0], 0])}
 
 
 def evaluate(solution: Solution, reference: Reference, model: pin.Model, plan: PhasePlan,

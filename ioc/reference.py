@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ioc.atomic import write_npz
 from ioc.subjects import Subject
 
 # Bump when the pipeline's numbers change, so stale cache entries are not read.
@@ -68,6 +69,12 @@ class Reference:
     def cycle_mask(self) -> np.ndarray:
         """Frames inside the gait cycle."""
         return (self.time_s >= self.cycle["start_s"] - 1e-9) & (self.time_s <= self.cycle["end_s"] + 1e-9)
+
+    def cycle_frames(self) -> tuple[np.ndarray, np.ndarray]:
+        """Indices of the frames inside the cycle and their % of it (first 0, last 100)."""
+        idx = np.flatnonzero(self.cycle_mask())
+        t = self.time_s[idx]
+        return idx, 100.0 * (t - t[0]) / (t[-1] - t[0])
 
     def model(self):
         """The subject's pin.Model, built once from the saved parameters."""
@@ -155,9 +162,7 @@ def save_reference(ref: Reference, path: Path) -> None:
     header = {k: getattr(ref, k) for k in ("subject", "trial", "source", "rate_hz", "body_mass_kg",
                                            "marker_names", "cycle", "subject_model",
                                            "ik_ms_per_frame", "absent_markers")}
-    tmp = path.with_name(path.name + ".tmp.npz")
-    np.savez_compressed(tmp, header=np.array(json.dumps(header)), **arrays)
-    tmp.replace(path)
+    write_npz(path, header, arrays)
 
 
 def load_reference(path: Path) -> Reference:
@@ -194,6 +199,5 @@ def build_reference(subject_id: str, trial: str = "normal", options: ReferenceOp
     from ioc.reference_pipeline import compute_reference
 
     ref = compute_reference(subject, trial, options, progress=progress)
-    path.parent.mkdir(parents=True, exist_ok=True)
     save_reference(ref, path)
     return ref

@@ -164,9 +164,13 @@ def _cycle_frames(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _shade_phases(ax, ref: Reference, to_x) -> None:
-    """Shade the 8 phases in alternating colours, numbered 1-8 at the top of the axes."""
-    for i, p in enumerate(ref.phases):
-        a, b = to_x(p["start_s"]), to_x(p["end_s"])
+    """Shade the reference's 8 phases, with to_x mapping trial time to the axis."""
+    shade_spans(ax, [(to_x(p["start_s"]), to_x(p["end_s"])) for p in ref.phases])
+
+
+def shade_spans(ax, spans: list[tuple[float, float]]) -> None:
+    """Shade phases (x spans) in alternating colours, numbered from 1 at the top of the axes."""
+    for i, (a, b) in enumerate(spans):
         ax.axvspan(a, b, color=PHASE_COLOURS[i % 2], zorder=0, lw=0)
         ax.text((a + b) / 2, 1.0, str(i + 1), transform=ax.get_xaxis_transform(),
                 ha="center", va="bottom", fontsize=7, color="0.35")

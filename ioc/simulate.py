@@ -13,8 +13,8 @@ import numpy as np
 
 from forward.solution import Solution
 from forward.weights import CostWeights, PhysicalWeights
-from ioc.atomic import write_file
-from ioc.paths import cache_dir, models_dir
+from ioc.atomic import write_npz
+from ioc.paths import cache_dir
 
 if TYPE_CHECKING:  # the solver stack is imported only when a simulation is built
     import pinocchio as pin
@@ -51,13 +51,6 @@ class Simulation:
         return evaluate(solution, self.reference, self.model, self.plan, self.problem.physical.friction_mu)
 
 
-def posture_final_factor() -> float:
-    """The paper's final-knot posture weight over a6, from models/cost_weights.json."""
-    from ioc.weights import WEIGHTS_FILE
-
-    return float(json.loads((models_dir() / WEIGHTS_FILE).read_text())["posture_final_factor"])
-
-
 def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
                      max_iterations: int = 400, nthreads: int = 2) -> Simulation:
     """Reference (cached), scaled model, phase plan and the FDDP problem for one trial."""
@@ -66,6 +59,7 @@ def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: fl
     from ioc.gait_plan import plan_from_reference
     from ioc.reference import ReferenceOptions, build_reference, cache_key
     from ioc.subjects import get_subject
+    from ioc.weights import posture_final_factor
 
     reference = build_reference(subject_id, trial)
     model = reference.model()
@@ -109,13 +103,7 @@ def save_solution(solution: Solution, path: Path) -> None:
     """One .npz (arrays + JSON header), written to a temporary file and renamed."""
     arrays = {k: getattr(solution, k) for k in _ARRAYS}
     arrays.update({f"force:{p}": f for p, f in solution.forces_n.items()})
-    header = json.dumps({k: getattr(solution, k) for k in _HEADER})
-
-    def fill(tmp: Path) -> None:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, header=np.array(header), **arrays)
-
-    write_file(path, fill)
+    write_npz(path, {k: getattr(solution, k) for k in _HEADER}, arrays)
 
 
 def load_solution(path: Path) -> Solution:

@@ -11,7 +11,7 @@ from forward.angles import TABLE_I, angle_names, joint_angle_map
 from forward.solution import Solution
 from ioc.atomic import write_directory
 from ioc.evaluation import cycle_percent, reference_angles, simulated_angles
-from ioc.reference_outputs import FLOAT_FORMAT, PHASE_COLOURS, SAGITTAL, SIDES, G
+from ioc.reference_outputs import FLOAT_FORMAT, SAGITTAL, SIDES, G, shade_spans
 
 SIM_COLOUR, REF_COLOUR = "#1f6fb4", "0.25"
 
@@ -27,18 +27,14 @@ def write_simulation_outputs(sim, solution: Solution, report: dict, out_dir: Pat
     return write_directory(out_dir, fill)
 
 
-def _running(solution: Solution) -> np.ndarray:
-    return np.array([k == "running" for k in solution.kinds])
-
-
 def simulation_tables(sim, solution: Solution, report: dict) -> dict[str, pd.DataFrame]:
     """The simulation's tables by file name."""
-    keep = np.array([k != "impulse" for k in solution.kinds])
+    keep = solution.mask("running", "terminal")
     names = [sim.plan.phases[i].name for i in solution.phase_index]
     angles = solution.angles_deg(sim.model)
     trajectory = pd.DataFrame({"time_s": solution.time_s, "phase": names,
                                **{n: angles[n] for n in angle_names()}})[keep]
-    run = _running(solution)
+    run = solution.mask("running")
     mass = sim.reference.body_mass_kg
     torques = {"time_s": solution.time_s[run], "phase": np.array(names)[run]}
     for j in range(2, sim.model.njoints):
@@ -59,10 +55,7 @@ def _shade(ax, sim) -> None:
     """The plan's phases, shaded and numbered, on the cycle axis."""
     times = sim.plan.phase_times_s()
     total = times[-1][1]
-    for i, (a, b) in enumerate(times):
-        ax.axvspan(100 * a / total, 100 * b / total, color=PHASE_COLOURS[i % 2], zorder=0, lw=0)
-        ax.text(50 * (a + b) / total, 1.0, str(i + 1), transform=ax.get_xaxis_transform(),
-                ha="center", va="bottom", fontsize=7, color="0.35")
+    shade_spans(ax, [(100 * a / total, 100 * b / total) for a, b in times])
 
 
 def _figures(sim, solution: Solution, out: Path) -> None:
@@ -75,8 +68,8 @@ def _figures(sim, solution: Solution, out: Path) -> None:
     pct = cycle_percent()
     sim_a, ref_a = simulated_angles(solution, sim.model), reference_angles(sim.reference)
     fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), sharex=True)
-    run = _running(solution)
-    t_run = 100 * solution.time_s[run] / solution.time_s[-1]
+    run = solution.mask("running")
+    t_run = solution.cycle_percent()[run]
     ref_pct, ref_tau = _reference_torques(sim)
     for c, (label, template) in enumerate(SAGITTAL):
         name = template.format(s="r")
@@ -109,27 +102,24 @@ def _figures(sim, solution: Solution, out: Path) -> None:
 
 def _reference_torques(sim) -> tuple[np.ndarray, np.ndarray]:
     """The reference cycle's joint torques (N·m/kg) and their % of the cycle."""
-    mask = sim.reference.cycle_mask()
-    t = sim.reference.time_s[mask]
-    return 100 * (t - t[0]) / (t[-1] - t[0]), sim.reference.tau[mask, 6:] / sim.reference.body_mass_kg
+    idx, pct = sim.reference.cycle_frames()
+    return pct, sim.reference.tau[idx, 6:] / sim.reference.body_mass_kg
 
 
 def _grf_figure(sim, solution: Solution, out: Path, plt, title: str) -> None:
     """Vertical GRF per foot (body weights), simulated vs force plates."""
     ref = sim.reference
     weight = ref.body_mass_kg * G
-    mask = ref.cycle_mask()
-    t = ref.time_s[mask]
-    ref_pct = 100 * (t - t[0]) / (t[-1] - t[0])
-    run = _running(solution)
-    pct = 100 * solution.time_s[run] / solution.time_s[-1]
+    idx, ref_pct = ref.cycle_frames()
+    run = solution.mask("running")
+    pct = solution.cycle_percent()[run]
     fig, ax = plt.subplots(figsize=(10, 4.2))
     _shade(ax, sim)
     for side, colour in zip(SIDES, ("#1f6fb4", "#d1462f")):
         fz = sum(solution.forces_n[f"{side}_{part}"][run, 2] for part in ("heel", "toe"))
         ax.plot(pct, fz / weight, color=colour, lw=2.0, label=f"{side} foot, simulation")
         load = ref.grf[side]
-        measured = np.where(load["measured"][mask], load["force_n"][mask, 2], np.nan)
+        measured = np.where(load["measured"][idx], load["force_n"][idx, 2], np.nan)
         ax.plot(ref_pct, measured / weight, color=colour, lw=1.4, ls="--", label=f"{side} foot, force plate")
     ax.set_xlim(0, 100)
     ax.set_xlabel("gait cycle (%)")
@@ -155,8 +145,8 @@ def _stick_figure(sim, solution: Solution, out: Path, plt, title: str, frames: i
     ids = {n: model.getJointId(n) for pair in _SEGMENTS for n in pair}
     feet = [(f"{s}_ankle_Z", f"{s}_heel", f"{s}_toe") for s in SIDES]
     ref = sim.reference
-    ref_idx = np.flatnonzero(ref.cycle_mask())
-    keep = np.flatnonzero([k != "impulse" for k in solution.kinds])
+    ref_idx, _ = ref.cycle_frames()
+    keep = np.flatnonzero(solution.mask("running", "terminal"))
     fig, ax = plt.subplots(figsize=(13, 3.6))
     for j in range(frames):
         f = j / (frames - 1)

@@ -16,9 +16,18 @@ class WeightsError(IocError):
     """A weight set that does not exist or a weights file that is not valid."""
 
 
+def _weights_file() -> dict:
+    return json.loads((models_dir() / WEIGHTS_FILE).read_text())
+
+
 def weight_sets() -> dict[str, dict[str, float]]:
     """The named weight sets shipped in models/cost_weights.json."""
-    return json.loads((models_dir() / WEIGHTS_FILE).read_text())["sets"]
+    return _weights_file()["sets"]
+
+
+def posture_final_factor() -> float:
+    """The paper's final-knot posture weight over a6, from models/cost_weights.json."""
+    return float(_weights_file()["posture_final_factor"])
 
 
 def load_weights(name_or_path: str) -> CostWeights:

@@ -53,17 +53,27 @@ def configuration_derivatives(model: pin.Model, q: np.ndarray, rate_hz: float) -
     return v, a
 
 
-def filter_plate(plate: ForcePlate, rate_hz: float, cutoff_hz: float = 6.0) -> ForcePlate:
+def delayed(signal: np.ndarray, rate_hz: float, delay_s: float) -> np.ndarray:
+    """The signal (T, k) read delay_s later, linearly interpolated, edge values held."""
+    if delay_s == 0.0:
+        return signal
+    frames = np.arange(len(signal), dtype=float)
+    shifted = frames + delay_s * rate_hz
+    return np.stack([np.interp(shifted, frames, col) for col in signal.T], axis=1)
+
+
+def filter_plate(plate: ForcePlate, rate_hz: float, cutoff_hz: float = 6.0, delay_s: float = 0.0) -> ForcePlate:
     """Low-pass a plate's wrench at the kinematics' cut-off (consistent inverse dynamics).
 
     Force and moment about the world origin are filtered, since the COP is undefined off load,
-    then split again into the COP on the plate's surface and the free moment about it.
+    then split again into the COP on the plate's surface and the free moment about it. A plate
+    that lags the markers by delay_s is read delay_s later (edge values held).
     """
     loaded = np.isfinite(plate.cop_m).all(axis=1)
     moment = np.cross(np.where(loaded[:, None], plate.cop_m, 0.0), plate.force_n) + plate.free_moment_nm
     moment[~loaded] = 0.0
-    force = butter_zero_lag(plate.force_n, rate_hz, cutoff_hz)
-    moment = butter_zero_lag(moment, rate_hz, cutoff_hz)
+    force = delayed(butter_zero_lag(plate.force_n, rate_hz, cutoff_hz), rate_hz, delay_s)
+    moment = delayed(butter_zero_lag(moment, rate_hz, cutoff_hz), rate_hz, delay_s)
     z0 = float(plate.corners_m[:, 2].mean())
     ok = force[:, 2] > COP_MIN_FORCE_N
     cop = np.full_like(force, np.nan)

@@ -18,7 +18,7 @@ from ioc.atomic import write_npz
 from ioc.subjects import Subject
 
 # Bump when the pipeline's numbers change, so stale cache entries are not read.
-PIPELINE_VERSION = 3
+PIPELINE_VERSION = 4
 
 
 @dataclass(frozen=True)
@@ -29,6 +29,7 @@ class ReferenceOptions:
     rigidity_tolerance_m: float = 0.03
     ik_tolerance_rad: float = 1e-5
     ik_max_iterations: int = 20
+    sync_plates: bool = True  # estimate and undo the plates' lag behind the markers
 
 
 @dataclass
@@ -58,6 +59,7 @@ class Reference:
     subject_model: dict
     ik_ms_per_frame: float
     absent_markers: list[str] = field(default_factory=list)
+    plate_delay_s: float = 0.0  # how long the force plates lagged the markers (undone)
     # Building the model loads the URDF (~1 s): summaries, tables and figures share one.
     _model: object = field(default=None, init=False, repr=False, compare=False)
 
@@ -117,6 +119,7 @@ class Reference:
             "residual_force_rms_n": _rms(self.residual_force_n[meas]),
             "residual_moment_rms_nm": _rms(self.residual_moment_nm[meas]),
             "residual_frames": int(meas.sum()),
+            "plate_delay_ms": 1e3 * self.plate_delay_s,
             "body_weight_n": weight,
             "peak_torque_nm_per_kg": float(np.max(np.abs(tau_kg))),
             "peak_lower_limb_torque_nm_per_kg": float(np.max(np.abs(tau_kg[:, lower]))),
@@ -161,7 +164,7 @@ def save_reference(ref: Reference, path: Path) -> None:
         arrays.update({f"grf:{side}:{k}": v for k, v in load.items()})
     header = {k: getattr(ref, k) for k in ("subject", "trial", "source", "rate_hz", "body_mass_kg",
                                            "marker_names", "cycle", "subject_model",
-                                           "ik_ms_per_frame", "absent_markers")}
+                                           "ik_ms_per_frame", "absent_markers", "plate_delay_s")}
     write_npz(path, header, arrays)
 
 

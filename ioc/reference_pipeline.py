@@ -10,7 +10,7 @@ import pinocchio as pin
 
 from forward.angles import angles_deg
 from forward.human_model import CONTACT_POINTS
-from ioc.dynamics import assign_plates, inverse_dynamics
+from ioc.dynamics import assign_plates, inverse_dynamics, plate_delay_s
 from ioc.errors import IocError
 from ioc.filtering import (
     butter_zero_lag,
@@ -139,6 +139,9 @@ def compute_reference(subject: Subject, trial_name: str, options: ReferenceOptio
     # Forces filtered as the kinematics are, else impact peaks the smoothed motion lacks show as
     # residuals (Kristianslund et al. 2012).
     plates = [filter_plate(plate, trial.rate_hz, options.cutoff_hz) for plate in trial.plates]
+    delay_s = plate_delay_s(model, q, v, a, plates, contact, trial.rate_hz) if options.sync_plates else 0.0
+    if delay_s:
+        plates = [filter_plate(plate, trial.rate_hz, options.cutoff_hz, delay_s) for plate in trial.plates]
     loads = assign_plates(model, q, plates, contact)
     dyn = inverse_dynamics(model, q, v, a, loads, contact)
     cycle_dict = asdict(cycle)
@@ -153,5 +156,5 @@ def compute_reference(subject: Subject, trial_name: str, options: ReferenceOptio
         contact_points_m=points, grf=grf, tau=dyn.tau, residual_force_n=dyn.residual_force_n,
         residual_moment_nm=dyn.residual_moment_nm, all_measured=dyn.all_measured,
         cycle=cycle_dict, subject_model=asdict(sm), ik_ms_per_frame=tracked["ms_per_frame"],
-        absent_markers=tracked["absent"],
+        absent_markers=tracked["absent"], plate_delay_s=delay_s,
     )

@@ -18,6 +18,7 @@ from ioc.dynamics import (
     assign_plates,
     foot_joint,
     inverse_dynamics,
+    plate_delay_s,
     torque_nm_per_kg,
     total_mass,
 )
@@ -355,3 +356,16 @@ def test_s02_residual_is_small_where_measured(s02_walk) -> None:
     single = inner & (contact["right"] ^ contact["left"]) & ~result.all_measured
     estimated_fz = np.concatenate([result.loads[s].force_n[single & contact[s], 2] for s in FEET])
     assert single.sum() > 20 and 0.8 < np.median(estimated_fz) / weight < 1.2
+
+
+def test_s02_plate_delay_is_found_and_follows_a_known_shift(s02_walk) -> None:
+    """s02's plates lag its markers by ~12 ms; reading them 10 ms earlier adds 10 ms to the estimate."""
+    from ioc.filtering import configuration_derivatives, filter_plate
+
+    model, trial, q, contact = s02_walk
+    v, a = configuration_derivatives(model, q, trial.rate_hz)
+    plates = [filter_plate(p, trial.rate_hz) for p in trial.plates]
+    base = plate_delay_s(model, q, v, a, plates, contact, trial.rate_hz)
+    assert 0.005 <= base <= 0.025
+    earlier = [filter_plate(p, trial.rate_hz, delay_s=-0.010) for p in trial.plates]
+    assert plate_delay_s(model, q, v, a, earlier, contact, trial.rate_hz) == pytest.approx(base + 0.010, abs=0.002)

@@ -140,7 +140,7 @@ def test_cli_json_summary(s02, tmp_path):
 
 @pytest.mark.slow
 def test_every_trial_gives_a_reference():
-    """All 36 walking trials: 8 contiguous phases and marker errors within the acceptance bars."""
+    """All 36 walking trials: phases, marker errors, stance and (normal trials) residuals within the bars."""
     from ioc.subjects import load_subjects
 
     medians = []
@@ -150,7 +150,11 @@ def test_every_trial_gives_a_reference():
             assert len(summary["phases"]) == 8, (subject.id, trial)
             assert summary["marker_rms_mm"]["median"] < 20.0, (subject.id, trial)
             assert summary["marker_max_mm"] < 60.0, (subject.id, trial)
-            first = summary["first_side"][0]
-            assert abs(summary["stance_fraction"][first] - summary["events_stance_fraction"][first]) < 0.025
+            for side in ("r", "l"):
+                diff = abs(summary["stance_fraction"][side] - summary["events_stance_fraction"][side])
+                assert diff < 0.02, (subject.id, trial, side)
+            if trial == "normal":
+                assert summary["residual_force_rms_n"] < 0.10 * summary["body_weight_n"], subject.id
+                assert summary["peak_lower_limb_torque_nm_per_kg"] < 2.5, subject.id
             medians.append(summary["marker_rms_mm"]["median"])
     assert np.median(medians) < 13.0

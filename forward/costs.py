@@ -108,6 +108,13 @@ class KnotCosts:
         """Extra: a point not in contact stays above the ground (z >= 0)."""
         self._above(f"floor:{point}", point, 0.0)
 
+    def tracking(self, x_ref: np.ndarray, velocity_weight: float) -> None:
+        """Outside the OCP: the state towards a given one (reconstructing a reference on the model)."""
+        nv = self.state.nv
+        weights = np.concatenate([np.ones(nv), np.full(nv, velocity_weight)])
+        self._add("tracking", crocoddyl.ResidualModelState(self.state, np.asarray(x_ref), self.nu),
+                  crocoddyl.ActivationModelWeightedQuad(weights))
+
     def state_reg(self) -> None:
         """Extra: velocities towards zero, a light damping of what no criterion sees."""
         nv = self.state.nv

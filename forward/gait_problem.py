@@ -24,6 +24,8 @@ BAUMGARTE_GAINS = np.array([0.0, 50.0])
 # Support areas of a 6D contact, as fractions of the heel-toe distance (length, width): the sole
 # between heel and metatarsal heads for a flat foot, the forefoot around the toe point.
 SOLE_BOX = (1.0, 0.4)
+# Tracking weighs velocities (rad/s) well below positions (rad): MoCap velocities are the noisier.
+TRACKING_VELOCITY_WEIGHT = 0.01
 FOREFOOT_BOX = (0.3, 0.4)
 
 
@@ -58,7 +60,8 @@ class GaitProblem:
     """The shooting problem of a phase plan on a model, with re-weightable cost terms."""
 
     def __init__(self, model: pin.Model, plan: PhasePlan, weights: CostWeights,
-                 physical: PhysicalWeights | None = None, posture_final_factor: float = 100.0) -> None:
+                 physical: PhysicalWeights | None = None, posture_final_factor: float = 100.0,
+                 tracking_xs: list[np.ndarray] | None = None, tracking_weight: float = 0.0) -> None:
         self.model = with_sole_frames(model)
         self.plan = plan
         self.physical = physical or PhysicalWeights()
@@ -69,6 +72,10 @@ class GaitProblem:
         self.nu = self.actuation.nu
         self.knots: list[Knot] = []
         self.ground_m = contact_levels(plan)
+        # Not part of the paper's OCP: a pull towards given states per knot, which projects a
+        # trajectory the model cannot follow exactly (a MoCap reference) onto its dynamics.
+        self.tracking_xs = tracking_xs
+        self.tracking_weight = float(tracking_weight)
         running = []
         strikes = set(plan.heel_strikes())
         for i, phase in enumerate(plan.phases):
@@ -91,11 +98,18 @@ class GaitProblem:
 
     def set_weights(self, weights: CostWeights) -> None:
         """Re-weight every cost item in place (a1..a6 times each item's knot multiplier)."""
-        values = {**asdict(self.physical), **weights.as_dict()}
+        values = {**asdict(self.physical), **weights.as_dict(), "tracking": self.tracking_weight}
         for knot in self.knots:
             for item, factor in knot.costs.multipliers.items():
                 knot.costs.sum.costs[item].weight = factor * values[term_of(item)]
         self._weights = weights
+
+    def set_tracking_weight(self, weight: float) -> None:
+        """Weight of the tracking term built in with `tracking_xs` (0 switches it off)."""
+        if self.tracking_xs is None:
+            raise ValueError("this problem was built without tracking_xs: nothing to track")
+        self.tracking_weight = float(weight)
+        self.set_weights(self._weights)
 
     def contact_frame(self, point: str, kind: str) -> int:
         """The frame a contact acts on: a flat foot's sole centre, else the point itself."""
@@ -159,10 +173,15 @@ class GaitProblem:
     def _integrated(self, i: int, kind: str, phase: PhaseSpec, costs: KnotCosts,
                     dt_s: float) -> crocoddyl.ActionModelAbstract:
         """The phase's contact dynamics with these costs, Euler-integrated over dt_s."""
+        self._add_tracking(costs)
         dam = crocoddyl.DifferentialActionModelContactFwdDynamics(
             self.state, self.actuation, self._contacts(phase.contacts), costs.sum, 0.0, True)
         self.knots.append(Knot(i, kind, costs))
         return crocoddyl.IntegratedActionModelEuler(dam, dt_s)
+
+    def _add_tracking(self, costs: KnotCosts) -> None:
+        if self.tracking_xs is not None:
+            costs.tracking(self.tracking_xs[len(self.knots)], TRACKING_VELOCITY_WEIGHT)
 
     def _impulse_knot(self, i: int, phase: PhaseSpec) -> crocoddyl.ActionModelAbstract:
         """The heel strike: velocities jump so that the new phase's contact points stop."""
@@ -178,6 +197,7 @@ class GaitProblem:
         costs.swing_foot(landing, previous.placements[landing])
         costs.joint_limits()
         costs.state_reg()
+        self._add_tracking(costs)
         self.knots.append(Knot(i, "impulse", costs))
         return crocoddyl.ActionModelImpulseFwdDynamics(self.state, impulses, costs.sum, 0.0, 1e-12, True)
 

@@ -27,21 +27,24 @@ class GaitSolver:
         self.fddp.th_stop = th_stop
 
     def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
-              callback: crocoddyl.CallbackAbstract | None = None) -> Solution:
-        """Solve from a warm start (a previous solution) or from the phase-end-posture guess."""
+              callback: crocoddyl.CallbackAbstract | None = None,
+              initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
+        """Solve from a warm start (a previous solution, or given states and controls) or from
+        the phase-end-posture guess."""
         if weights is not None:
             self.problem.set_weights(weights)
         shooting = self.problem.problem
         if warm is not None:
-            xs = [np.asarray(x) for x in warm.xs]
-            us = [np.zeros(0) if k != "running" else np.asarray(u)
-                  for u, k in zip(warm.us[:-1], warm.kinds[:-1])]
+            initial = ([np.asarray(x) for x in warm.xs],
+                       [np.zeros(0) if k != "running" else np.asarray(u) for u, k in zip(warm.us[:-1], warm.kinds[:-1])])
+        if initial is not None:
+            xs, us = [np.asarray(x) for x in initial[0]], [np.asarray(u) for u in initial[1]]
         else:
             xs = interpolated_guess(self.problem.model, self.problem.plan, shooting)
             us = list(shooting.quasiStatic(xs[:-1]))
         self.fddp.setCallbacks([callback] if callback else [])
         start = time.perf_counter()
-        converged = bool(self.fddp.solve(xs, us, self.max_iterations, warm is not None))
+        converged = bool(self.fddp.solve(xs, us, self.max_iterations, initial is not None))
         return self._read(converged, time.perf_counter() - start)
 
     def _read(self, converged: bool, elapsed: float) -> Solution:

@@ -15,6 +15,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
+from ioc.cli_fit import add_fit, add_validate
 from ioc.errors import IocError
 from ioc.subjects import COHORTS, Subject, cohort, get_subject
 
@@ -291,7 +292,7 @@ def _add_bench(subparsers: argparse._SubParsersAction) -> None:
 
 
 _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
-    _add_subjects, _add_reference, _add_simulate, _add_report, _add_bench,
+    _add_subjects, _add_reference, _add_simulate, _add_report, add_fit, add_validate, _add_bench,
 ]
 
 

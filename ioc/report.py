@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import multiprocessing
-import os
-import sys
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 
 import numpy as np
@@ -30,42 +26,13 @@ def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_i
     return report
 
 
-def _progress(done: int, total: int, label: str) -> None:
-    width = 30
-    filled = int(width * done / total)
-    sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {done}/{total} {label:<24}")
-    if done == total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
-
-
 def run_cohort(subject_ids: list[str], trial: str, weights: CostWeights, dt_s: float = 0.01,
                max_iterations: int = 400, workers: int = 2) -> list[dict]:
     """Simulate every subject, `workers` processes at a time, in subject order."""
-    reports = {}
-    _progress(0, len(subject_ids), "")
-    # Each worker's OpenMP runtime must start with one thread: two processes whose idle OpenMP
-    # threads spin on 2 cores ran 50x slower (measured: 224 s instead of 4 s for 30 iterations).
-    saved = {k: os.environ.get(k) for k in _ONE_THREAD}
-    os.environ.update(_ONE_THREAD)
-    try:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            futures = {pool.submit(_simulate_one, s, trial, weights.as_dict(), dt_s, max_iterations): s
-                       for s in subject_ids}
-            for future in as_completed(futures):
-                reports[futures[future]] = future.result()
-                _progress(len(reports), len(subject_ids), futures[future])
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
-    return [reports[s] for s in subject_ids]
+    from ioc.parallel import map_subjects
 
-
-_ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    return map_subjects(_simulate_one, subject_ids, workers, trial=trial, weights=weights.as_dict(), dt_s=dt_s,
+                        max_iterations=max_iterations)
 
 
 def table_i(reports: list[dict]) -> pd.DataFrame:

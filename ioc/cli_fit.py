@@ -1,0 +1,154 @@
+"""The inverse-optimal-control commands: `ioc fit` and `ioc validate-synthetic`."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from ioc.subjects import COHORTS, cohort, get_subject
+
+_WEIGHT_COLUMNS = ("a1_com", "a2_swing_foot", "a3_clearance", "a4_toe_velocity", "a5_torque", "a6_posture")
+
+
+def _print_json(obj: object) -> None:
+    from ioc.fit import _plain
+
+    json.dump(_plain(obj), sys.stdout, indent=2)
+    sys.stdout.write("\n")
+
+
+def _options(args: argparse.Namespace):
+    from ioc.fit import FitOptions
+
+    return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations)
+
+
+def _print_fit(summary: dict) -> None:
+    """Human-readable digest of one subject's fit."""
+    status = "converged" if summary["converged"] else f"NOT converged ({summary['reason']})"
+    ident = (summary.get("identifiability") or {}).get("weights", {})
+    lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}: final solve {status}",
+             f"  {'weight':<16} {'paper':>10} {'fitted':>10}  KKT identifiable"]
+    for name in _WEIGHT_COLUMNS:
+        flag = ident.get(name, {}).get("identifiable")
+        note = "" if flag is None else ("yes" if flag else "no (held at start)")
+        lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {summary['weights'][name]:10.3g}  {note}")
+    lines.append(f"  RMSE of the 12 Table I rotations: fitted {summary['rmse_deg_fitted']:.1f} deg, "
+                 f"paper {summary['rmse_deg_paper']:.1f} deg")
+    lines.append(f"  mean |ROM difference|: fitted {summary['mean_abs_rom_diff_fitted_deg']:.1f} deg, "
+                 f"paper {summary['mean_abs_rom_diff_paper_deg']:.1f} deg")
+    if summary.get("kkt_residual") is not None:
+        lines.append(f"  KKT relative residual {summary['kkt_residual']:.3g}; weights at their bound: "
+                     f"{', '.join(summary['kkt_at_bound']) or 'none'}")
+    if "test_trial" in summary:
+        lines.append(f"  {summary['test_trial']} trial (never seen by the fit): RMSE fitted "
+                     f"{summary['rmse_deg_test_fitted']:.1f} deg, paper {summary['rmse_deg_test_paper']:.1f} deg")
+    lines.append(f"  {'rotation':<22} {'ref':>6} {'paper':>6} {'fitted':>6}  (ROM, deg)")
+    for row in summary["table_i"]:
+        lines.append(f"  {row['rotation']:<22} {row['rom_ref_deg']:6.1f} {row['rom_paper_deg']:6.1f} "
+                     f"{row['rom_fitted_deg']:6.1f}")
+    lines.append(f"  {summary['n_solves']} forward solves, {summary['fit_time_s']:.0f} s")
+    print("\n".join(lines))
+
+
+def _fit_one(subject_id: str, trial: str, options: dict, test_trial: str | None) -> dict:
+    """One subject's fit summary (worker process, one thread; cached)."""
+    from ioc.fit import FitOptions, cached_fit_summary
+
+    return cached_fit_summary(subject_id, trial, FitOptions(**options), test_trial, nthreads=1)
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+    from pathlib import Path
+
+    options = _options(args)
+    if args.subject:
+        from ioc.fit import fit_subject
+
+        subject = get_subject(args.subject).id
+        print(f"fitting {subject} ({args.trial} trial), method {args.method}...", file=sys.stderr)
+        fit = fit_subject(subject, args.trial, options, args.test_trial, progress=not args.json)
+        summary = fit.summary()
+        if args.out and summary["converged"]:
+            from ioc.fit_outputs import write_fit_outputs
+
+            written = write_fit_outputs(fit, summary, Path(args.out))
+            print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+        elif args.out:
+            print(f"not writing {args.out}: the fitted weights' solve did not converge", file=sys.stderr)
+        _print_json(summary) if args.json else _print_fit(summary)
+        return 0 if summary["converged"] else 3
+    from ioc.cohort_fit import cohort_table, write_cohort
+    from ioc.parallel import map_subjects
+
+    subjects = [s.id for s in cohort(args.cohort)]
+    print(f"fitting {len(subjects)} subjects ({args.trial} trials) on {args.workers} processes...", file=sys.stderr)
+    summaries = map_subjects(_fit_one, subjects, args.workers, trial=args.trial, options=asdict(options),
+                             test_trial=args.test_trial)
+    table, stats = cohort_table(summaries)
+    if args.out:
+        written = write_cohort(summaries, table, stats, Path(args.out))
+        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+    if args.json:
+        _print_json({"cohort": args.cohort, "trial": args.trial, "method": args.method, **stats,
+                     "subjects": table.to_dict(orient="records")})
+    else:
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+        print(json.dumps(stats, indent=2, default=float))
+    return 0 if all(s["converged"] for s in summaries) else 3
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from ioc.synthetic import validate_synthetic
+
+    report = validate_synthetic(get_subject(args.subject).id, seed=args.seed, max_solves=args.max_solves,
+                                progress=not args.json)
+    if args.json:
+        _print_json(report)
+    else:
+        print(f"{report['subject']}: synthetic gait with known weights (seed {report['seed']}, "
+              f"{'converged' if report['converged'] else 'NOT converged'})")
+        print(f"  {'weight':<16} {'true':>10} {'KKT':>10} {'err %':>7} {'bilevel':>10} {'err %':>7}  identifiable")
+        for name, row in report["weights"].items():
+            print(f"  {name:<16} {row['true']:10.4g} {row['kkt']:10.4g} {100 * row['kkt_relative_error']:7.1f} "
+                  f"{row['bilevel']:10.4g} {100 * row['bilevel_relative_error']:7.1f}  "
+                  f"KKT {'yes' if row['kkt_identifiable'] else 'no'}, "
+                  f"bilevel {'yes' if row['bilevel_identifiable'] else 'no'}")
+    return 0 if report["converged"] else 3
+
+
+def add_fit(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc fit`."""
+    p = subparsers.add_parser(
+        "fit", help="fit the six cost weights to a subject's MoCap (KKT, bilevel or both)",
+        description="Find the weights a1..a6 that best explain a subject's gait: the KKT-residual QP on "
+        "the reference reconstructed on the model's dynamics, then a bilevel search around FDDP; "
+        "compare the fitted and the paper's weights against the reference. Exit status 3 if the "
+        "fitted weights' forward solve does not converge.")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--subject", help="subject id, e.g. s07")
+    who.add_argument("--cohort", choices=COHORTS, help="fit every subject of a cohort, in parallel")
+    p.add_argument("--trial", default="normal", choices=("normal", "fast"))
+    p.add_argument("--method", default="both", choices=("kkt", "bilevel", "both"))
+    p.add_argument("--test-trial", choices=("normal", "fast"), help="predict this trial with the fitted weights")
+    p.add_argument("--max-solves", type=int, default=30, help="bilevel budget of forward solves (default 30)")
+    p.add_argument("--inner-iterations", type=int, default=100, help="FDDP iterations per bilevel solve")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes for --cohort")
+    p.add_argument("--out", help="directory for weights.json, tables and figures")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_fit)
+
+
+def add_validate(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc validate-synthetic`."""
+    p = subparsers.add_parser(
+        "validate-synthetic", help="recover known weights from a simulated gait (both estimators)",
+        description="Simulate with the paper's weights each multiplied by a random factor in [0.3, 3] "
+        "(fixed seed), fit both estimators to that gait, print true vs recovered weights.")
+    p.add_argument("--subject", default="s02")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--max-solves", type=int, default=30, help="bilevel budget of forward solves")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_validate)

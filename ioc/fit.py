@@ -1,0 +1,195 @@
+"""`ioc fit`: a subject's weights from its MoCap (KKT, then bilevel), against the paper's weights.
+
+KKT works on the reference reconstructed on the model's dynamics; the bilevel search starts from
+the best of the KKT weights and the shipped readings of the paper's weights, and its best
+weights are re-solved with the full FDDP budget. A converged fit's summary is cached, keyed by
+everything it depends on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from forward.angles import TABLE_I
+from forward.weights import CostWeights
+from ioc.errors import IocError
+
+if TYPE_CHECKING:
+    from forward.solution import Solution
+    from ioc.bilevel import BilevelIOC
+    from ioc.kkt import KKTResidualIOC
+    from ioc.reconstruction import Reconstruction
+    from ioc.simulate import Simulation
+
+FIT_METHODS = ("kkt", "bilevel", "both")
+FIT_VERSION = 1
+PAPER = "paper"
+# Readings of the paper's weights the bilevel search also starts from (models/cost_weights.json).
+EXTRA_STARTS = ("paper", "paper-e0")
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Options of a subject's fit (part of its cache key)."""
+
+    method: str = "both"
+    max_solves: int = 30  # bilevel inner solves
+    inner_iterations: int = 100  # FDDP iterations per bilevel solve
+    final_iterations: int = 400  # FDDP iterations of the fitted weights' final solve
+    loss: str = "rmse"
+
+    def __post_init__(self) -> None:
+        if self.method not in FIT_METHODS:
+            raise IocError(f"unknown fit method {self.method!r}: use one of {', '.join(FIT_METHODS)}")
+
+
+@dataclass
+class SubjectFit:
+    """A subject's fitted weights, the gaits they and the paper's weights give, and how they compare."""
+
+    subject: str
+    trial: str
+    options: FitOptions
+    simulation: Simulation
+    weights: CostWeights
+    fitted: Solution
+    paper: Solution
+    kkt: KKTResidualIOC | None = None
+    bilevel: BilevelIOC | None = None
+    reconstruction: Reconstruction | None = None
+    fit_time_s: float = 0.0
+    test: dict = field(default_factory=dict)
+
+    def summary(self) -> dict:
+        """Everything `ioc fit --json` prints."""
+        from ioc.weights import load_weights
+
+        fitted, paper = self.simulation.report(self.fitted), self.simulation.report(self.paper)
+        out = {
+            "subject": self.subject, "trial": self.trial, "method": self.options.method,
+            "weights": self.weights.as_dict(), "paper_weights": load_weights(PAPER).as_dict(),
+            "converged": bool(self.fitted.converged), "reason": self.fitted.reason,
+            "rmse_deg_fitted": fitted["rmse_deg"], "rmse_deg_paper": paper["rmse_deg"],
+            "mean_abs_rom_diff_fitted_deg": fitted["mean_abs_rom_diff_deg"],
+            "mean_abs_rom_diff_paper_deg": paper["mean_abs_rom_diff_deg"],
+            "table_i": [{"rotation": n, "rom_ref_deg": fitted["rom_ref_deg"][n],
+                         "rom_paper_deg": paper["rom_sim_deg"][n], "rom_fitted_deg": fitted["rom_sim_deg"][n]}
+                        for n in TABLE_I],
+            "physics_fitted": {k: fitted[k] for k in ("min_normal_force_n", "max_friction_cone_violation_n",
+                                                       "min_swing_clearance_m", "max_abs_torque_nm_per_kg")},
+            "com_error_max_m": {"fitted": fitted["com_error_m"]["max"], "paper": paper["com_error_m"]["max"]},
+            "kkt_residual": None, "identifiability": None, "n_solves": 1, "fit_time_s": self.fit_time_s,
+            **self.test,
+        }
+        if self.kkt is not None:
+            out.update(kkt_weights=self.kkt.weights_.as_dict(), kkt_residual=self.kkt.residual_,
+                       identifiability=self.kkt.identifiability_, kkt_unidentifiable=self.kkt.unidentifiable_,
+                       kkt_at_bound=self.kkt.at_bound_, kkt_fit_time_s=self.kkt.fit_time_s_)
+        if self.reconstruction is not None:
+            r = self.reconstruction
+            out["reconstruction"] = {"raw_dynamics_gap": r.raw_dynamics_gap, "angle_rmse_deg": r.angle_rmse_deg,
+                                     "converged": r.converged, "iterations": r.iterations}
+        if self.bilevel is not None:
+            out.update(n_solves=self.bilevel.n_solves_ + 1, bilevel_start_loss=self.bilevel.start_loss_,
+                       bilevel_loss=self.bilevel.loss_,
+                       bilevel_history=[asdict(e) for e in self.bilevel.history_])
+        return out
+
+
+def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | None = None,
+                test_trial: str | None = None, nthreads: int = 2, progress: bool = False) -> SubjectFit:
+    """Fit the six weights to one subject's trial and simulate both weight sets."""
+    from ioc.bilevel import BilevelIOC
+    from ioc.kkt import KKTResidualIOC
+    from ioc.reconstruction import reconstruct
+    from ioc.simulate import simulate
+    from ioc.weights import load_weights
+
+    options = options or FitOptions()
+    started = time.perf_counter()
+    sim, paper_solution = simulate(subject_id, trial, load_weights(PAPER), max_iterations=options.final_iterations,
+                                   nthreads=nthreads)
+    kkt = reconstruction = bilevel = None
+    if options.method in ("kkt", "both"):
+        reconstruction = reconstruct(sim, nthreads=nthreads)
+        kkt = KKTResidualIOC().fit(reconstruction.demonstration)
+        weights, warm = kkt.weights_, None
+    if options.method in ("bilevel", "both"):
+        from ioc.demonstration import from_reference
+
+        starts = [load_weights(name) for name in EXTRA_STARTS]
+        first = kkt.weights_ if kkt is not None else starts.pop(0)
+        bilevel = BilevelIOC(start=first, extra_starts=tuple(starts), max_solves=options.max_solves,
+                             max_iterations=options.inner_iterations, loss=options.loss, progress=progress)
+        bilevel.fit(from_reference(sim))
+        weights, warm = bilevel.weights_, bilevel.solution_
+    sim.solver.max_iterations = options.final_iterations
+    fitted = sim.solve(weights, warm=warm)
+    result = SubjectFit(subject_id, trial, options, sim, weights, fitted, paper_solution, kkt, bilevel,
+                        reconstruction)
+    if test_trial:
+        result.test = transfer(subject_id, test_trial, weights, options.final_iterations, nthreads)
+    result.fit_time_s = time.perf_counter() - started
+    return result
+
+
+def transfer(subject_id: str, trial: str, weights: CostWeights, max_iterations: int, nthreads: int) -> dict:
+    """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
+    from ioc.simulate import simulate
+    from ioc.weights import load_weights
+
+    sim, paper = simulate(subject_id, trial, load_weights(PAPER), max_iterations=max_iterations, nthreads=nthreads)
+    _, fitted = simulate(subject_id, trial, weights, max_iterations=max_iterations, nthreads=nthreads)
+    return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],
+            "rmse_deg_test_paper": sim.report(paper)["rmse_deg"], "test_converged": bool(fitted.converged)}
+
+
+def fit_key(subject_id: str, trial: str, options: FitOptions, test_trial: str | None) -> str:
+    """Hash of everything a fit's summary depends on."""
+    import crocoddyl
+
+    from ioc.reference import ReferenceOptions, cache_key
+    from ioc.simulate import FORWARD_VERSION
+    from ioc.subjects import get_subject
+    from ioc.weights import weight_sets
+
+    payload = [cache_key(get_subject(subject_id), trial, ReferenceOptions()), asdict(options), test_trial,
+               weight_sets(), FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def cached_fit_summary(subject_id: str, trial: str = "normal", options: FitOptions | None = None,
+                       test_trial: str | None = None, nthreads: int = 1) -> dict:
+    """A fit's summary from the cache, or fitted now (and cached when it converged)."""
+    from ioc.atomic import write_file
+    from ioc.paths import cache_dir
+
+    options = options or FitOptions()
+    path = cache_dir() / "fit" / f"{subject_id}_{trial}_{fit_key(subject_id, trial, options, test_trial)[:20]}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    summary = fit_subject(subject_id, trial, options, test_trial, nthreads).summary()
+    if summary["converged"]:
+        write_file(path, lambda tmp: tmp.write_text(json.dumps(_plain(summary))))
+    return summary
+
+
+def _plain(obj):
+    """JSON-safe copy: numpy scalars to floats, NaN and inf kept as strings JSON can carry."""
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if np.isfinite(obj) else str(float(obj))
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj

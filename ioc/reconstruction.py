@@ -1,0 +1,59 @@
+"""The MoCap reference projected onto the model's contact dynamics, for the KKT fit.
+
+IK states and inverse-dynamics torques on the knots do not satisfy the forward problem's contact
+dynamics (the model is not the person, the plates and the point contacts differ): their
+dynamics gaps are large. The KKT conditions of a trajectory the model cannot follow mix that
+mismatch into every gradient, so the fit is given the nearest trajectory the model can follow:
+the solution of a tracking problem on the same knots, contacts and physical terms (FDDP,
+warm-started from the reference), whose tracking error is reported.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from forward.weights import COST_NAMES, CostWeights
+from ioc.demonstration import Demonstration, from_reference
+from ioc.simulate import Simulation
+
+# Positions (rad, m) weigh 1e4 per knot-second against a torque regulariser of 1e-4 per N²m²s:
+# at 1 degree per joint the tracking still outweighs 100 N·m of torque.
+TRACKING_WEIGHT = 1e4
+TORQUE_REGULARISER = 1e-4
+
+
+@dataclass
+class Reconstruction:
+    """The dynamically consistent reference and how far it is from the MoCap one."""
+
+    demonstration: Demonstration
+    raw_dynamics_gap: float  # largest gap of the IK/ID reference on the knots
+    angle_rmse_deg: float  # reconstructed vs MoCap, Table I rotations over the cycle
+    converged: bool
+    iterations: int
+    solve_time_s: float
+
+
+def reconstruct(simulation: Simulation, max_iterations: int = 200, nthreads: int = 2) -> Reconstruction:
+    """Track the subject's MoCap reference with the model's dynamics; return it as a demonstration."""
+    from forward.gait_problem import GaitProblem
+    from forward.gait_solver import GaitSolver
+    from ioc.evaluation import rmse_deg, simulated_angles
+    from ioc.kkt import stationarity
+
+    raw = from_reference(simulation)
+    gap = stationarity(simulation.problem, raw.xs, raw.us).dynamics_gap
+    weights = CostWeights(**{n: (TORQUE_REGULARISER if n == "a5_torque" else 0.0) for n in COST_NAMES})
+    sp = simulation.problem
+    problem = GaitProblem(sp.model, sp.plan, weights, sp.physical, sp.posture_final_factor,
+                          tracking_xs=raw.xs, tracking_weight=TRACKING_WEIGHT)
+    solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
+    solution = solver.solve(initial=(raw.xs, raw.us))
+    xs = [np.asarray(x) for x in solution.xs]
+    us = [np.asarray(u) if k == "running" else np.zeros(0) for u, k in zip(solution.us[:-1], solution.kinds[:-1])]
+    label = f"{raw.label}, reconstructed on the model's dynamics"
+    demonstration = Demonstration(simulation, xs, us, raw.angles_deg, label)
+    error = rmse_deg(simulated_angles(solution, simulation.model), raw.angles_deg)
+    return Reconstruction(demonstration, gap, error, solution.converged, solution.iterations, solution.solve_time_s)

@@ -1,0 +1,120 @@
+"""The inverse problems on short pieces of s02's gait: exact forward solutions with known weights.
+
+A piece is the plan's first two phases (no half-cycle end in it, so the toe-velocity cost has no
+knot: the built-in unidentifiable weight). The forward solutions are real FDDP solves of the same
+problem the estimators analyse.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from forward.gait_problem import GaitProblem
+from forward.gait_solver import GaitSolver
+from forward.phase_plan import PhasePlan
+from ioc.bilevel import BilevelIOC
+from ioc.demonstration import Demonstration, DemonstrationError, from_reference, from_solution
+from ioc.kkt import FitError, KKTResidualIOC, stationarity
+from ioc.simulate import Simulation, build_simulation
+from ioc.weights import load_weights
+
+TRUE = load_weights("paper-e0")
+
+
+@pytest.fixture(scope="module")
+def piece() -> Simulation:
+    """s02's first two phases as a Simulation, solved with the true weights to a tight tolerance."""
+    full = build_simulation("s02", "normal", TRUE)
+    plan = PhasePlan(full.plan.x0, full.plan.dt_s, full.plan.phases[:2])
+    problem = GaitProblem(full.model, plan, TRUE)
+    solver = GaitSolver(problem, max_iterations=400, th_stop=1e-9)
+    return Simulation(full.reference, full.model, plan, problem, solver, full.reference_key)
+
+
+@pytest.fixture(scope="module")
+def exact(piece):
+    solution = piece.solve(TRUE)
+    assert solution.converged, solution.reason
+    return from_solution(piece, solution, "s02 two phases, paper-e0 weights")
+
+
+def test_stationarity_vanishes_at_the_true_weights(exact) -> None:
+    """The assembled conditions are the solver's: at the true weights the costates zero them."""
+    from scipy.sparse.linalg import splu
+
+    st = stationarity(exact.simulation.problem, exact.xs, exact.us)
+    w = np.array(list(TRUE.as_dict().values()))
+    rows = st.G @ w + st.e
+    lam = splu((st.B.T @ st.B).tocsc()).solve(np.asarray(st.B.T @ -rows))
+    assert np.linalg.norm(rows + st.B @ lam) < 1e-4 * np.linalg.norm(st.G @ w)
+    assert st.dynamics_gap < 1e-8
+
+
+def test_kkt_recovers_the_weights_of_an_exact_solution(exact) -> None:
+    kkt = KKTResidualIOC(start=load_weights("paper")).fit(exact)
+    fitted, true = kkt.weights_.as_dict(), TRUE.as_dict()
+    for name in ("a1_com", "a2_swing_foot", "a3_clearance", "a6_posture"):
+        assert kkt.identifiability_["weights"][name]["identifiable"], name
+        assert fitted[name] == pytest.approx(true[name], rel=0.05), name
+    assert fitted["a5_torque"] == true["a5_torque"]  # the normaliser
+    assert kkt.residual_ < 1e-3
+
+
+def test_kkt_flags_a_weight_without_a_knot_and_holds_it(exact) -> None:
+    """No knot of the piece ends a half cycle: the toe-velocity weight cannot be learned."""
+    start = load_weights("paper")
+    kkt = KKTResidualIOC(start=start).fit(exact)
+    assert kkt.identifiability_["weights"]["a4_toe_velocity"]["identifiable"] is False
+    assert kkt.unidentifiable_ == ["a4_toe_velocity"]
+    assert kkt.weights_.a4_toe_velocity == start.a4_toe_velocity
+
+
+def test_kkt_does_not_depend_on_a_common_scale_of_the_conditions(exact) -> None:
+    st = stationarity(exact.simulation.problem, exact.xs, exact.us)
+    a = KKTResidualIOC().fit_stationarity(st).weights_.as_dict()
+    b = KKTResidualIOC().fit_stationarity(st.scaled(1e3)).weights_.as_dict()
+    for name in a:
+        assert b[name] == pytest.approx(a[name], rel=1e-6), name
+
+
+def test_kkt_on_mocap_reports_the_gap_it_ignores(piece) -> None:
+    """IK states and inverse-dynamics torques do not follow the model's dynamics: the gap is large."""
+    kkt = KKTResidualIOC().fit(from_reference(piece))
+    assert kkt.dynamics_gap_ > 1.0
+    assert np.isfinite(kkt.residual_)
+    assert all(w >= 0.0 for w in kkt.weights_.as_dict().values())
+
+
+def test_bilevel_decreases_its_loss_within_its_budget(piece, exact) -> None:
+    start = TRUE.scaled({"a6_posture": 10.0, "a1_com": 0.2})
+    bilevel = BilevelIOC(start=start, max_solves=8, max_iterations=60, assess_identifiability=False,
+                         progress=False).fit(exact)
+    assert bilevel.n_solves_ <= 8 and len(bilevel.history_) == bilevel.n_solves_
+    assert bilevel.loss_ < bilevel.start_loss_
+    assert bilevel.loss_ == min(e.loss for e in bilevel.history_)
+    assert piece.solver.max_iterations == 400  # the inner budget is restored
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"free": ("a9_bogus",)}, "subset of"),
+    ({"free": ("a1_com",), "normalise": "a5_torque"}, "normalise='a5_torque'"),
+])
+def test_kkt_bad_options(exact, kwargs, message) -> None:
+    with pytest.raises(FitError, match=message):
+        KKTResidualIOC(**kwargs).fit(exact)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"max_solves": 1}, "max_solves=1"),
+    ({"loss": "huber"}, "unknown loss"),
+    ({"free": ()}, "subset of"),
+])
+def test_bilevel_bad_options(exact, kwargs, message) -> None:
+    with pytest.raises(FitError, match=message):
+        BilevelIOC(**kwargs).fit(exact)
+
+
+def test_a_trajectory_from_another_plan_is_refused(exact) -> None:
+    with pytest.raises(DemonstrationError, match="same phase plan"):
+        Demonstration(exact.simulation, exact.xs[:-3], exact.us[:-3], exact.angles_deg, "short")

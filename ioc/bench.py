@@ -7,12 +7,46 @@ import time
 from ioc.reference import ReferenceOptions
 
 
-def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = True) -> list[dict]:
-    """Rows {what, value, unit}: the reference pipeline's steps, then the forward solver's."""
+def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = True,
+              fit_subject_id: str | None = None) -> list[dict]:
+    """Rows {what, value, unit}: the reference pipeline's steps, the forward solver's, the IOC fits'."""
     rows = reference_rows(subject_id)
     if solver:
         rows += solver_rows(subject_id, weights)
+        rows += kkt_rows(subject_id)
+    if fit_subject_id:
+        rows += fit_rows(fit_subject_id)
     return rows
+
+
+def kkt_rows(subject_id: str) -> list[dict]:
+    """The KKT fit on the subject's normal trial: reconstruction of the reference, then the QP."""
+    from ioc.kkt import KKTResidualIOC
+    from ioc.reconstruction import reconstruct
+    from ioc.simulate import build_simulation
+    from ioc.weights import load_weights
+
+    sim = build_simulation(subject_id, "normal", load_weights("paper"))
+    start = time.perf_counter()
+    rec = reconstruct(sim)
+    kkt = KKTResidualIOC().fit(rec.demonstration)
+    total = time.perf_counter() - start
+    return [
+        {"what": f"{subject_id} reconstruction of the reference (FDDP tracking)", "value": rec.solve_time_s, "unit": "s"},
+        {"what": f"{subject_id} KKT assembly + QP", "value": kkt.fit_time_s_, "unit": "s"},
+        {"what": f"{subject_id} KKT fit, total", "value": total, "unit": "s"},
+    ]
+
+
+def fit_rows(subject_id: str) -> list[dict]:
+    """`ioc fit --subject <id>` (both methods, default budget), as a user runs it."""
+    from ioc.fit import fit_subject
+
+    start = time.perf_counter()
+    fit = fit_subject(subject_id)
+    total = time.perf_counter() - start
+    return [{"what": f"ioc fit --subject {subject_id} (both)", "value": total, "unit": "s"},
+            {"what": f"{subject_id} fit forward solves", "value": fit.summary()["n_solves"], "unit": "solves"}]
 
 
 def reference_rows(subject_id: str) -> list[dict]:

@@ -104,6 +104,7 @@ class BilevelIOC:
             first = self.start or load_weights("paper")
             for candidate in (first, *self.extra_starts):
                 self._evaluate(candidate)
+            self.start_loss_ = self._best[0]  # where the search starts: the best of the starts
             base = self._best[2].as_dict()
             x0 = np.log10([max(base[n], 1e-12) for n in self.free])
             simplex = np.vstack([x0] + [x0 + self.step_decades * np.eye(len(x0))[i] for i in range(len(x0))])
@@ -128,7 +129,6 @@ class BilevelIOC:
                 sys.stderr.write("\n")
         self.loss_, self.solution_, self.weights_ = self._best
         self.n_solves_ = len(self.history_)
-        self.start_loss_ = self.history_[0].loss
         self.converged_ = bool(self.solution_.converged)
         self.fit_time_s_ = time.perf_counter() - started
         self.demonstration_ = demonstration

@@ -271,7 +271,7 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from ioc.bench import run_bench
 
-    rows = run_bench(args.subject, args.weights, solver=not args.no_solver)
+    rows = run_bench(args.subject, args.weights, solver=not args.no_solver, fit_subject_id=args.fit)
     if args.json:
         _print_json(rows)
     else:
@@ -287,6 +287,7 @@ def _add_bench(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", default="s02", help="subject whose normal trial is timed")
     p.add_argument("--weights", default="paper", help="weight set of the timed FDDP solves")
     p.add_argument("--no-solver", action="store_true", help="time the reference pipeline only")
+    p.add_argument("--fit", metavar="SUBJECT", help="also time `ioc fit --subject SUBJECT` (about ten minutes)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(func=_cmd_bench)
 

@@ -21,19 +21,23 @@ def _print_json(obj: object) -> None:
 def _options(args: argparse.Namespace):
     from ioc.fit import FitOptions
 
-    return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations)
+    return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
+                      final_iterations=args.max_iterations)
 
 
 def _print_fit(summary: dict) -> None:
     """Human-readable digest of one subject's fit."""
     status = "converged" if summary["converged"] else f"NOT converged ({summary['reason']})"
-    ident = (summary.get("identifiability") or {}).get("weights", {})
+    kkt = (summary.get("identifiability") or {}).get("weights", {})
+    bilevel = summary.get("bilevel_identifiability") or {}
+    kkt_weights = summary.get("kkt_weights") or {}
     lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}: final solve {status}",
-             f"  {'weight':<16} {'paper':>10} {'fitted':>10}  KKT identifiable"]
+             f"  {'weight':<16} {'paper':>10} {'KKT':>10} {'fitted':>10}  identifiable (KKT, bilevel)"]
     for name in _WEIGHT_COLUMNS:
-        flag = ident.get(name, {}).get("identifiable")
-        note = "" if flag is None else ("yes" if flag else "no (held at start)")
-        lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {summary['weights'][name]:10.3g}  {note}")
+        flags = [("yes" if d[name]["identifiable"] else "no") if name in d else "-" for d in (kkt, bilevel)]
+        k = f"{kkt_weights[name]:10.3g}" if name in kkt_weights else f"{'-':>10}"
+        lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {k} {summary['weights'][name]:10.3g}"
+                     f"  {', '.join(flags)}")
     lines.append(f"  RMSE of the 12 Table I rotations: fitted {summary['rmse_deg_fitted']:.1f} deg, "
                  f"paper {summary['rmse_deg_paper']:.1f} deg")
     lines.append(f"  mean |ROM difference|: fitted {summary['mean_abs_rom_diff_fitted_deg']:.1f} deg, "
@@ -88,16 +92,20 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     summaries = map_subjects(_fit_one, subjects, args.workers, trial=args.trial, options=asdict(options),
                              test_trial=args.test_trial)
     table, stats = cohort_table(summaries)
-    if args.out:
+    unconverged = [s["subject"] for s in summaries if not s["converged"]]
+    if args.out and not unconverged:
         written = write_cohort(summaries, table, stats, Path(args.out))
         print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+    elif args.out:
+        print(f"not writing {args.out}: the final solve did not converge for {', '.join(unconverged)}",
+              file=sys.stderr)
     if args.json:
         _print_json({"cohort": args.cohort, "trial": args.trial, "method": args.method, **stats,
                      "subjects": table.to_dict(orient="records")})
     else:
         print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
         print(json.dumps(stats, indent=2, default=float))
-    return 0 if all(s["converged"] for s in summaries) else 3
+    return 0 if not unconverged else 3
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
@@ -135,6 +143,8 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--test-trial", choices=("normal", "fast"), help="predict this trial with the fitted weights")
     p.add_argument("--max-solves", type=int, default=30, help="bilevel budget of forward solves (default 30)")
     p.add_argument("--inner-iterations", type=int, default=100, help="FDDP iterations per bilevel solve")
+    p.add_argument("--max-iterations", type=int, default=400,
+                   help="FDDP iterations of the final solves with the fitted and the paper's weights")
     p.add_argument("--workers", type=int, default=2, help="parallel processes for --cohort")
     p.add_argument("--out", help="directory for weights.json, tables and figures")
     p.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -28,6 +28,8 @@ if TYPE_CHECKING:
     from ioc.simulate import Simulation
 
 FIT_METHODS = ("kkt", "bilevel", "both")
+SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexion"), ("knee", "flexion"),
+                                                                   ("ankle", "dorsiflexion")))
 FIT_VERSION = 1
 PAPER = "paper"
 # Readings of the paper's weights the bilevel search also starts from (models/cost_weights.json).
@@ -41,7 +43,8 @@ class FitOptions:
     method: str = "both"
     max_solves: int = 30  # bilevel inner solves
     inner_iterations: int = 100  # FDDP iterations per bilevel solve
-    final_iterations: int = 400  # FDDP iterations of the fitted weights' final solve
+    final_iterations: int = 400  # FDDP iterations of the final solves (fitted and paper weights)
+    reconstruction_iterations: int = 200  # FDDP iterations of the MoCap reference's reconstruction
     loss: str = "rmse"
 
     def __post_init__(self) -> None:
@@ -66,6 +69,15 @@ class SubjectFit:
     fit_time_s: float = 0.0
     test: dict = field(default_factory=dict)
 
+    def curves(self) -> dict[str, dict[str, np.ndarray]]:
+        """Table I angles on the cycle axis of the reference, the paper-weight and the fitted gait."""
+        from ioc.evaluation import reference_angles, simulated_angles
+
+        model = self.simulation.model
+        gaits = (("reference", reference_angles(self.simulation.reference)),
+                 ("paper", simulated_angles(self.paper, model)), ("fitted", simulated_angles(self.fitted, model)))
+        return {gait: {n: a[n] for n in TABLE_I} for gait, a in gaits}
+
     def summary(self) -> dict:
         """Everything `ioc fit --json` prints."""
         from ioc.weights import load_weights
@@ -85,6 +97,8 @@ class SubjectFit:
                                                        "min_swing_clearance_m", "max_abs_torque_nm_per_kg")},
             "com_error_max_m": {"fitted": fitted["com_error_m"]["max"], "paper": paper["com_error_m"]["max"]},
             "kkt_residual": None, "identifiability": None, "n_solves": 1, "fit_time_s": self.fit_time_s,
+            "curves": {gait: {n: a.tolist() for n, a in angles.items() if n in SAGITTAL_ANGLES}
+                       for gait, angles in self.curves().items()},
             **self.test,
         }
         if self.kkt is not None:
@@ -97,7 +111,7 @@ class SubjectFit:
                                      "converged": r.converged, "iterations": r.iterations}
         if self.bilevel is not None:
             out.update(n_solves=self.bilevel.n_solves_ + 1, bilevel_start_loss=self.bilevel.start_loss_,
-                       bilevel_loss=self.bilevel.loss_,
+                       bilevel_loss=self.bilevel.loss_, bilevel_identifiability=self.bilevel.identifiability_,
                        bilevel_history=[asdict(e) for e in self.bilevel.history_])
         return out
 
@@ -117,7 +131,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
                                    nthreads=nthreads)
     kkt = reconstruction = bilevel = None
     if options.method in ("kkt", "both"):
-        reconstruction = reconstruct(sim, nthreads=nthreads)
+        reconstruction = reconstruct(sim, options.reconstruction_iterations, nthreads=nthreads)
         kkt = KKTResidualIOC().fit(reconstruction.demonstration)
         weights, warm = kkt.weights_, None
     if options.method in ("bilevel", "both"):

@@ -8,9 +8,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from forward.angles import TABLE_I
 from ioc.atomic import write_directory
-from ioc.evaluation import cycle_percent, reference_angles, simulated_angles
+from ioc.evaluation import cycle_percent
 from ioc.fit import SubjectFit, _plain
 from ioc.reference_outputs import FLOAT_FORMAT, SAGITTAL, SIDES
 
@@ -19,7 +18,7 @@ COLOURS = {"reference": "0.25", "paper": "#c0392b", "fitted": "#1f6fb4"}
 
 def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path) -> list[Path]:
     """weights.json, fit.json, table_i.csv, angles.csv, bilevel_history.csv and the figures; all or none."""
-    curves = fit_curves(fit)
+    curves = fit.curves()
 
     def fill(staging: Path) -> None:
         weights = {"subject": fit.subject, "trial": fit.trial, "method": fit.options.method,
@@ -41,15 +40,6 @@ def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path) -> list[Pat
         weights_figure(summary, staging / "weights.png")
 
     return write_directory(out_dir, fill)
-
-
-def fit_curves(fit: SubjectFit) -> dict[str, dict[str, np.ndarray]]:
-    """Table I angles on the cycle axis of the reference, the paper-weight and the fitted gait."""
-    model = fit.simulation.model
-    ref = reference_angles(fit.simulation.reference)
-    paper, fitted = simulated_angles(fit.paper, model), simulated_angles(fit.fitted, model)
-    return {gait: {n: a[n] for n in TABLE_I}
-            for gait, a in (("reference", ref), ("paper", paper), ("fitted", fitted))}
 
 
 def angles_figure(curves: dict[str, dict[str, np.ndarray]], path: Path, title: str) -> None:

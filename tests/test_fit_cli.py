@@ -1,0 +1,66 @@
+"""`ioc fit` on bad input and on a budget too small to converge; the notebook end to end."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _ioc(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
+    return subprocess.run([sys.executable, "-m", "ioc.cli", *args], capture_output=True, text=True,
+                          timeout=timeout, check=False)
+
+
+def _fit_cache() -> Path:
+    return Path(os.environ["IOC_CACHE_DIR"]) / "fit"
+
+
+@pytest.mark.parametrize("args, message", [
+    (("--subject", "s99"), "unknown subject 's99'"),
+    (("--subject", "s02", "--method", "newton"), "invalid choice: 'newton'"),
+    (("--subject", "s02", "--cohort", "paper9"), "not allowed with argument"),
+    ((), "one of the arguments --subject --cohort is required"),
+])
+def test_bad_input_is_refused_with_a_message(args, message) -> None:
+    res = _ioc("fit", *args, timeout=60)
+    assert res.returncode == 2 and message in res.stderr, res.stderr
+
+
+def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
+    out = tmp_path / "fit"
+    res = _ioc("fit", "--subject", "s02", "--max-solves", "4", "--inner-iterations", "3",
+               "--max-iterations", "3", "--out", str(out), "--json")
+    assert res.returncode == 3, res.stderr
+    summary = json.loads(res.stdout)
+    assert summary["converged"] is False and "iteration limit (3)" in summary["reason"]
+    assert summary["method"] == "both" and set(summary["weights"]) == set(summary["paper_weights"])
+    assert summary["n_solves"] == len(summary["bilevel_history"]) + 1
+    assert summary["bilevel_loss"] <= summary["bilevel_start_loss"]
+    assert not out.exists() and "not writing" in res.stderr
+    assert not _fit_cache().exists() or not any(_fit_cache().iterdir())
+
+
+def test_the_notebook_runs_end_to_end() -> None:
+    import nbformat
+    from nbclient import NotebookClient
+
+    nb = nbformat.read(REPO / "notebooks" / "learned_vs_hand_tuned.ipynb", as_version=4)
+    options = {"method": "both", "max_solves": 4, "inner_iterations": 3, "final_iterations": 3,
+               "reconstruction_iterations": 3}
+    env = {"IOC_NOTEBOOK_SUBJECTS": "s02", "IOC_NOTEBOOK_OPTIONS": json.dumps(options)}
+    saved = {k: os.environ.get(k) for k in env}
+    os.environ.update(env)
+    try:
+        NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
+    finally:
+        for k, v in saved.items():
+            os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
+    printed = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
+    assert "1 fits (both)" in printed and "beat the hand-tuned ones on" in printed

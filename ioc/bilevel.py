@@ -62,7 +62,7 @@ class BilevelIOC:
 
     def __init__(self, free: tuple[str, ...] = tuple(n for n in COST_NAMES if n != "a5_torque"),
                  start: CostWeights | None = None, extra_starts: tuple[CostWeights, ...] = (),
-                 max_solves: int = 30, max_iterations: int = 100, step_decades: float = 0.5,
+                 max_solves: int = 20, max_iterations: int = 60, step_decades: float = 0.5,
                  loss: str = "rmse", assess_identifiability: bool = True, min_loss_change: float = 0.01,
                  progress: bool = True) -> None:
         self.free = tuple(free)
@@ -104,12 +104,18 @@ class BilevelIOC:
             first = self.start or load_weights("paper")
             for candidate in (first, *self.extra_starts):
                 self._evaluate(candidate)
-            self.start_loss_ = self._best[0]  # where the search starts: the best of the starts
+            # Where the search starts: the best of the starts.
+            self.start_loss_, self.start_solution_, self.start_weights_ = self._best
             base = self._best[2].as_dict()
-            x0 = np.log10([max(base[n], 1e-12) for n in self.free])
+            # A weight at zero (a KKT bound) starts eight decades under the paper's, from where
+            # the search can still raise it.
+            paper = load_weights("paper").as_dict()
+            x0 = np.log10([base[n] if base[n] > 0 else 1e-8 * paper[n] for n in self.free])
             simplex = np.vstack([x0] + [x0 + self.step_decades * np.eye(len(x0))[i] for i in range(len(x0))])
 
             def objective(x: np.ndarray) -> float:
+                if np.array_equal(x, x0):  # scipy's first call: the start, already solved
+                    return self.start_loss_
                 if len(self.history_) >= self.max_solves:
                     raise _BudgetSpent
                 values = dict(base)

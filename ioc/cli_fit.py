@@ -12,9 +12,9 @@ _WEIGHT_COLUMNS = ("a1_com", "a2_swing_foot", "a3_clearance", "a4_toe_velocity",
 
 
 def _print_json(obj: object) -> None:
-    from ioc.fit import _plain
+    from ioc.fit import json_safe
 
-    json.dump(_plain(obj), sys.stdout, indent=2)
+    json.dump(json_safe(obj), sys.stdout, indent=2)
     sys.stdout.write("\n")
 
 
@@ -38,6 +38,8 @@ def _print_fit(summary: dict) -> None:
         k = f"{kkt_weights[name]:10.3g}" if name in kkt_weights else f"{'-':>10}"
         lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {k} {summary['weights'][name]:10.3g}"
                      f"  {', '.join(flags)}")
+    if summary.get("chosen") and summary["chosen"] != "fitted":
+        lines.append(f"  after the full solves the search's {summary['chosen']} weights did best: they are the result")
     lines.append(f"  RMSE of the 12 Table I rotations: fitted {summary['rmse_deg_fitted']:.1f} deg, "
                  f"paper {summary['rmse_deg_paper']:.1f} deg")
     lines.append(f"  mean |ROM difference|: fitted {summary['mean_abs_rom_diff_fitted_deg']:.1f} deg, "
@@ -141,8 +143,8 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--trial", default="normal", choices=("normal", "fast"))
     p.add_argument("--method", default="both", choices=("kkt", "bilevel", "both"))
     p.add_argument("--test-trial", choices=("normal", "fast"), help="predict this trial with the fitted weights")
-    p.add_argument("--max-solves", type=int, default=30, help="bilevel budget of forward solves (default 30)")
-    p.add_argument("--inner-iterations", type=int, default=100, help="FDDP iterations per bilevel solve")
+    p.add_argument("--max-solves", type=int, default=20, help="bilevel budget of forward solves (default 20)")
+    p.add_argument("--inner-iterations", type=int, default=60, help="FDDP iterations per bilevel solve (default 60)")
     p.add_argument("--max-iterations", type=int, default=400,
                    help="FDDP iterations of the final solves with the fitted and the paper's weights")
     p.add_argument("--workers", type=int, default=2, help="parallel processes for --cohort")

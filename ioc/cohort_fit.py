@@ -50,11 +50,11 @@ def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
 
 def write_cohort(summaries: list[dict], table: pd.DataFrame, stats: dict, out_dir: Path) -> list[Path]:
     """cohort.csv, cohort.json (every subject's summary) and the weights figure; all or none."""
-    from ioc.fit import _plain
+    from ioc.fit import json_safe
 
     def fill(staging: Path) -> None:
         table.to_csv(staging / "cohort.csv", index=False, float_format=FLOAT_FORMAT)
-        (staging / "cohort.json").write_text(json.dumps(_plain({**stats, "subjects": summaries}), indent=2) + "\n")
+        (staging / "cohort.json").write_text(json.dumps(json_safe({**stats, "subjects": summaries}), indent=2) + "\n")
         weights_by_subject_figure(table, summaries[0]["paper_weights"], staging / "weights_by_subject.png")
 
     return write_directory(out_dir, fill)

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 FIT_METHODS = ("kkt", "bilevel", "both")
 SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexion"), ("knee", "flexion"),
                                                                    ("ankle", "dorsiflexion")))
-FIT_VERSION = 1
+FIT_VERSION = 2
 PAPER = "paper"
 # Readings of the paper's weights the bilevel search also starts from (models/cost_weights.json).
 EXTRA_STARTS = ("paper", "paper-e0")
@@ -41,8 +41,8 @@ class FitOptions:
     """Options of a subject's fit (part of its cache key)."""
 
     method: str = "both"
-    max_solves: int = 30  # bilevel inner solves
-    inner_iterations: int = 100  # FDDP iterations per bilevel solve
+    max_solves: int = 20  # bilevel inner solves
+    inner_iterations: int = 60  # FDDP iterations per bilevel solve
     final_iterations: int = 400  # FDDP iterations of the final solves (fitted and paper weights)
     reconstruction_iterations: int = 200  # FDDP iterations of the MoCap reference's reconstruction
     loss: str = "rmse"
@@ -66,6 +66,8 @@ class SubjectFit:
     kkt: KKTResidualIOC | None = None
     bilevel: BilevelIOC | None = None
     reconstruction: Reconstruction | None = None
+    final_losses: dict = field(default_factory=dict)  # loss of each final candidate, full FDDP budget
+    chosen: str = "fitted"  # which candidate the weights are: fitted, start (of the search) or paper
     fit_time_s: float = 0.0
     test: dict = field(default_factory=dict)
 
@@ -96,6 +98,7 @@ class SubjectFit:
             "physics_fitted": {k: fitted[k] for k in ("min_normal_force_n", "max_friction_cone_violation_n",
                                                        "min_swing_clearance_m", "max_abs_torque_nm_per_kg")},
             "com_error_max_m": {"fitted": fitted["com_error_m"]["max"], "paper": paper["com_error_m"]["max"]},
+            "final_losses": self.final_losses, "chosen": self.chosen,
             "kkt_residual": None, "identifiability": None, "n_solves": 1, "fit_time_s": self.fit_time_s,
             "curves": {gait: {n: a.tolist() for n, a in angles.items() if n in SAGITTAL_ANGLES}
                        for gait, angles in self.curves().items()},
@@ -110,7 +113,7 @@ class SubjectFit:
             out["reconstruction"] = {"raw_dynamics_gap": r.raw_dynamics_gap, "angle_rmse_deg": r.angle_rmse_deg,
                                      "converged": r.converged, "iterations": r.iterations}
         if self.bilevel is not None:
-            out.update(n_solves=self.bilevel.n_solves_ + 1, bilevel_start_loss=self.bilevel.start_loss_,
+            out.update(n_solves=self.bilevel.n_solves_ + len(self.final_losses) - ("paper" in self.final_losses), bilevel_start_loss=self.bilevel.start_loss_,
                        bilevel_loss=self.bilevel.loss_, bilevel_identifiability=self.bilevel.identifiability_,
                        bilevel_history=[asdict(e) for e in self.bilevel.history_])
         return out
@@ -119,34 +122,48 @@ class SubjectFit:
 def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | None = None,
                 test_trial: str | None = None, nthreads: int = 2, progress: bool = False) -> SubjectFit:
     """Fit the six weights to one subject's trial and simulate both weight sets."""
-    from ioc.bilevel import BilevelIOC
+    from ioc.bilevel import BilevelIOC, gait_loss
+    from ioc.demonstration import from_reference
     from ioc.kkt import KKTResidualIOC
     from ioc.reconstruction import reconstruct
     from ioc.simulate import simulate
     from ioc.weights import load_weights
 
     options = options or FitOptions()
+    if test_trial == trial:
+        raise IocError(f"--test-trial {test_trial} is the trial the weights are fitted on; a test trial must be "
+                       "one the fit never sees (use the other of normal and fast)")
     started = time.perf_counter()
     sim, paper_solution = simulate(subject_id, trial, load_weights(PAPER), max_iterations=options.final_iterations,
                                    nthreads=nthreads)
+    demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
     if options.method in ("kkt", "both"):
         reconstruction = reconstruct(sim, options.reconstruction_iterations, nthreads=nthreads)
         kkt = KKTResidualIOC().fit(reconstruction.demonstration)
         weights, warm = kkt.weights_, None
     if options.method in ("bilevel", "both"):
-        from ioc.demonstration import from_reference
-
         starts = [load_weights(name) for name in EXTRA_STARTS]
         first = kkt.weights_ if kkt is not None else starts.pop(0)
         bilevel = BilevelIOC(start=first, extra_starts=tuple(starts), max_solves=options.max_solves,
                              max_iterations=options.inner_iterations, loss=options.loss, progress=progress)
-        bilevel.fit(from_reference(sim))
+        bilevel.fit(demonstration)
         weights, warm = bilevel.weights_, bilevel.solution_
     sim.solver.max_iterations = options.final_iterations
-    fitted = sim.solve(weights, warm=warm)
+    candidates = {"fitted": (weights, sim.solve(weights, warm=warm))}
+    if bilevel is not None:
+        # The search judged solves of options.inner_iterations; with the full budget the ranking
+        # can change, so the search's start and the paper's weights are judged the same way and
+        # the best is kept: the fit is never worse than where it started, or than the paper.
+        if bilevel.start_weights_ != weights:
+            candidates["start"] = (bilevel.start_weights_,
+                                   sim.solve(bilevel.start_weights_, warm=bilevel.start_solution_))
+        candidates["paper"] = (load_weights(PAPER), paper_solution)
+    losses = {k: gait_loss(solution, demonstration, options.loss)[0] for k, (_, solution) in candidates.items()}
+    chosen = min(losses, key=losses.get)
+    weights, fitted = candidates[chosen]
     result = SubjectFit(subject_id, trial, options, sim, weights, fitted, paper_solution, kkt, bilevel,
-                        reconstruction)
+                        reconstruction, final_losses=losses, chosen=chosen)
     if test_trial:
         result.test = transfer(subject_id, test_trial, weights, options.final_iterations, nthreads)
     result.fit_time_s = time.perf_counter() - started
@@ -190,16 +207,16 @@ def cached_fit_summary(subject_id: str, trial: str = "normal", options: FitOptio
         return json.loads(path.read_text())
     summary = fit_subject(subject_id, trial, options, test_trial, nthreads).summary()
     if summary["converged"]:
-        write_file(path, lambda tmp: tmp.write_text(json.dumps(_plain(summary))))
+        write_file(path, lambda tmp: tmp.write_text(json.dumps(json_safe(summary))))
     return summary
 
 
-def _plain(obj):
+def json_safe(obj: object) -> object:
     """JSON-safe copy: numpy scalars to floats, NaN and inf kept as strings JSON can carry."""
     if isinstance(obj, dict):
-        return {k: _plain(v) for k, v in obj.items()}
+        return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
+        return [json_safe(v) for v in obj]
     if isinstance(obj, (np.floating, float)):
         return float(obj) if np.isfinite(obj) else str(float(obj))
     if isinstance(obj, np.integer):

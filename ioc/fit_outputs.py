@@ -10,7 +10,7 @@ import pandas as pd
 
 from ioc.atomic import write_directory
 from ioc.evaluation import cycle_percent
-from ioc.fit import SubjectFit, _plain
+from ioc.fit import SubjectFit, json_safe
 from ioc.reference_outputs import FLOAT_FORMAT, SAGITTAL, SIDES
 
 COLOURS = {"reference": "0.25", "paper": "#c0392b", "fitted": "#1f6fb4"}
@@ -24,7 +24,7 @@ def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path) -> list[Pat
         weights = {"subject": fit.subject, "trial": fit.trial, "method": fit.options.method,
                    "weights": fit.weights.as_dict()}
         (staging / "weights.json").write_text(json.dumps(weights, indent=2) + "\n")
-        (staging / "fit.json").write_text(json.dumps(_plain(summary), indent=2) + "\n")
+        (staging / "fit.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
         pd.DataFrame(summary["table_i"]).to_csv(staging / "table_i.csv", index=False, float_format=FLOAT_FORMAT)
         columns = {"cycle_percent": cycle_percent()}
         for name in curves["reference"]:

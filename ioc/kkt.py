@@ -8,10 +8,10 @@ x_{k+1} = f_k(x_k, u_k), there are costates lambda_1..lambda_N with
 
 Both lines are linear in the weights and the costates, with the per-cost gradients and the
 dynamics Jacobians taken from the very action models FDDP solves. The costates are free, so they
-are eliminated exactly (a sparse least-squares projection); what is left is a six-variable
-convex QP in the weights, solved with cvxpy. A MoCap reference does not satisfy the model's
-contact dynamics exactly; its dynamics gaps enter only primal feasibility, which the fit does not
-use, so they leave these stationarity conditions as they are and are reported (`dynamics_gap_`).
+are eliminated exactly (a sparse least-squares projection); the active barriers get multipliers
+>= 0; what is left is a small convex QP, solved with cvxpy. Dynamics gaps of the demonstration
+enter only primal feasibility, which the fit does not use: they are reported (`dynamics_gap_`),
+and a MoCap reference is first reconstructed on the model's dynamics (ioc.reconstruction).
 """
 
 from __future__ import annotations
@@ -27,7 +27,6 @@ from forward.gait_problem import GaitProblem
 from forward.weights import COST_NAMES, CostWeights
 from ioc.demonstration import Demonstration
 from ioc.errors import IocError
-
 
 # The physical extras that are barriers: inequality constraints in the KKT sense.
 BARRIERS = ("joint_limits", "friction_cone", "floor")
@@ -45,17 +44,17 @@ class Stationarity:
     e: np.ndarray  # (rows,): the physical extras' part, whose weights are fixed
     B: sp.csr_matrix  # (rows, N * ndx): d(row)/d(costates)
     component: np.ndarray  # (rows,): 0..ndx-1 for state rows, ndx + j for the j-th control
-    dynamics_gap: float  # largest |x_{k+1} - f(x_k, u_k)| over the knots
-    n_knots: int  # costate blocks (one per non-terminal knot)
     # (rows, n_active): gradient of each barrier item that is active at its knot; with
     # barriers="multipliers" each gets its own multiplier >= 0, instead of its fixed weight in e.
-    C: sp.csc_matrix = None
-    C_weighted: np.ndarray = None  # (rows,): the part of e those active items make up
+    C: sp.csc_matrix
+    C_weighted: np.ndarray  # (rows,): the part of e those active items make up
+    dynamics_gap: float  # largest |x_{k+1} - f(x_k, u_k)| over the knots
+    n_knots: int  # costate blocks (one per non-terminal knot)
 
     def scaled(self, factor: float) -> Stationarity:
         """The same conditions multiplied by a constant (they have the same solutions)."""
-        return Stationarity(factor * self.G, factor * self.e, factor * self.B, self.component,
-                            self.dynamics_gap, self.n_knots, factor * self.C, factor * self.C_weighted)
+        return Stationarity(factor * self.G, factor * self.e, factor * self.B, self.component, factor * self.C,
+                            factor * self.C_weighted, self.dynamics_gap, self.n_knots)
 
 
 def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray]) -> Stationarity:
@@ -116,7 +115,7 @@ def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray
             C[r0:r0 + len(grad), j] = grad[:, None]
             C_weighted[r0:r0 + len(grad)] += weight * grad
     return Stationarity(np.vstack(G_rows), np.concatenate(e_rows), B.tocsr(), np.concatenate(components),
-                        max(gaps), n, C.tocsc(), C_weighted)
+                        C.tocsc(), C_weighted, max(gaps), n)
 
 
 def _row_scale(G: np.ndarray, component: np.ndarray) -> np.ndarray:

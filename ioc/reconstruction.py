@@ -46,8 +46,8 @@ def reconstruct(simulation: Simulation, max_iterations: int = 200, nthreads: int
     raw = from_reference(simulation)
     gap = stationarity(simulation.problem, raw.xs, raw.us).dynamics_gap
     weights = CostWeights(**{n: (TORQUE_REGULARISER if n == "a5_torque" else 0.0) for n in COST_NAMES})
-    sp = simulation.problem
-    problem = GaitProblem(sp.model, sp.plan, weights, sp.physical, sp.posture_final_factor,
+    built = simulation.problem
+    problem = GaitProblem(built.model, built.plan, weights, built.physical, built.posture_final_factor,
                           tracking_xs=raw.xs, tracking_weight=TRACKING_WEIGHT)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     solution = solver.solve(initial=(raw.xs, raw.us))

@@ -27,6 +27,7 @@ def _fit_cache() -> Path:
     (("--subject", "s02", "--method", "newton"), "invalid choice: 'newton'"),
     (("--subject", "s02", "--cohort", "paper9"), "not allowed with argument"),
     ((), "one of the arguments --subject --cohort is required"),
+    (("--subject", "s02", "--test-trial", "normal"), "a test trial must be one the fit never sees"),
 ])
 def test_bad_input_is_refused_with_a_message(args, message) -> None:
     res = _ioc("fit", *args, timeout=60)
@@ -41,7 +42,10 @@ def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     summary = json.loads(res.stdout)
     assert summary["converged"] is False and "iteration limit (3)" in summary["reason"]
     assert summary["method"] == "both" and set(summary["weights"]) == set(summary["paper_weights"])
-    assert summary["n_solves"] == len(summary["bilevel_history"]) + 1
+    # The search's solves, then the full-budget solves of its best and its start (the paper's is reused).
+    assert summary["n_solves"] == len(summary["bilevel_history"]) + len(summary["final_losses"]) - 1
+    assert summary["chosen"] in summary["final_losses"]
+    assert summary["final_losses"][summary["chosen"]] == min(summary["final_losses"].values())
     assert summary["bilevel_loss"] <= summary["bilevel_start_loss"]
     assert not out.exists() and "not writing" in res.stderr
     assert not _fit_cache().exists() or not any(_fit_cache().iterdir())

@@ -103,7 +103,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
               file=sys.stderr)
     if args.json:
         _print_json({"cohort": args.cohort, "trial": args.trial, "method": args.method, **stats,
-                     "subjects": table.to_dict(orient="records")})
+                     "subjects": table.to_dict(orient="records"), "fits": summaries})
     else:
         print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
         print(json.dumps(stats, indent=2, default=float))
@@ -113,13 +113,14 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 def _cmd_validate(args: argparse.Namespace) -> int:
     from ioc.synthetic import validate_synthetic
 
-    report = validate_synthetic(get_subject(args.subject).id, seed=args.seed, max_solves=args.max_solves,
-                                progress=not args.json)
+    report = validate_synthetic(get_subject(args.subject).id, seed=args.seed, base=args.weights,
+                                max_solves=args.max_solves, progress=not args.json)
     if args.json:
         _print_json(report)
     else:
-        print(f"{report['subject']}: synthetic gait with known weights (seed {report['seed']}, "
-              f"{'converged' if report['converged'] else 'NOT converged'})")
+        status = "converged" if report["converged"] else f"NOT converged: {report['reason']}"
+        print(f"{report['subject']}: synthetic gait with known weights ({report['base']} x factors, seed "
+              f"{report['seed']}; its solve {status})")
         print(f"  {'weight':<16} {'true':>10} {'KKT':>10} {'err %':>7} {'bilevel':>10} {'err %':>7}  identifiable")
         for name, row in report["weights"].items():
             print(f"  {name:<16} {row['true']:10.4g} {row['kkt']:10.4g} {100 * row['kkt_relative_error']:7.1f} "
@@ -161,6 +162,8 @@ def add_validate(subparsers: argparse._SubParsersAction) -> None:
         "(fixed seed), fit both estimators to that gait, print true vs recovered weights.")
     p.add_argument("--subject", default="s02")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--max-solves", type=int, default=30, help="bilevel budget of forward solves")
+    p.add_argument("--weights", default="paper", choices=("paper", "paper-e6", "paper-e0"),
+                   help="the weight set the true weights are drawn around (default paper)")
+    p.add_argument("--max-solves", type=int, default=20, help="bilevel budget of forward solves")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_cmd_validate)

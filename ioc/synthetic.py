@@ -1,7 +1,8 @@
 """`ioc validate-synthetic`: both estimators on a gait whose weights are known.
 
-The paper's weights, each multiplied by a log-uniform factor in [0.3, 3] (fixed seed), generate
-a forward gait on the subject's problem; that gait is then the demonstration. The torque weight
+The paper's weights (or another shipped set), each multiplied by a log-uniform factor in
+[0.3, 3] (fixed seed), generate a forward gait on the subject's problem; that gait is then the
+demonstration, and both fits start from the unscaled set. The torque weight
 is the normaliser, so its factor is drawn but fixed at the truth for both fits.
 """
 
@@ -14,17 +15,17 @@ from forward.weights import COST_NAMES, CostWeights
 FACTOR_RANGE = (0.3, 3.0)
 
 
-def true_weights(seed: int = 0) -> CostWeights:
-    """The paper's weights times log-uniform factors in FACTOR_RANGE."""
+def true_weights(seed: int = 0, base: str = "paper") -> CostWeights:
+    """A weight set's weights (default the paper's) times log-uniform factors in FACTOR_RANGE."""
     from ioc.weights import load_weights
 
     rng = np.random.default_rng(seed)
     low, high = np.log(FACTOR_RANGE)
     factors = np.exp(rng.uniform(low, high, len(COST_NAMES)))
-    return load_weights("paper").scaled(dict(zip(COST_NAMES, factors)))
+    return load_weights(base).scaled(dict(zip(COST_NAMES, factors)))
 
 
-def validate_synthetic(subject_id: str = "s02", seed: int = 0, max_solves: int = 30,
+def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "paper", max_solves: int = 20,
                        max_iterations: int = 1000, progress: bool = False) -> dict:
     """Simulate with known weights, fit KKT and bilevel to that gait, compare with the truth."""
     from ioc.bilevel import BilevelIOC
@@ -33,12 +34,12 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, max_solves: int =
     from ioc.simulate import build_simulation
     from ioc.weights import load_weights
 
-    truth = true_weights(seed)
+    truth = true_weights(seed, base)
     sim = build_simulation(subject_id, "normal", truth, max_iterations=max_iterations)
     sim.solver.fddp.th_stop = 1e-9  # the KKT conditions hold only as well as the solve converged
     solution = sim.solve()
     demonstration = from_solution(sim, solution, f"{subject_id} synthetic gait (seed {seed})")
-    start = load_weights("paper").scaled({"a5_torque": truth.a5_torque / load_weights("paper").a5_torque})
+    start = load_weights(base).scaled({"a5_torque": truth.a5_torque / load_weights(base).a5_torque})
     kkt = KKTResidualIOC(start=start).fit(demonstration)
     bilevel = BilevelIOC(start=start, max_solves=max_solves, progress=progress).fit(demonstration)
     rows = {}
@@ -48,7 +49,8 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, max_solves: int =
         b_id = bilevel.identifiability_.get(name, {}).get("identifiable", True)
         rows[name] = {"true": true, "kkt": k, "kkt_relative_error": abs(k - true) / true, "kkt_identifiable": k_id,
                       "bilevel": b, "bilevel_relative_error": abs(b - true) / true, "bilevel_identifiable": b_id}
-    return {"subject": subject_id, "seed": seed, "converged": bool(solution.converged),
+    return {"subject": subject_id, "seed": seed, "base": base, "converged": bool(solution.converged),
+            "reason": solution.reason,
             "iterations": solution.iterations, "weights": rows, "kkt_residual": kkt.residual_,
             "kkt_fit_time_s": kkt.fit_time_s_, "bilevel_loss": bilevel.loss_, "n_solves": bilevel.n_solves_,
             "bilevel_fit_time_s": bilevel.fit_time_s_}

@@ -24,9 +24,9 @@ BAUMGARTE_GAINS = np.array([0.0, 50.0])
 # Support areas of a 6D contact, as fractions of the heel-toe distance (length, width): the sole
 # between heel and metatarsal heads for a flat foot, the forefoot around the toe point.
 SOLE_BOX = (1.0, 0.4)
+FOREFOOT_BOX = (0.3, 0.4)
 # Tracking weighs velocities (rad/s) well below positions (rad): MoCap velocities are the noisier.
 TRACKING_VELOCITY_WEIGHT = 0.01
-FOREFOOT_BOX = (0.3, 0.4)
 
 
 def with_sole_frames(model: pin.Model) -> pin.Model:
@@ -103,13 +103,6 @@ class GaitProblem:
             for item, factor in knot.costs.multipliers.items():
                 knot.costs.sum.costs[item].weight = factor * values[term_of(item)]
         self._weights = weights
-
-    def set_tracking_weight(self, weight: float) -> None:
-        """Weight of the tracking term built in with `tracking_xs` (0 switches it off)."""
-        if self.tracking_xs is None:
-            raise ValueError("this problem was built without tracking_xs: nothing to track")
-        self.tracking_weight = float(weight)
-        self.set_weights(self._weights)
 
     def contact_frame(self, point: str, kind: str) -> int:
         """The frame a contact acts on: a flat foot's sole centre, else the point itself."""

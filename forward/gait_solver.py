@@ -29,14 +29,12 @@ class GaitSolver:
     def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
               callback: crocoddyl.CallbackAbstract | None = None,
               initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
-        """Solve from a warm start (a previous solution, or given states and controls) or from
-        the phase-end-posture guess."""
+        """Solve from a previous solution, given (states, controls), or the phase-end-posture guess."""
         if weights is not None:
             self.problem.set_weights(weights)
         shooting = self.problem.problem
         if warm is not None:
-            initial = ([np.asarray(x) for x in warm.xs],
-                       [np.zeros(0) if k != "running" else np.asarray(u) for u, k in zip(warm.us[:-1], warm.kinds[:-1])])
+            initial = ([np.asarray(x) for x in warm.xs], warm.controls())
         if initial is not None:
             xs, us = [np.asarray(x) for x in initial[0]], [np.asarray(u) for u in initial[1]]
         else:

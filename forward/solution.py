@@ -43,6 +43,10 @@ class Solution:
         """Configurations (K+1, nq)."""
         return self.xs[:, : self.nq]
 
+    def controls(self) -> list[np.ndarray]:
+        """The controls as a ShootingProblem takes them: one per non-terminal knot, empty at impulses."""
+        return [np.asarray(u) if kind == "running" else np.zeros(0) for u, kind in zip(self.us[:-1], self.kinds[:-1])]
+
     def angles_deg(self, model: pin.Model) -> dict[str, np.ndarray]:
         """The named joint angles (Table I's first), degrees, at every knot."""
         return angles_deg(model, self.q())

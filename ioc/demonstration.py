@@ -97,6 +97,4 @@ def from_solution(simulation: Simulation, solution: Solution, label: str) -> Dem
     from ioc.evaluation import simulated_angles
 
     xs = [np.asarray(x) for x in solution.xs]
-    us = [np.asarray(u) if kind == "running" else np.zeros(0)
-          for u, kind in zip(solution.us[:-1], solution.kinds[:-1])]
-    return Demonstration(simulation, xs, us, simulated_angles(solution, simulation.model), label)
+    return Demonstration(simulation, xs, solution.controls(), simulated_angles(solution, simulation.model), label)

@@ -52,8 +52,7 @@ def reconstruct(simulation: Simulation, max_iterations: int = 200, nthreads: int
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     solution = solver.solve(initial=(raw.xs, raw.us))
     xs = [np.asarray(x) for x in solution.xs]
-    us = [np.asarray(u) if k == "running" else np.zeros(0) for u, k in zip(solution.us[:-1], solution.kinds[:-1])]
     label = f"{raw.label}, reconstructed on the model's dynamics"
-    demonstration = Demonstration(simulation, xs, us, raw.angles_deg, label)
+    demonstration = Demonstration(simulation, xs, solution.controls(), raw.angles_deg, label)
     error = rmse_deg(simulated_angles(solution, simulation.model), raw.angles_deg)
     return Reconstruction(demonstration, gap, error, solution.converged, solution.iterations, solution.solve_time_s)

@@ -21,6 +21,7 @@ def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = Tr
 
 def kkt_rows(subject_id: str) -> list[dict]:
     """The KKT fit on the subject's normal trial: reconstruction of the reference, then the QP."""
+    from ioc.demonstration import from_reference
     from ioc.kkt import KKTResidualIOC
     from ioc.reconstruction import reconstruct
     from ioc.simulate import build_simulation
@@ -28,7 +29,7 @@ def kkt_rows(subject_id: str) -> list[dict]:
 
     sim = build_simulation(subject_id, "normal", load_weights("paper"))
     start = time.perf_counter()
-    rec = reconstruct(sim)
+    rec = reconstruct(from_reference(sim))
     kkt = KKTResidualIOC().fit(rec.demonstration)
     total = time.perf_counter() - start
     return [

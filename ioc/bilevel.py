@@ -18,7 +18,7 @@ import numpy as np
 from forward.solution import Solution
 from forward.weights import COST_NAMES, CostWeights
 from ioc.demonstration import Demonstration
-from ioc.kkt import FitError
+from ioc.kkt import FitError, check_free_weights
 
 LOSSES = ("rmse", "rmse+com")
 
@@ -77,9 +77,7 @@ class BilevelIOC:
         self.progress = progress
 
     def _check(self) -> None:
-        unknown = [n for n in self.free if n not in COST_NAMES]
-        if unknown or not self.free:
-            raise FitError(f"free weights must be a non-empty subset of {', '.join(COST_NAMES)}; got {self.free}")
+        check_free_weights(self.free)
         if self.loss not in LOSSES:
             raise FitError(f"unknown loss {self.loss!r}: use one of {', '.join(LOSSES)}")
         if self.max_solves < len(self.extra_starts) + 2:
@@ -99,7 +97,7 @@ class BilevelIOC:
         sim.solver.max_iterations = self.max_iterations
         self.history_: list[Evaluation] = []
         self._best: tuple[float, Solution | None, CostWeights | None] = (np.inf, None, None)
-        self._demonstration = demonstration
+        self.demonstration_ = demonstration
         try:
             first = self.start or load_weights("paper")
             for candidate in (first, *self.extra_starts):
@@ -135,9 +133,7 @@ class BilevelIOC:
                 sys.stderr.write("\n")
         self.loss_, self.solution_, self.weights_ = self._best
         self.n_solves_ = len(self.history_)
-        self.converged_ = bool(self.solution_.converged)
         self.fit_time_s_ = time.perf_counter() - started
-        self.demonstration_ = demonstration
         return self
 
     def _sensitivity(self) -> dict:
@@ -153,9 +149,9 @@ class BilevelIOC:
 
     def _evaluate(self, weights: CostWeights) -> float:
         """One inner solve, warm-started from the best solution so far; its loss."""
-        sim = self._demonstration.simulation
+        sim = self.demonstration_.simulation
         solution = sim.solve(weights, warm=self._best[1])
-        loss, rmse = gait_loss(solution, self._demonstration, self.loss)
+        loss, rmse = gait_loss(solution, self.demonstration_, self.loss)
         self.history_.append(Evaluation(weights.as_dict(), loss, rmse, solution.converged, solution.iterations,
                                         solution.solve_time_s))
         if loss < self._best[0]:

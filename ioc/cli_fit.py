@@ -6,9 +6,8 @@ import argparse
 import json
 import sys
 
+from forward.weights import COST_NAMES
 from ioc.subjects import COHORTS, cohort, get_subject
-
-_WEIGHT_COLUMNS = ("a1_com", "a2_swing_foot", "a3_clearance", "a4_toe_velocity", "a5_torque", "a6_posture")
 
 
 def _print_json(obj: object) -> None:
@@ -33,7 +32,7 @@ def _print_fit(summary: dict) -> None:
     kkt_weights = summary.get("kkt_weights") or {}
     lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}: final solve {status}",
              f"  {'weight':<16} {'paper':>10} {'KKT':>10} {'fitted':>10}  identifiable (KKT, bilevel)"]
-    for name in _WEIGHT_COLUMNS:
+    for name in COST_NAMES:
         flags = [("yes" if d[name]["identifiable"] else "no") if name in d else "-" for d in (kkt, bilevel)]
         k = f"{kkt_weights[name]:10.3g}" if name in kkt_weights else f"{'-':>10}"
         lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {k} {summary['weights'][name]:10.3g}"

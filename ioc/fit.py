@@ -139,7 +139,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
     if options.method in ("kkt", "both"):
-        reconstruction = reconstruct(sim, options.reconstruction_iterations, nthreads=nthreads)
+        reconstruction = reconstruct(demonstration, options.reconstruction_iterations, nthreads=nthreads)
         kkt = KKTResidualIOC().fit(reconstruction.demonstration)
         weights, warm = kkt.weights_, None
     if options.method in ("bilevel", "both"):

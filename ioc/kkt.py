@@ -36,6 +36,21 @@ class FitError(IocError):
     """An inverse problem that cannot be solved as posed (bad options, failed QP)."""
 
 
+def check_free_weights(free: tuple[str, ...]) -> None:
+    """A FitError unless `free` is a non-empty subset of the six weights."""
+    if not free or any(n not in COST_NAMES for n in free):
+        raise FitError(f"free weights must be a non-empty subset of {', '.join(COST_NAMES)}; got {free}")
+
+
+def dynamics_gap(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray] | None = None) -> float:
+    """Largest |x_{k+1} - f(x_k, u_k)| over the knots (after problem.calc at xs, us if given)."""
+    shooting = problem.problem
+    if us is not None:
+        shooting.calc(xs, us)
+    return max(float(np.max(np.abs(m.state.diff(np.asarray(d.xnext), xs[k + 1]))))
+               for k, (m, d) in enumerate(zip(shooting.runningModels, shooting.runningDatas)))
+
+
 @dataclass
 class Stationarity:
     """The first-order conditions at a trajectory: rows = G w + e + B lambda."""
@@ -45,16 +60,17 @@ class Stationarity:
     B: sp.csr_matrix  # (rows, N * ndx): d(row)/d(costates)
     component: np.ndarray  # (rows,): 0..ndx-1 for state rows, ndx + j for the j-th control
     # (rows, n_active): gradient of each barrier item that is active at its knot; with
-    # barriers="multipliers" each gets its own multiplier >= 0, instead of its fixed weight in e.
+    # barriers="multipliers" each gets its own multiplier >= 0 instead of its weight, whose part
+    # of e is C @ barrier_weights.
     C: sp.csc_matrix
-    C_weighted: np.ndarray  # (rows,): the part of e those active items make up
+    barrier_weights: np.ndarray  # (n_active,)
     dynamics_gap: float  # largest |x_{k+1} - f(x_k, u_k)| over the knots
     n_knots: int  # costate blocks (one per non-terminal knot)
 
     def scaled(self, factor: float) -> Stationarity:
         """The same conditions multiplied by a constant (they have the same solutions)."""
         return Stationarity(factor * self.G, factor * self.e, factor * self.B, self.component, factor * self.C,
-                            factor * self.C_weighted, self.dynamics_gap, self.n_knots)
+                            self.barrier_weights, self.dynamics_gap, self.n_knots)
 
 
 def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray]) -> Stationarity:
@@ -105,17 +121,13 @@ def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray
     B = sp.lil_matrix((row, n * ndx))
     for r0, c, block in blocks:
         B[r0:r0 + block.shape[0], c * ndx:(c + 1) * ndx] = block
-    gaps = [float(np.max(np.abs(shooting.runningModels[k].state.diff(np.asarray(d.xnext), xs[k + 1]))))
-            for k, d in enumerate(shooting.runningDatas)]
     C = sp.lil_matrix((row, len(barrier_cols)))
-    C_weighted = np.zeros(row)
-    for j, ((k, item), parts) in enumerate(barrier_cols.items()):
-        weight = problem.knots[k].costs.sum.costs[item].weight
+    for j, parts in enumerate(barrier_cols.values()):
         for r0, grad in parts:
             C[r0:r0 + len(grad), j] = grad[:, None]
-            C_weighted[r0:r0 + len(grad)] += weight * grad
+    weights = np.array([problem.knots[k].costs.sum.costs[item].weight for k, item in barrier_cols])
     return Stationarity(np.vstack(G_rows), np.concatenate(e_rows), B.tocsr(), np.concatenate(components),
-                        C.tocsc(), C_weighted, max(gaps), n)
+                        C.tocsc(), weights, dynamics_gap(problem, xs), n)
 
 
 def _row_scale(G: np.ndarray, component: np.ndarray) -> np.ndarray:
@@ -149,7 +161,7 @@ def _reduce(st: Stationarity, start: np.ndarray, multipliers: bool) -> _Reduced:
     scale = np.where(start > 0, start, 1.0)  # fit z = w / scale: the weights span eight decades
     Gz = st.G * scale
     S = _row_scale(Gz, st.component)
-    fixed = st.e - st.C_weighted if multipliers else st.e
+    fixed = st.e - st.C @ st.barrier_weights if multipliers else st.e
     Gs, es, Bs = S[:, None] * Gz, S * fixed, sp.diags(S) @ st.B
     Cs = (sp.diags(S) @ st.C).toarray() if multipliers else np.zeros((len(S), 0))
     Cs = Cs / np.maximum(np.linalg.norm(Cs, axis=0), 1e-300)
@@ -209,9 +221,7 @@ class KKTResidualIOC:
         self.max_relative_error = max_relative_error
 
     def _check(self) -> None:
-        unknown = [n for n in self.free if n not in COST_NAMES]
-        if unknown or not self.free:
-            raise FitError(f"free weights must be a non-empty subset of {', '.join(COST_NAMES)}; got {self.free}")
+        check_free_weights(self.free)
         if self.normalise != "sum" and self.normalise not in self.free:
             raise FitError(f"normalise={self.normalise!r}: use one of the free weights ({', '.join(self.free)}) "
                            "or 'sum'")

@@ -15,8 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from forward.weights import COST_NAMES, CostWeights
-from ioc.demonstration import Demonstration, from_reference
-from ioc.simulate import Simulation
+from ioc.demonstration import Demonstration
 
 # Positions (rad, m) weigh 1e4 per knot-second against a torque regulariser of 1e-4 per N²m²s:
 # at 1 degree per joint the tracking still outweighs 100 N·m of torque.
@@ -36,15 +35,15 @@ class Reconstruction:
     solve_time_s: float
 
 
-def reconstruct(simulation: Simulation, max_iterations: int = 200, nthreads: int = 2) -> Reconstruction:
-    """Track the subject's MoCap reference with the model's dynamics; return it as a demonstration."""
+def reconstruct(raw: Demonstration, max_iterations: int = 200, nthreads: int = 2) -> Reconstruction:
+    """Track a MoCap demonstration (`from_reference`) with the model's dynamics; return the result as one."""
     from forward.gait_problem import GaitProblem
     from forward.gait_solver import GaitSolver
     from ioc.evaluation import rmse_deg, simulated_angles
-    from ioc.kkt import stationarity
+    from ioc.kkt import dynamics_gap
 
-    raw = from_reference(simulation)
-    gap = stationarity(simulation.problem, raw.xs, raw.us).dynamics_gap
+    simulation = raw.simulation
+    gap = dynamics_gap(simulation.problem, raw.xs, raw.us)
     weights = CostWeights(**{n: (TORQUE_REGULARISER if n == "a5_torque" else 0.0) for n in COST_NAMES})
     built = simulation.problem
     problem = GaitProblem(built.model, built.plan, weights, built.physical, built.posture_final_factor,

@@ -39,7 +39,8 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
     sim.solver.fddp.th_stop = 1e-9  # the KKT conditions hold only as well as the solve converged
     solution = sim.solve()
     demonstration = from_solution(sim, solution, f"{subject_id} synthetic gait (seed {seed})")
-    start = load_weights(base).scaled({"a5_torque": truth.a5_torque / load_weights(base).a5_torque})
+    start = load_weights(base)
+    start = start.scaled({"a5_torque": truth.a5_torque / start.a5_torque})
     kkt = KKTResidualIOC(start=start).fit(demonstration)
     bilevel = BilevelIOC(start=start, max_solves=max_solves, progress=progress).fit(demonstration)
     rows = {}

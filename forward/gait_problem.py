@@ -14,7 +14,8 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
-from forward.costs import KnotCosts, term_of
+from forward.cost_spec import control_items, impulse_items, state_items, term_of
+from forward.costs import KnotCosts
 from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec
 from forward.weights import CostWeights, PhysicalWeights
 
@@ -54,6 +55,17 @@ class Knot:
     phase: int  # index in plan.phases, whose contact set the knot has
     kind: str  # "running" | "impulse" | "terminal"
     costs: KnotCosts
+
+
+@dataclass
+class KnotDerivatives:
+    """A knot's first-order data: per cost item (name, multiplier, Lx, Lu), unweighted and times
+    dt on running knots; Fx, Fu of the next state (None where the knot has none)."""
+
+    kind: str
+    items: list[tuple[str, float, np.ndarray, np.ndarray]]
+    Fx: np.ndarray | None
+    Fu: np.ndarray | None
 
 
 class GaitProblem:
@@ -131,33 +143,23 @@ class GaitProblem:
 
     def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, nu: int) -> KnotCosts:
         costs = KnotCosts(self.state, nu)
-        costs.com(phase.com_m)
-        tracked = phase.tracked_point
-        if tracked not in phase.contacts:
-            costs.swing_foot(tracked, phase.placements[tracked])
-        for point in phase.free_points:
-            if point.startswith(phase.swing_side):
-                # F3 keeps a point above its phase-end height; capped at the ground, since a
-                # mid-swing end height right after toe off makes the optimum whip the foot up.
-                costs.clearance(point, min(phase.placements[point][2, 3], self.ground_m[point]))
-            costs.floor(point)
-        if half_cycle_end:
-            costs.toe_velocity(f"{phase.swing_side}_toe")
-        costs.posture(phase.q_end, self.posture_final_factor if half_cycle_end else 1.0)
-        costs.joint_limits()
-        costs.state_reg()
+        for item in state_items(phase, half_cycle_end, self.ground_m, self.posture_final_factor):
+            costs.add(item)
         return costs
 
     def _running_knot(self, i: int, phase: PhaseSpec, half_cycle_end: bool) -> crocoddyl.ActionModelAbstract:
         costs = self._phase_costs(phase, half_cycle_end, self.nu)
-        costs.torque()
-        for point, kind in phase.contacts.items():
-            frame = self.contact_frame(point, kind)
-            if kind == "6D":
-                costs.wrench_cone(point, frame, self.physical.friction_mu, self.support_box_m(point))
-            else:
-                costs.friction_cone(point, frame, self.physical.friction_mu)
+        for item in control_items(phase):
+            costs.add(item, self.contact_cone(item.point, phase.contacts[item.point]) if item.point else None)
         return self._integrated(i, "running", phase, costs, self.plan.dt_s)
+
+    def contact_cone(self, point: str, kind: str) -> tuple[int, crocoddyl.FrictionCone | crocoddyl.WrenchCone]:
+        """(frame, cone) of a contact: the friction pyramid of a point, the wrench cone of a foot."""
+        frame = self.contact_frame(point, kind)
+        # The inscribed pyramid: inside it, the force is inside the true circular cone.
+        if kind == "6D":
+            return frame, crocoddyl.WrenchCone(np.eye(3), self.physical.friction_mu, self.support_box_m(point), 4, True)
+        return frame, crocoddyl.FrictionCone(np.eye(3), self.physical.friction_mu, 4, True)
 
     def _terminal_knot(self, i: int, phase: PhaseSpec) -> crocoddyl.ActionModelAbstract:
         costs = self._phase_costs(phase, phase.ends_half_cycle, self.nu)
@@ -185,11 +187,8 @@ class GaitProblem:
                 self.state, fid, pin.LOCAL_WORLD_ALIGNED)
             impulses.addImpulse(point, model)
         costs = KnotCosts(self.state, 0)
-        previous = self.plan.phases[i - 1]
-        landing = previous.tracked_point
-        costs.swing_foot(landing, previous.placements[landing])
-        costs.joint_limits()
-        costs.state_reg()
+        for item in impulse_items(self.plan.phases[i - 1]):
+            costs.add(item)
         self._add_tracking(costs)
         self.knots.append(Knot(i, "impulse", costs))
         return crocoddyl.ActionModelImpulseFwdDynamics(self.state, impulses, costs.sum, 0.0, 1e-12, True)

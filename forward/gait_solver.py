@@ -8,7 +8,7 @@ from collections import defaultdict
 import crocoddyl
 import numpy as np
 
-from forward.costs import term_of
+from forward.cost_spec import term_of
 from forward.gait_problem import GaitProblem, interpolated_guess
 from forward.phase_plan import FOOT_POINTS
 from forward.solution import Solution

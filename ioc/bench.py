@@ -8,12 +8,14 @@ from ioc.reference import ReferenceOptions
 
 
 def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = True,
-              fit_subject_id: str | None = None) -> list[dict]:
+              fit_subject_id: str | None = None, casadi: bool = False) -> list[dict]:
     """Rows {what, value, unit}: the reference pipeline's steps, the forward solver's, the IOC fits'."""
     rows = reference_rows(subject_id)
     if solver:
         rows += solver_rows(subject_id, weights)
         rows += kkt_rows(subject_id)
+    if casadi:
+        rows += backend_rows(subject_id, weights)
     if fit_subject_id:
         rows += fit_rows(fit_subject_id)
     return rows
@@ -37,6 +39,32 @@ def kkt_rows(subject_id: str) -> list[dict]:
         {"what": f"{subject_id} KKT assembly + QP", "value": kkt.fit_time_s_, "unit": "s"},
         {"what": f"{subject_id} KKT fit, total", "value": total, "unit": "s"},
     ]
+
+
+def backend_rows(subject_id: str, weights_name: str, dt_s: float = 0.02) -> list[dict]:
+    """FDDP and IPOPT (soft) on the same knots of the subject's cycle, both from the same guess."""
+    from forward.casadi_problem import CasadiGaitProblem
+    from ioc.simulate import build_simulation
+    from ioc.weights import load_weights
+
+    weights = load_weights(weights_name)
+    sim = build_simulation(subject_id, "normal", weights, dt_s, max_iterations=1000)
+    fddp = sim.solve()
+    start = time.perf_counter()
+    nlp = CasadiGaitProblem(sim.problem, "soft")
+    build_s = time.perf_counter() - start
+    ipopt = nlp.solve(weights).solution
+    label = f"{subject_id} {weights_name}, {sim.plan.n_knots} knots of {1000 * dt_s:.0f} ms"
+    rows = [{"what": f"{label}: CasADi NLP build", "value": build_s, "unit": "s"}]
+    for name, sol in (("FDDP", fddp), ("IPOPT", ipopt)):
+        rows += [
+            {"what": f"{label}: {name} solve", "value": sol.solve_time_s, "unit": "s"},
+            {"what": f"{label}: {name} iterations", "value": sol.iterations, "unit": "iterations"},
+            {"what": f"{label}: {name} time per iteration", "value": 1e3 * sol.solve_time_s / max(sol.iterations, 1), "unit": "ms"},
+            {"what": f"{label}: {name} converged", "value": float(sol.converged), "unit": "1 = yes"},
+            {"what": f"{label}: {name} cost", "value": sol.cost, "unit": ""},
+        ]
+    return rows
 
 
 def fit_rows(subject_id: str) -> list[dict]:

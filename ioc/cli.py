@@ -147,8 +147,10 @@ def _print_simulation(report: dict) -> None:
     status = "converged" if report["converged"] else f"NOT converged ({report['reason']})"
     lines = [
         f"{report['subject']} {report['trial']}, weights {report['weights_name']}: {status}",
-        f"  {report['iterations']} FDDP iterations in {report['solve_time_s']:.1f} s, stop {report['stop']:.2g}, "
-        f"max dynamics gap {report['dynamics_gap_max']:.1e}",
+        f"  {report['iterations']} {'IPOPT' if 'ipopt_status' in report else 'FDDP'} iterations in "
+        f"{report['solve_time_s']:.1f} s, stop {report['stop']:.2g}, max dynamics gap {report['dynamics_gap_max']:.1e}"
+        + (f", IPOPT {report['ipopt_status']}, constraint violation {report['constraint_violation_max']:.1e}"
+           if "ipopt_status" in report else ""),
         f"  RMSE of the 12 Table I rotations {report['rmse_deg']:.1f} deg, "
         f"mean |ROM difference| {report['mean_abs_rom_diff_deg']:.1f} deg",
         f"  min normal force {report['min_normal_force_n']:.1f} N, friction cone violation "
@@ -172,13 +174,22 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     from ioc.weights import load_weights
 
     weights = load_weights(args.weights)
-    print(f"simulating {args.subject} ({args.trial} trial) with weights {args.weights}...", file=sys.stderr)
-    sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations,
-                             use_cache=not args.no_cache, progress=not args.json)
+    print(f"simulating {args.subject} ({args.trial} trial) with weights {args.weights} "
+          f"({args.backend})...", file=sys.stderr)
+    extras = {}
+    if args.backend == "casadi":
+        from ioc.simulate import simulate_ipopt
+
+        sim, solution, extras = simulate_ipopt(args.subject, args.trial, weights, args.dt,
+                                               args.max_iterations or 1000, args.constraints,
+                                               use_cache=not args.no_cache)
+    else:
+        sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations or 400,
+                                 use_cache=not args.no_cache, progress=not args.json)
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
     report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights,
-              "weights": weights.as_dict(), "dt_s": args.dt, **sim.report(solution)}
+              "weights": weights.as_dict(), "dt_s": args.dt, **sim.report(solution), **extras}
     if args.out and solution.converged:
         from ioc.simulate_outputs import write_simulation_outputs
 
@@ -205,7 +216,13 @@ def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", default="paper",
                    help="paper | paper-e6 | paper-e0 (models/cost_weights.json) or a JSON file")
     p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds (default 0.01)")
-    p.add_argument("--max-iterations", type=int, default=400, help="FDDP iteration budget (default 400)")
+    p.add_argument("--max-iterations", type=int,
+                   help="iteration budget (default 400 for FDDP, 1000 for IPOPT)")
+    p.add_argument("--backend", default="fddp", choices=("fddp", "casadi"),
+                   help="Crocoddyl FDDP (default) or CasADi multiple shooting with IPOPT")
+    p.add_argument("--constraints", default="soft", choices=("soft", "hard"),
+                   help="casadi backend: penalties as FDDP (soft) or cones, limits, floor and "
+                        "clearance as inequalities (hard)")
     p.add_argument("--out", help="directory for CSV tables and PNG figures")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--no-cache", action="store_true", help="solve even if a solution is cached")
@@ -271,7 +288,8 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
 def _cmd_bench(args: argparse.Namespace) -> int:
     from ioc.bench import run_bench
 
-    rows = run_bench(args.subject, args.weights, solver=not args.no_solver, fit_subject_id=args.fit)
+    rows = run_bench(args.subject, args.weights, solver=not args.no_solver, fit_subject_id=args.fit,
+                     casadi=args.casadi)
     if args.json:
         _print_json(rows)
     else:
@@ -287,6 +305,8 @@ def _add_bench(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", default="s02", help="subject whose normal trial is timed")
     p.add_argument("--weights", default="paper", help="weight set of the timed FDDP solves")
     p.add_argument("--no-solver", action="store_true", help="time the reference pipeline only")
+    p.add_argument("--casadi", action="store_true",
+                   help="also time IPOPT next to FDDP on the same knots (dt 20 ms, several minutes)")
     p.add_argument("--fit", metavar="SUBJECT", help="also time `ioc fit --subject SUBJECT` (about ten minutes)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(func=_cmd_bench)

@@ -22,8 +22,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from forward.costs import term_of
-from forward.gait_problem import GaitProblem
+from forward.cost_spec import term_of
+from forward.gait_problem import GaitProblem, KnotDerivatives
 from forward.weights import COST_NAMES, CostWeights
 from ioc.demonstration import Demonstration
 from ioc.errors import IocError
@@ -73,49 +73,79 @@ class Stationarity:
                             self.barrier_weights, self.dynamics_gap, self.n_knots)
 
 
-def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray]) -> Stationarity:
-    """Assemble the stationarity conditions of `problem` at (xs, us), per cost term."""
+def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray],
+                 backend: str = "crocoddyl") -> Stationarity:
+    """Assemble the stationarity conditions of `problem` at (xs, us), per cost term.
+
+    backend: where the derivatives come from, Crocoddyl's calcDiff or the CasADi functions of
+    the same OCP (forward.casadi_derivatives); both must give the same conditions.
+    """
+    if backend == "crocoddyl":
+        knots = _crocoddyl_derivatives(problem, xs, us)
+    elif backend == "casadi":
+        from forward.casadi_derivatives import knot_derivatives
+        from forward.casadi_problem import CasadiGaitProblem
+
+        knots = knot_derivatives(CasadiGaitProblem(problem, build=False), xs, us)
+    else:
+        raise FitError(f"backend={backend!r}: use 'crocoddyl' or 'casadi'")
+    return _assemble(problem, knots, xs)
+
+
+def _crocoddyl_derivatives(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray]) -> list:
+    """Per knot, each item's unweighted gradients (times dt on running knots) and Fx, Fu."""
     shooting = problem.problem
     shooting.calc(xs, us)
     shooting.calcDiff(xs, us)
-    models = list(shooting.runningModels) + [shooting.terminalModel]
     datas = list(shooting.runningDatas) + [shooting.terminalData]
-    ndx, n = problem.state.ndx, shooting.T
+    out = []
+    for knot, data in zip(problem.knots, datas):
+        if knot.kind == "running":
+            cost_datas, dt = data.differential.costs.costs, problem.plan.dt_s
+        else:  # impulse and terminal knots carry their costs unscaled
+            cost_datas = data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs
+            dt = 1.0
+        items = [(item, factor, dt * np.asarray(cost_datas[item].Lx),
+                  dt * np.asarray(cost_datas[item].Lu) if knot.kind == "running" else np.zeros(0))
+                 for item, factor in knot.costs.multipliers.items()]
+        dynamics = knot.kind != "terminal"
+        out.append(KnotDerivatives(knot.kind, items, np.asarray(data.Fx) if dynamics else None,
+                                   np.asarray(data.Fu) if knot.kind == "running" else None))
+    return out
+
+
+def _assemble(problem: GaitProblem, knots: list, xs: list[np.ndarray]) -> Stationarity:
+    ndx, n = problem.state.ndx, len(knots) - 1
     column = {name: i for i, name in enumerate(COST_NAMES)}
     G_rows, e_rows, components, blocks = [], [], [], []
     barrier_cols: dict[tuple[int, str], list[tuple[int, np.ndarray]]] = {}
     row = 0
-    for k, (knot, model, data) in enumerate(zip(problem.knots, models, datas)):
-        if knot.kind == "running":
-            cost_datas, dt = data.differential.costs.costs, model.dt
-        else:  # impulse and terminal knots carry their costs unscaled
-            cost_datas = data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs
-            dt = 1.0
+    for k, (knot, derivs) in enumerate(zip(problem.knots, knots)):
+        weight = {item: knot.costs.sum.costs[item].weight for item in knot.costs.multipliers}
         # x_0 is given, so it has no condition; the terminal knot has no control.
-        grads = [("Lx", ndx)] if k > 0 else []
-        if k < n and model.nu:
-            grads.append(("Lu", model.nu))
-        for attr, size in grads:
+        grads = [(2, ndx)] if k > 0 else []
+        if derivs.Fu is not None:
+            grads.append((3, derivs.Fu.shape[1]))
+        for slot, size in grads:
             per_cost = np.zeros((size, len(COST_NAMES)))
-            weighted = np.zeros(size)
-            for item, factor in knot.costs.multipliers.items():
+            rest = np.zeros(size)
+            for entry in derivs.items:
+                item, factor, grad = entry[0], entry[1], entry[slot]
                 if term_of(item) in column:
-                    grad = dt * np.asarray(getattr(cost_datas[item], attr))
                     per_cost[:, column[term_of(item)]] += factor * grad
-                    weighted += knot.costs.sum.costs[item].weight * grad
-                elif term_of(item) in BARRIERS:
-                    grad = dt * np.asarray(getattr(cost_datas[item], attr))
-                    if np.any(grad):
+                else:
+                    rest += weight[item] * grad
+                    if term_of(item) in BARRIERS and np.any(grad):
                         barrier_cols.setdefault((k, item), []).append((row, grad))
             G_rows.append(per_cost)
-            e_rows.append(np.asarray(getattr(data, attr)) - weighted)
-            components.append(np.arange(size) + (0 if attr == "Lx" else ndx))
+            e_rows.append(rest)
+            components.append(np.arange(size) + (0 if slot == 2 else ndx))
             # The costate blocks of these rows: (first row, costate block, matrix).
-            if attr == "Lu":
-                blocks.append((row, k, np.asarray(data.Fu).T))
+            if slot == 3:
+                blocks.append((row, k, derivs.Fu.T))
             else:
                 if k < n:
-                    blocks.append((row, k, np.asarray(data.Fx).T))
+                    blocks.append((row, k, derivs.Fx.T))
                 blocks.append((row, k - 1, -np.eye(ndx)))
             row += size
     B = sp.lil_matrix((row, n * ndx))
@@ -208,13 +238,15 @@ class KKTResidualIOC:
     pin it down: its relative standard error (residual noise over the curvature along it, the
     others, the multipliers and the costates re-fitted) is below `max_relative_error`.
     Unidentifiable weights are held at their start value and the rest re-fitted, so no value the
-    data do not determine is returned as if they did.
+    data do not determine is returned as if they did. backend: the derivatives' source,
+    Crocoddyl's action models or the CasADi functions of the same OCP.
     """
 
     def __init__(self, free: tuple[str, ...] = COST_NAMES, start: CostWeights | None = None,
                  normalise: str = "a5_torque", barriers: str = "multipliers",
-                 max_relative_error: float = 0.1) -> None:
+                 max_relative_error: float = 0.1, backend: str = "crocoddyl") -> None:
         self.free = tuple(free)
+        self.backend = backend
         self.start = start
         self.normalise = normalise
         self.barriers = barriers
@@ -227,6 +259,8 @@ class KKTResidualIOC:
                            "or 'sum'")
         if self.barriers not in ("multipliers", "fixed"):
             raise FitError(f"barriers={self.barriers!r}: use 'multipliers' or 'fixed'")
+        if self.backend not in ("crocoddyl", "casadi"):
+            raise FitError(f"backend={self.backend!r}: use 'crocoddyl' or 'casadi'")
 
     def fit(self, demonstration: Demonstration) -> KKTResidualIOC:
         """Fit the weights to a demonstration; results in weights_, residual_, identifiability_."""
@@ -234,7 +268,7 @@ class KKTResidualIOC:
 
         started = time.perf_counter()
         self._check()
-        st = stationarity(demonstration.simulation.problem, demonstration.xs, demonstration.us)
+        st = stationarity(demonstration.simulation.problem, demonstration.xs, demonstration.us, self.backend)
         self.fit_stationarity(st, demonstration.label)
         self.demonstration_ = demonstration
         self.fit_time_s_ = time.perf_counter() - started

@@ -94,6 +94,35 @@ def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.
     return sim, solution
 
 
+def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
+                   max_iterations: int = 1000, constraints: str = "soft",
+                   use_cache: bool = True) -> tuple[Simulation, Solution, dict]:
+    """The same OCP by CasADi multiple shooting and IPOPT, from the same guess as FDDP.
+
+    Returns the simulation, the solution and IPOPT's extras (status, largest constraint
+    violation, active inequalities); a converged solution is cached with its extras.
+    """
+    from forward.casadi_problem import CasadiGaitProblem
+
+    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads=1)
+    key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}"
+    path = cache_dir() / "simulation" / f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+    extras_path = path.with_suffix(".json")
+    if use_cache and path.exists() and extras_path.exists():
+        return sim, load_solution(path), json.loads(extras_path.read_text())
+    nlp = CasadiGaitProblem(sim.problem, constraints, max_iterations=max_iterations)
+    result = nlp.solve(weights)
+    extras = {"backend": "casadi", "constraints": constraints, "ipopt_status": result.status,
+              "constraint_violation_max": result.constraint_violation_max,
+              "active_constraints": result.active_constraints}
+    if result.solution.converged:
+        from ioc.atomic import write_file
+
+        save_solution(result.solution, path)
+        write_file(extras_path, lambda tmp: tmp.write_text(json.dumps(extras)))
+    return sim, result.solution, extras
+
+
 _ARRAYS = ("time_s", "xs", "us", "phase_index")
 _HEADER = ("kinds", "contacts", "cost_terms", "converged", "iterations", "stop", "solve_time_s",
            "dynamics_gap_max", "reason", "nq")

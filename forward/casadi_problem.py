@@ -1,0 +1,372 @@
+"""The gait OCP of `forward.gait_problem` in CasADi multiple shooting, solved by IPOPT.
+
+Same knots, same cost items (`forward.cost_spec`), same weights, read from the built Crocoddyl
+problem, so both backends solve one OCP. The dynamics are in inverse form: a running knot's
+decision variables are its state, acceleration, torques and the phase's contact forces, tied by
+RNEA(q, v, a) = S^T tau + sum J^T f, Crocoddyl's contact condition (a contact's acceleration is
+-Kd times its velocity) and the semi-implicit Euler step of IntegratedActionModelEuler. A
+heel-strike knot keeps q and jumps v: M (v+ - v-) = J^T Lambda with the new contacts at rest.
+Configurations are tangent increments on a fixed linearisation point per knot, so IPOPT never
+sees a quaternion. `soft` penalises what FDDP penalises; `hard` makes the friction cones, the
+joint limits, the floor and the ground clearance inequalities.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+
+import casadi as ca
+import numpy as np
+
+from forward.casadi_dynamics import SymbolicModel
+from forward.cost_spec import CostItem
+from forward.costs import joint_bounds
+from forward.gait_problem import BAUMGARTE_GAINS, GaitProblem
+from forward.phase_plan import FOOT_POINTS
+from forward.solution import Solution
+from forward.weights import CostWeights
+
+import os
+EXPAND = os.environ.get("CAS_EXPAND", "1") == "1"
+MODES = ("soft", "hard")
+# In hard mode these terms are inequalities instead of penalties.
+HARD_TERMS = ("friction_cone", "joint_limits", "floor", "a3_clearance")
+
+
+@dataclass
+class IpoptResult:
+    """IPOPT's answer next to the gait solution: its status and the largest constraint violation."""
+
+    solution: Solution
+    status: str
+    constraint_violation_max: float
+    active_constraints: dict[str, int]  # hard mode: inequality family -> knots where it binds
+
+
+class KnotFunctions:
+    """SX functions of one knot signature (contacts, items, kind) shared by the knots that have it."""
+
+    def __init__(self, sym: SymbolicModel, gp: GaitProblem, kind: str, contacts: dict[str, str],
+                 items: list[CostItem], dt_s: float, mode: str) -> None:
+        nq, nv = sym.nq, sym.nv
+        self.items = [i for i in items if not (mode == "hard" and i.term in HARD_TERMS)]
+        # A terminal knot has no dynamics, hence no contact forces.
+        self.contacts = dict(sorted(contacts.items())) if kind != "terminal" else {}
+        self.sizes = [6 if k == "6D" else 3 for k in self.contacts.values()]
+        nf = sum(self.sizes)
+        qbar, dq, v = ca.SX.sym("qbar", nq), ca.SX.sym("dq", nv), ca.SX.sym("v", nv)
+        a, tau, f = ca.SX.sym("a", nv), ca.SX.sym("tau", nv - 6), ca.SX.sym("f", nf)
+        w = ca.SX.sym("w", len(self.items))
+        q = sym.integrate(qbar, dq)
+        frames = {p: gp.contact_frame(p, k) for p, k in self.contacts.items()}
+        jacobians = {p: sym.frame_jacobian(q, frames[p])[: s, :] for p, s in zip(self.contacts, self.sizes)}
+        forces, row = {}, 0
+        for p, s in zip(self.contacts, self.sizes):
+            forces[p] = f[row: row + s]
+            row += s
+        values = ca.vertcat(*[self._cost(sym, gp, item, q, v, tau, forces) for item in self.items])
+        scale = dt_s if kind == "running" else 1.0
+        cost = scale * ca.dot(w, values) if self.items else ca.SX(0)
+        self.cost = ca.Function("cost", [qbar, dq, v, a, tau, f, w], [cost])
+        self.terms = ca.Function("terms", [qbar, dq, v, a, tau, f], [scale * values if self.items else ca.SX(0, 1)])
+        generalized = sum((jacobians[p].T @ forces[p] for p in self.contacts), ca.SX.zeros(nv))
+        if kind == "running":
+            dynamics = sym.rnea(q, v, a) - ca.vertcat(ca.SX.zeros(6), tau) - generalized
+            rest = [self._contact_acceleration(sym, q, v, a, frames[p], s) for p, s in zip(self.contacts, self.sizes)]
+        elif kind == "impulse":
+            # Here `a` holds v+ and `f` the impulses: M (v+ - v) = J^T Lambda, the new contacts at rest.
+            zero = ca.SX.zeros(nv)
+            dynamics = sym.rnea(q, zero, a - v) - sym.rnea(q, zero, zero) - generalized
+            rest = [jacobians[p] @ a for p in self.contacts]
+        else:
+            dynamics, rest = ca.SX(0, 1), []
+        self.equalities = ca.Function("eq", [qbar, dq, v, a, tau, f], [ca.vertcat(dynamics, *rest)])
+        self.inequalities, self.bounds = self._hard(sym, gp, items, q, forces, mode)
+        self.inequality = ca.Function("ineq", [qbar, dq, v, a, tau, f], [self.inequalities])
+
+    @staticmethod
+    def _contact_acceleration(sym: SymbolicModel, q, v, a, frame: int, size: int) -> ca.SX:
+        """Crocoddyl's contact condition: the contact's acceleration + Kd times its velocity = 0.
+
+        A point contact's acceleration is the classical one; a 6D contact's is the spatial one
+        (the classical minus omega x v), both in world-aligned axes.
+        """
+        eps = ca.SX.sym("eps")
+        moving = sym.frame_velocity(sym.integrate(q, eps * v), v + eps * a, frame)
+        velocity = ca.substitute(moving, eps, 0.0)
+        rate = ca.substitute(ca.jacobian(moving, eps), eps, 0.0)
+        if size == 6:
+            rate = ca.vertcat(rate[:3] - ca.cross(velocity[3:], velocity[:3]), rate[3:])
+        return rate[:size] + BAUMGARTE_GAINS[1] * velocity[:size]
+
+    def _cost(self, sym: SymbolicModel, gp: GaitProblem, item: CostItem, q, v, tau, forces) -> ca.SX:
+        """The item's unweighted activation value, as Crocoddyl computes it."""
+        model = gp.model
+        kind = item.kind
+        if kind == "com_position":
+            return 0.5 * ca.sumsqr(sym.com(q) - item.target)
+        if kind == "point_position":
+            return 0.5 * ca.sumsqr(sym.frame_placement(q, model.getFrameId(item.point))[1] - item.target)
+        if kind == "point_above":
+            z = sym.frame_placement(q, model.getFrameId(item.point))[1][2]
+            return 0.5 * ca.fmin(z - item.target, 0.0) ** 2
+        if kind == "point_velocity":
+            return 0.5 * ca.sumsqr(sym.frame_velocity(q, v, model.getFrameId(item.point), "local"))
+        if kind == "control":
+            return 0.5 * ca.sumsqr(tau)
+        if kind == "posture":
+            return 0.5 * ca.sumsqr(sym.difference(ca.DM(item.target), q)[3:])
+        if kind == "joint_limits":
+            lower, upper = joint_bounds(model)
+            joints = q[7:]
+            return 0.5 * (ca.sumsqr(ca.fmin(joints - lower[6: model.nv], 0.0))
+                          + ca.sumsqr(ca.fmax(joints - upper[6: model.nv], 0.0)))
+        if kind == "contact_cone":
+            _, cone = gp.contact_cone(item.point, self.contacts[item.point])
+            r = ca.DM(cone.A) @ forces[item.point]
+            return 0.5 * (ca.sumsqr(ca.fmin(r - cone.lb, 0.0)) + ca.sumsqr(ca.fmax(r - cone.ub, 0.0)))
+        return 0.5 * ca.sumsqr(v)
+
+    def _hard(self, sym, gp, items, q, forces, mode):
+        """Hard mode's inequalities g(x) with their bounds (lower, upper) and family names."""
+        rows, lower, upper, self.families = [], [], [], []
+        if mode != "hard":
+            return ca.SX(0, 1), (np.zeros(0), np.zeros(0))
+        for item in items:
+            if item.term not in HARD_TERMS or item.kind == "joint_limits":
+                continue
+            if item.kind == "point_above":
+                rows.append(sym.frame_placement(q, gp.model.getFrameId(item.point))[1][2])
+                lower.append([item.target])
+                upper.append([np.inf])
+            else:
+                _, cone = gp.contact_cone(item.point, self.contacts[item.point])
+                rows.append(ca.DM(cone.A) @ forces[item.point])
+                lower.append(np.maximum(cone.lb, -np.inf))
+                upper.append(np.minimum(cone.ub, np.inf))
+            self.families += [item.term] * (len(lower[-1]))
+        if not rows:
+            return ca.SX(0, 1), (np.zeros(0), np.zeros(0))
+        return ca.vertcat(*rows), (np.concatenate(lower), np.concatenate(upper))
+
+
+class CasadiGaitProblem:
+    """A built GaitProblem's OCP as an IPOPT NLP; weights are parameters, so re-solving never rebuilds."""
+
+    def __init__(self, problem: GaitProblem, constraints: str = "soft", max_iterations: int = 1000,
+                 tol: float = 1e-6, verbose: bool = False, build: bool = True) -> None:
+        if constraints not in MODES:
+            raise ValueError(f"constraints must be one of {', '.join(MODES)}, got {constraints!r}")
+        self.source = problem
+        self.mode = constraints
+        self.sym = SymbolicModel(problem.model)
+        self.max_iterations = max_iterations
+        self.tol = tol
+        self.verbose = verbose
+        self.knot_functions = self._knot_functions()
+        self.qbar = self._linearisation_points()
+        if build:  # the NLP itself; its derivatives alone (forward.casadi_derivatives) need only the knots
+            self._build()
+
+    # --- structure -------------------------------------------------------------------------
+    def _knot_functions(self) -> list[KnotFunctions]:
+        gp, cache, out = self.source, {}, []
+        for knot in gp.knots:
+            phase = gp.plan.phases[knot.phase]
+            items = knot.costs.items
+            key = (knot.kind, knot.phase, tuple((i.name, i.multiplier) for i in items))
+            if key not in cache:
+                dt = gp.plan.dt_s if knot.kind == "running" else 0.0
+                cache[key] = KnotFunctions(self.sym, gp, knot.kind, phase.contacts, items, dt, self.mode)
+            out.append(cache[key])
+        return out
+
+    def _linearisation_points(self) -> list[np.ndarray]:
+        from forward.gait_problem import interpolated_guess
+
+        nq = self.sym.nq
+        return [x[:nq].copy() for x in interpolated_guess(self.source.model, self.source.plan, self.source.problem)]
+
+    def _build(self) -> None:
+        sym, gp, opti = self.sym, self.source, ca.Opti()
+        nq, nv, nu, dt = sym.nq, sym.nv, sym.nv - 6, gp.plan.dt_s
+        x0 = np.asarray(gp.plan.x0, dtype=float)
+        self.qbar[0] = x0[:nq].copy()
+        qbar_s, dq_s, qbar_n, dq_n, v_n = (ca.SX.sym(n, m) for n, m in
+                                           (("qb", nq), ("dq", nv), ("qb1", nq), ("dq1", nv), ("vn", nv)))
+        step = sym.difference(sym.integrate(sym.integrate(qbar_s, dq_s), v_n * dt), sym.integrate(qbar_n, dq_n))
+        hold = sym.difference(sym.integrate(qbar_s, dq_s), sym.integrate(qbar_n, dq_n))
+        f_step = ca.Function("step", [qbar_s, dq_s, qbar_n, dq_n, v_n], [step])
+        f_hold = ca.Function("hold", [qbar_s, dq_s, qbar_n, dq_n], [hold])
+        n = len(gp.knots)
+        self.dq = [ca.DM.zeros(nv)] + [opti.variable(nv) for _ in range(n - 1)]
+        self.v = [ca.DM(x0[nq:])] + [opti.variable(nv) for _ in range(n - 1)]
+        self.a, self.tau, self.f, self.w = [], [], [], []
+        gaps, inequalities, families = [], [], []
+        cost = 0
+        lower_q, upper_q = gp.model.lowerPositionLimit[7:], gp.model.upperPositionLimit[7:]
+        for k, (knot, fn) in enumerate(zip(gp.knots, self.knot_functions)):
+            qb, dq, v = ca.DM(self.qbar[k]), self.dq[k], self.v[k]
+            nf = sum(fn.sizes)
+            a = opti.variable(nv) if knot.kind == "running" else (self.v[k + 1] if knot.kind == "impulse" else ca.DM.zeros(nv))
+            tau = opti.variable(nu) if knot.kind == "running" else ca.DM.zeros(nu)
+            f = opti.variable(nf) if nf else ca.DM.zeros(0)
+            w = opti.parameter(len(fn.items))
+            self.a.append(a)
+            self.tau.append(tau)
+            self.f.append(f)
+            self.w.append(w)
+            cost = cost + fn.cost(qb, dq, v, a, tau, f, w)
+            if knot.kind != "terminal":
+                opti.subject_to(fn.equalities(qb, dq, v, a, tau, f) == 0)
+                qn = ca.DM(self.qbar[k + 1])
+                if knot.kind == "running":
+                    opti.subject_to(self.v[k + 1] == v + a * dt)
+                    gap = f_step(qb, dq, qn, self.dq[k + 1], self.v[k + 1])
+                else:
+                    gap = f_hold(qb, dq, qn, self.dq[k + 1])
+                opti.subject_to(gap == 0)
+                gaps.append(gap)
+            if self.mode == "hard":
+                g = fn.inequality(qb, dq, v, a, tau, f)
+                if g.shape[0]:
+                    lb, ub = fn.bounds
+                    opti.subject_to(opti.bounded(lb, g, ub))
+                    inequalities.append((k, g, lb, ub, fn.families))
+                if k > 0:
+                    opti.subject_to(opti.bounded(lower_q - self.qbar[k][7:], dq[6:], upper_q - self.qbar[k][7:]))
+                    inequalities.append((k, dq[6:] + self.qbar[k][7:], lower_q, upper_q, ["joint_limits"] * nu))
+        opti.minimize(cost)
+        options = {"expand": EXPAND, "ipopt.max_iter": self.max_iterations, "ipopt.tol": self.tol,
+                   "ipopt.constr_viol_tol": 0.1 * self.tol,
+                   "ipopt.print_level": 5 if self.verbose else 0, "print_time": False,
+                   "ipopt.linear_solver": "mumps"}
+        opti.solver("ipopt", options)
+        self.opti, self.cost, self.gaps, self.inequalities = opti, cost, gaps, inequalities
+
+    # --- solving ----------------------------------------------------------------------------
+    def set_weights(self, weights: CostWeights) -> None:
+        """The weight of every item: its term's weight times its multiplier, as in the FDDP models."""
+        gp = self.source
+        values = {**asdict(gp.physical), **weights.as_dict()}
+        for fn, w in zip(self.knot_functions, self.w):
+            self.opti.set_value(w, [values[i.term] * i.multiplier for i in fn.items])
+
+    def solve(self, weights: CostWeights | None = None, warm: Solution | None = None) -> IpoptResult:
+        """Solve from a solution (FDDP's, or a previous IPOPT one) or the phase-end-posture guess."""
+        self.set_weights(weights or self.source.weights)
+        self._initial_guess(warm)
+        start = time.perf_counter()
+        try:
+            self.opti.solve()
+            value = self.opti.value
+        except RuntimeError:
+            value = self.opti.debug.value
+        elapsed = time.perf_counter() - start
+        return self._read(value, elapsed)
+
+    def evaluate(self, trajectory: Solution, weights: CostWeights | None = None) -> IpoptResult:
+        """The NLP's cost terms and constraint residuals at a trajectory (e.g. FDDP's), unsolved."""
+        self.set_weights(weights or self.source.weights)
+        self._initial_guess(trajectory)
+        return self._read(lambda x: self.opti.value(x, self.opti.initial()), 0.0, solved=False)
+
+    def _initial_guess(self, warm: Solution | None) -> None:
+        import pinocchio as pin
+
+        gp, opti, model = self.source, self.opti, self.source.model
+        nq, dt = self.sym.nq, gp.plan.dt_s
+        if warm is None:
+            from forward.gait_problem import interpolated_guess
+
+            xs = np.array(interpolated_guess(model, gp.plan, gp.problem))
+            us = np.array([np.zeros(self.sym.nv - 6)] * len(xs))
+            forces = None
+        else:
+            xs, us, forces = warm.xs, np.nan_to_num(warm.us), warm.forces_n
+        mass = float(pin.computeTotalMass(model))
+        for k, knot in enumerate(gp.knots):
+            if k > 0:
+                opti.set_initial(self.dq[k], pin.difference(model, self.qbar[k], xs[k][:nq]))
+                opti.set_initial(self.v[k], xs[k][nq:])
+            if knot.kind == "running":
+                opti.set_initial(self.a[k], (xs[k + 1][nq:] - xs[k][nq:]) / dt)
+                opti.set_initial(self.tau[k], us[k])
+                fn = self.knot_functions[k]
+                guess = (self._warm_forces(xs[k], xs[k + 1], us[k], fn) if warm is not None
+                         else [np.r_[0.0, 0.0, 9.81 * mass / len(fn.sizes), np.zeros(s - 3)] for s in fn.sizes])
+                opti.set_initial(self.f[k], np.concatenate(guess))
+
+    def _warm_forces(self, x: np.ndarray, x_next: np.ndarray, tau: np.ndarray, fn: KnotFunctions) -> list[np.ndarray]:
+        """The contact wrenches that close RNEA at a knot of a given trajectory (least squares)."""
+        import pinocchio as pin
+
+        model, gp = self.source.model, self.source
+        nq, dt = self.sym.nq, gp.plan.dt_s
+        data = model.createData()
+        q, v = x[:nq], x[nq:]
+        a = (x_next[nq:] - v) / dt
+        rhs = pin.rnea(model, data, q, v, a) - np.r_[np.zeros(6), tau]
+        pin.computeJointJacobians(model, data, q)
+        pin.updateFramePlacements(model, data)
+        blocks = [pin.getFrameJacobian(model, data, gp.contact_frame(p, k), pin.LOCAL_WORLD_ALIGNED)[:s]
+                  for (p, k), s in zip(fn.contacts.items(), fn.sizes)]
+        if not blocks:
+            return []
+        f = np.linalg.lstsq(np.vstack(blocks).T, rhs, rcond=None)[0]
+        return np.split(f, np.cumsum(fn.sizes)[:-1])
+
+    def _read(self, value, elapsed: float, solved: bool = True) -> IpoptResult:
+        import pinocchio as pin
+
+        gp, model = self.source, self.source.model
+        nq, nv = self.sym.nq, self.sym.nv
+        n = len(gp.knots)
+        xs = np.zeros((n, nq + nv))
+        us = np.full((n, nv - 6), np.nan)
+        forces = {p: np.zeros((n, 3)) for p in FOOT_POINTS}
+        terms: dict[str, float] = {}
+        contacts = [dict(gp.plan.phases[knot.phase].contacts) for knot in gp.knots]
+        for k, (knot, fn) in enumerate(zip(gp.knots, self.knot_functions)):
+            dq, v = np.asarray(value(self.dq[k])).ravel(), np.asarray(value(self.v[k])).ravel()
+            xs[k] = np.concatenate([pin.integrate(model, self.qbar[k], dq), v])
+            a, tau, f = (np.asarray(value(x)).ravel() for x in (self.a[k], self.tau[k], self.f[k]))
+            if knot.kind == "running":
+                us[k] = tau
+                row = 0
+                for point, size in zip(fn.contacts, fn.sizes):
+                    forces[point][k] = f[row: row + 3]
+                    row += size
+            else:
+                for series in forces.values():
+                    series[k] = np.nan
+            w = np.asarray(value(self.w[k])).ravel()
+            values = np.asarray(fn.terms(self.qbar[k], dq, v, a, tau, f)).ravel() * w
+            for item, val in zip(fn.items, values):
+                terms[item.term] = terms.get(item.term, 0.0) + float(val)
+        stats = self.opti.stats() if solved else {"return_status": "not solved"}
+        status = str(stats.get("return_status", "unknown"))
+        g, lbg, ubg = (np.asarray(value(x)).ravel() for x in (self.opti.g, self.opti.lbg, self.opti.ubg))
+        violation = float(max(np.max(np.maximum(lbg - g, 0.0), initial=0.0), np.max(np.maximum(g - ubg, 0.0), initial=0.0)))
+        gap = max((float(np.max(np.abs(np.asarray(value(x))))) for x in self.gaps), default=0.0)
+        active: dict[str, int] = {}
+        for k, expr, lb, ub, families in self.inequalities:
+            val = np.asarray(value(expr)).ravel()
+            for family, x, lo, hi in zip(families, val, lb, ub):
+                if min(abs(x - lo), abs(hi - x)) < 1e-6:
+                    active[family] = active.get(family, 0) + 1
+        converged = status == "Solve_Succeeded"
+        iterations = stats.get("iter_count", 0)
+        solution = Solution(
+            time_s=np.array([self._time(k) for k in range(n)]), xs=xs, us=us, forces_n=forces,
+            kinds=[k.kind for k in gp.knots], contacts=contacts,
+            phase_index=np.array([k.phase for k in gp.knots]), cost_terms=terms, converged=converged,
+            iterations=int(iterations), stop=float(stats["iterations"]["inf_du"][-1]) if stats.get("iterations") else np.nan,
+            solve_time_s=elapsed, dynamics_gap_max=gap, nq=nq,
+            reason="" if converged else f"IPOPT stopped with status {status}")
+        return IpoptResult(solution, status, violation, active)
+
+    def _time(self, k: int) -> float:
+        dt = self.source.plan.dt_s
+        return dt * sum(1 for knot in self.source.knots[:k] if knot.kind == "running")

@@ -1,0 +1,125 @@
+"""The CasADi/IPOPT backend against the Crocoddyl/FDDP one on a short piece of s02's gait.
+
+Both read the same cost specification, so at FDDP's trajectory the NLP must give Crocoddyl's cost
+terms and satisfy its own constraints; solved, both must land on the same optimum; in hard mode
+the inequalities hold.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from forward.casadi_derivatives import knot_derivatives
+from forward.casadi_problem import CasadiGaitProblem
+from forward.gait_problem import GaitProblem
+from forward.gait_solver import GaitSolver
+from forward.phase_plan import PhasePlan
+from ioc.gait_plan import plan_from_reference
+from ioc.kkt import KKTResidualIOC, _crocoddyl_derivatives, stationarity
+from ioc.reference import build_reference
+from ioc.weights import load_weights
+
+
+@pytest.fixture(scope="module")
+def s02():
+    reference = build_reference("s02", "normal")
+    return reference.model(), plan_from_reference(reference)
+
+
+def _piece(s02, n_phases: int) -> GaitProblem:
+    model, plan = s02
+    return GaitProblem(model, PhasePlan(plan.x0, plan.dt_s, plan.phases[:n_phases]), load_weights("paper-e0"))
+
+
+@pytest.fixture(scope="module")
+def fddp(s02):
+    problem = _piece(s02, 2)
+    # A tight stop: the default 1e-5 leaves this piece's cost 10 % above its optimum.
+    solver = GaitSolver(problem, max_iterations=500, th_stop=1e-12)
+    return problem, solver.solve()
+
+
+@pytest.fixture(scope="module")
+def soft(fddp):
+    return CasadiGaitProblem(fddp[0], "soft")
+
+
+def test_the_nlp_at_fddps_trajectory_has_crocoddyls_costs_and_no_violation(fddp, soft) -> None:
+    problem, solution = fddp
+    assert solution.converged, solution.reason
+    at = soft.evaluate(solution)
+    assert at.solution.cost_terms.keys() == solution.cost_terms.keys()
+    for term, value in solution.cost_terms.items():
+        assert at.solution.cost_terms[term] == pytest.approx(value, rel=1e-8, abs=1e-12), term
+    # Same dynamics: FDDP's states, torques and contact forces satisfy the NLP's equalities.
+    assert at.constraint_violation_max < 1e-8
+
+
+def test_ipopt_from_the_guess_finds_fddps_optimum(fddp, soft) -> None:
+    _, solution = fddp
+    result = soft.solve()
+    assert result.status == "Solve_Succeeded", result.status
+    assert result.constraint_violation_max < 1e-6
+    assert result.solution.cost == pytest.approx(solution.cost, rel=1e-4)
+    rms_deg = np.degrees(np.sqrt(np.mean((result.solution.q()[:, 7:] - solution.q()[:, 7:]) ** 2)))
+    assert rms_deg < 0.5
+    assert result.solution.dynamics_gap_max < 1e-8
+
+
+def test_hard_mode_keeps_its_inequalities(fddp) -> None:
+    problem, solution = fddp
+    hard = CasadiGaitProblem(problem, "hard")
+    result = hard.solve(warm=solution)
+    assert result.status == "Solve_Succeeded", result.status
+    assert result.constraint_violation_max < 1e-6
+    physics = result.solution.physics(problem.model, problem.physical.friction_mu)
+    assert physics["min_normal_force_n"] >= -1e-5
+    assert physics["min_swing_clearance_m"] >= -1e-6
+    lower, upper = problem.model.lowerPositionLimit[7:], problem.model.upperPositionLimit[7:]
+    joints = result.solution.q()[:, 7:]
+    assert np.all(joints >= lower - 1e-6) and np.all(joints <= upper + 1e-6)
+    assert "friction_cone" not in result.solution.cost_terms
+
+
+def test_an_unknown_mode_is_refused(fddp) -> None:
+    with pytest.raises(ValueError, match="constraints must be one of soft, hard"):
+        CasadiGaitProblem(fddp[0], "stiff")
+
+
+@pytest.fixture(scope="module")
+def unfinished(s02):
+    """Five phases (a heel strike, a half-cycle end) after 30 FDDP iterations: far from optimal."""
+    problem = _piece(s02, 5)
+    solution = GaitSolver(problem, max_iterations=30).solve()
+    return problem, list(solution.xs), solution.controls()
+
+
+def test_casadi_derivatives_are_crocoddyls(unfinished) -> None:
+    """Per knot and cost item, the CasADi gradients and dynamics Jacobians equal calcDiff's."""
+    problem, xs, us = unfinished
+    ours = knot_derivatives(CasadiGaitProblem(problem, build=False), xs, us)
+    theirs = _crocoddyl_derivatives(problem, xs, us)
+    kinds = set()
+    for a, b in zip(theirs, ours):
+        kinds.add(a.kind)
+        by_name = {name: (lx, lu) for name, _, lx, lu in a.items}
+        assert sorted(by_name) == sorted(name for name, *_ in b.items)
+        for name, _, lx, lu in b.items:
+            for expected, got in zip(by_name[name], (lx, lu)):
+                assert np.allclose(got, expected, rtol=1e-6, atol=1e-6 * max(np.max(np.abs(expected), initial=0), 1e-9)), name
+        for attr in ("Fx", "Fu"):
+            expected, got = getattr(a, attr), getattr(b, attr)
+            assert (expected is None) == (got is None)
+            if expected is not None:
+                assert np.max(np.abs(got - expected)) < 1e-8 * np.max(np.abs(expected)), (a.kind, attr)
+    assert kinds == {"running", "impulse", "terminal"}
+
+
+def test_kkt_fits_agree_across_derivative_backends(unfinished) -> None:
+    problem, xs, us = unfinished
+    fits = [KKTResidualIOC().fit_stationarity(stationarity(problem, xs, us, backend)) for backend in ("crocoddyl", "casadi")]
+    a, b = (f.weights_.as_dict() for f in fits)
+    for name in a:
+        assert b[name] == pytest.approx(a[name], rel=1e-6), name
+    assert fits[1].residual_ == pytest.approx(fits[0].residual_, rel=1e-6)

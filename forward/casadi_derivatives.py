@@ -12,8 +12,9 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from forward.casadi_problem import CasadiGaitProblem, KnotFunctions
 from forward.casadi_dynamics import SymbolicModel
+from forward.casadi_knot import KnotFunctions
+from forward.casadi_problem import CasadiGaitProblem
 from forward.gait_problem import KnotDerivatives
 
 

@@ -20,18 +20,16 @@ import casadi as ca
 import numpy as np
 
 from forward.casadi_dynamics import SymbolicModel
-from forward.cost_spec import CostItem
-from forward.costs import joint_bounds
-from forward.gait_problem import BAUMGARTE_GAINS, GaitProblem
+from forward.casadi_knot import KnotFunctions
+from forward.gait_problem import GaitProblem
 from forward.phase_plan import FOOT_POINTS
 from forward.solution import Solution
 from forward.weights import CostWeights
 
-import os
-EXPAND = os.environ.get("CAS_EXPAND", "1") == "1"
 MODES = ("soft", "hard")
-# In hard mode these terms are inequalities instead of penalties.
-HARD_TERMS = ("friction_cone", "joint_limits", "floor", "a3_clearance")
+# Peak memory of building and solving the NLP, measured on s02 (60 knots of 20 ms: 3.1 GB).
+MEMORY_BASE_GB = 0.5
+MEMORY_PER_KNOT_GB = 0.045
 
 
 @dataclass
@@ -44,111 +42,32 @@ class IpoptResult:
     active_constraints: dict[str, int]  # hard mode: inequality family -> knots where it binds
 
 
-class KnotFunctions:
-    """SX functions of one knot signature (contacts, items, kind) shared by the knots that have it."""
+class NlpTooLarge(MemoryError):
+    """An NLP that would not fit in this machine's memory."""
 
-    def __init__(self, sym: SymbolicModel, gp: GaitProblem, kind: str, contacts: dict[str, str],
-                 items: list[CostItem], dt_s: float, mode: str) -> None:
-        nq, nv = sym.nq, sym.nv
-        self.items = [i for i in items if not (mode == "hard" and i.term in HARD_TERMS)]
-        # A terminal knot has no dynamics, hence no contact forces.
-        self.contacts = dict(sorted(contacts.items())) if kind != "terminal" else {}
-        self.sizes = [6 if k == "6D" else 3 for k in self.contacts.values()]
-        nf = sum(self.sizes)
-        qbar, dq, v = ca.SX.sym("qbar", nq), ca.SX.sym("dq", nv), ca.SX.sym("v", nv)
-        a, tau, f = ca.SX.sym("a", nv), ca.SX.sym("tau", nv - 6), ca.SX.sym("f", nf)
-        w = ca.SX.sym("w", len(self.items))
-        q = sym.integrate(qbar, dq)
-        frames = {p: gp.contact_frame(p, k) for p, k in self.contacts.items()}
-        jacobians = {p: sym.frame_jacobian(q, frames[p])[: s, :] for p, s in zip(self.contacts, self.sizes)}
-        forces, row = {}, 0
-        for p, s in zip(self.contacts, self.sizes):
-            forces[p] = f[row: row + s]
-            row += s
-        values = ca.vertcat(*[self._cost(sym, gp, item, q, v, tau, forces) for item in self.items])
-        scale = dt_s if kind == "running" else 1.0
-        cost = scale * ca.dot(w, values) if self.items else ca.SX(0)
-        self.cost = ca.Function("cost", [qbar, dq, v, a, tau, f, w], [cost])
-        self.terms = ca.Function("terms", [qbar, dq, v, a, tau, f], [scale * values if self.items else ca.SX(0, 1)])
-        generalized = sum((jacobians[p].T @ forces[p] for p in self.contacts), ca.SX.zeros(nv))
-        if kind == "running":
-            dynamics = sym.rnea(q, v, a) - ca.vertcat(ca.SX.zeros(6), tau) - generalized
-            rest = [self._contact_acceleration(sym, q, v, a, frames[p], s) for p, s in zip(self.contacts, self.sizes)]
-        elif kind == "impulse":
-            # Here `a` holds v+ and `f` the impulses: M (v+ - v) = J^T Lambda, the new contacts at rest.
-            zero = ca.SX.zeros(nv)
-            dynamics = sym.rnea(q, zero, a - v) - sym.rnea(q, zero, zero) - generalized
-            rest = [jacobians[p] @ a for p in self.contacts]
-        else:
-            dynamics, rest = ca.SX(0, 1), []
-        self.equalities = ca.Function("eq", [qbar, dq, v, a, tau, f], [ca.vertcat(dynamics, *rest)])
-        self.inequalities, self.bounds = self._hard(sym, gp, items, q, forces, mode)
-        self.inequality = ca.Function("ineq", [qbar, dq, v, a, tau, f], [self.inequalities])
 
-    @staticmethod
-    def _contact_acceleration(sym: SymbolicModel, q, v, a, frame: int, size: int) -> ca.SX:
-        """Crocoddyl's contact condition: the contact's acceleration + Kd times its velocity = 0.
+def check_memory(n_knots: int) -> None:
+    """Refuse, with the estimate, a knot count whose NLP would need more memory than is available."""
+    need_gb = MEMORY_BASE_GB + MEMORY_PER_KNOT_GB * n_knots
+    available_gb = available_memory_gb()
+    if need_gb > available_gb:
+        raise NlpTooLarge(f"the CasADi NLP of {n_knots} knots needs about {need_gb:.1f} GB "
+                          f"({MEMORY_PER_KNOT_GB * 1000:.0f} MB per knot) and {available_gb:.1f} GB are "
+                          "available: use a longer --dt or fewer phases")
 
-        A point contact's acceleration is the classical one; a 6D contact's is the spatial one
-        (the classical minus omega x v), both in world-aligned axes.
-        """
-        eps = ca.SX.sym("eps")
-        moving = sym.frame_velocity(sym.integrate(q, eps * v), v + eps * a, frame)
-        velocity = ca.substitute(moving, eps, 0.0)
-        rate = ca.substitute(ca.jacobian(moving, eps), eps, 0.0)
-        if size == 6:
-            rate = ca.vertcat(rate[:3] - ca.cross(velocity[3:], velocity[:3]), rate[3:])
-        return rate[:size] + BAUMGARTE_GAINS[1] * velocity[:size]
 
-    def _cost(self, sym: SymbolicModel, gp: GaitProblem, item: CostItem, q, v, tau, forces) -> ca.SX:
-        """The item's unweighted activation value, as Crocoddyl computes it."""
-        model = gp.model
-        kind = item.kind
-        if kind == "com_position":
-            return 0.5 * ca.sumsqr(sym.com(q) - item.target)
-        if kind == "point_position":
-            return 0.5 * ca.sumsqr(sym.frame_placement(q, model.getFrameId(item.point))[1] - item.target)
-        if kind == "point_above":
-            z = sym.frame_placement(q, model.getFrameId(item.point))[1][2]
-            return 0.5 * ca.fmin(z - item.target, 0.0) ** 2
-        if kind == "point_velocity":
-            return 0.5 * ca.sumsqr(sym.frame_velocity(q, v, model.getFrameId(item.point), "local"))
-        if kind == "control":
-            return 0.5 * ca.sumsqr(tau)
-        if kind == "posture":
-            return 0.5 * ca.sumsqr(sym.difference(ca.DM(item.target), q)[3:])
-        if kind == "joint_limits":
-            lower, upper = joint_bounds(model)
-            joints = q[7:]
-            return 0.5 * (ca.sumsqr(ca.fmin(joints - lower[6: model.nv], 0.0))
-                          + ca.sumsqr(ca.fmax(joints - upper[6: model.nv], 0.0)))
-        if kind == "contact_cone":
-            _, cone = gp.contact_cone(item.point, self.contacts[item.point])
-            r = ca.DM(cone.A) @ forces[item.point]
-            return 0.5 * (ca.sumsqr(ca.fmin(r - cone.lb, 0.0)) + ca.sumsqr(ca.fmax(r - cone.ub, 0.0)))
-        return 0.5 * ca.sumsqr(v)
+def available_memory_gb() -> float:
+    """MemAvailable from /proc/meminfo (physical memory where that file does not exist)."""
+    import os
 
-    def _hard(self, sym, gp, items, q, forces, mode):
-        """Hard mode's inequalities g(x) with their bounds (lower, upper) and family names."""
-        rows, lower, upper, self.families = [], [], [], []
-        if mode != "hard":
-            return ca.SX(0, 1), (np.zeros(0), np.zeros(0))
-        for item in items:
-            if item.term not in HARD_TERMS or item.kind == "joint_limits":
-                continue
-            if item.kind == "point_above":
-                rows.append(sym.frame_placement(q, gp.model.getFrameId(item.point))[1][2])
-                lower.append([item.target])
-                upper.append([np.inf])
-            else:
-                _, cone = gp.contact_cone(item.point, self.contacts[item.point])
-                rows.append(ca.DM(cone.A) @ forces[item.point])
-                lower.append(np.maximum(cone.lb, -np.inf))
-                upper.append(np.minimum(cone.ub, np.inf))
-            self.families += [item.term] * (len(lower[-1]))
-        if not rows:
-            return ca.SX(0, 1), (np.zeros(0), np.zeros(0))
-        return ca.vertcat(*rows), (np.concatenate(lower), np.concatenate(upper))
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) / 2**20
+    except OSError:
+        pass
+    return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**30
 
 
 class CasadiGaitProblem:
@@ -158,6 +77,8 @@ class CasadiGaitProblem:
                  tol: float = 1e-6, verbose: bool = False, build: bool = True) -> None:
         if constraints not in MODES:
             raise ValueError(f"constraints must be one of {', '.join(MODES)}, got {constraints!r}")
+        if build:
+            check_memory(len(problem.knots))
         self.source = problem
         self.mode = constraints
         self.sym = SymbolicModel(problem.model)
@@ -192,7 +113,6 @@ class CasadiGaitProblem:
         sym, gp, opti = self.sym, self.source, ca.Opti()
         nq, nv, nu, dt = sym.nq, sym.nv, sym.nv - 6, gp.plan.dt_s
         x0 = np.asarray(gp.plan.x0, dtype=float)
-        self.qbar[0] = x0[:nq].copy()
         qbar_s, dq_s, qbar_n, dq_n, v_n = (ca.SX.sym(n, m) for n, m in
                                            (("qb", nq), ("dq", nv), ("qb1", nq), ("dq1", nv), ("vn", nv)))
         step = sym.difference(sym.integrate(sym.integrate(qbar_s, dq_s), v_n * dt), sym.integrate(qbar_n, dq_n))
@@ -203,13 +123,16 @@ class CasadiGaitProblem:
         self.dq = [ca.DM.zeros(nv)] + [opti.variable(nv) for _ in range(n - 1)]
         self.v = [ca.DM(x0[nq:])] + [opti.variable(nv) for _ in range(n - 1)]
         self.a, self.tau, self.f, self.w = [], [], [], []
-        gaps, inequalities, families = [], [], []
+        gaps, inequalities = [], []
         cost = 0
         lower_q, upper_q = gp.model.lowerPositionLimit[7:], gp.model.upperPositionLimit[7:]
         for k, (knot, fn) in enumerate(zip(gp.knots, self.knot_functions)):
             qb, dq, v = ca.DM(self.qbar[k]), self.dq[k], self.v[k]
             nf = sum(fn.sizes)
-            a = opti.variable(nv) if knot.kind == "running" else (self.v[k + 1] if knot.kind == "impulse" else ca.DM.zeros(nv))
+            if knot.kind == "running":
+                a = opti.variable(nv)
+            else:  # an impulse knot's `a` is the velocity after it; a terminal knot has none
+                a = self.v[k + 1] if knot.kind == "impulse" else ca.DM.zeros(nv)
             tau = opti.variable(nu) if knot.kind == "running" else ca.DM.zeros(nu)
             f = opti.variable(nf) if nf else ca.DM.zeros(0)
             w = opti.parameter(len(fn.items))
@@ -238,10 +161,11 @@ class CasadiGaitProblem:
                     opti.subject_to(opti.bounded(lower_q - self.qbar[k][7:], dq[6:], upper_q - self.qbar[k][7:]))
                     inequalities.append((k, dq[6:] + self.qbar[k][7:], lower_q, upper_q, ["joint_limits"] * nu))
         opti.minimize(cost)
-        options = {"expand": EXPAND, "ipopt.max_iter": self.max_iterations, "ipopt.tol": self.tol,
+        # Expanded to SX: slower to build, several times faster per iteration (measured).
+        options = {"expand": True, "ipopt.max_iter": self.max_iterations, "ipopt.tol": self.tol,
                    "ipopt.constr_viol_tol": 0.1 * self.tol,
                    "ipopt.print_level": 5 if self.verbose else 0, "print_time": False,
-                   "ipopt.linear_solver": "mumps"}
+                   "ipopt.linear_solver": "mumps", "ipopt.sb": "yes"}
         opti.solver("ipopt", options)
         self.opti, self.cost, self.gaps, self.inequalities = opti, cost, gaps, inequalities
 
@@ -277,15 +201,14 @@ class CasadiGaitProblem:
 
         gp, opti, model = self.source, self.opti, self.source.model
         nq, dt = self.sym.nq, gp.plan.dt_s
-        if warm is None:
+        if warm is None:  # FDDP's guess: the phase-end postures in turn, quasi-static torques
             from forward.gait_problem import interpolated_guess
 
-            xs = np.array(interpolated_guess(model, gp.plan, gp.problem))
-            us = np.array([np.zeros(self.sym.nv - 6)] * len(xs))
-            forces = None
+            guess_xs = interpolated_guess(model, gp.plan, gp.problem)
+            xs = np.array(guess_xs)
+            us = [u if len(u) else np.zeros(self.sym.nv - 6) for u in gp.problem.quasiStatic(guess_xs[:-1])]
         else:
-            xs, us, forces = warm.xs, np.nan_to_num(warm.us), warm.forces_n
-        mass = float(pin.computeTotalMass(model))
+            xs, us = warm.xs, np.nan_to_num(warm.us)
         for k, knot in enumerate(gp.knots):
             if k > 0:
                 opti.set_initial(self.dq[k], pin.difference(model, self.qbar[k], xs[k][:nq]))
@@ -293,13 +216,11 @@ class CasadiGaitProblem:
             if knot.kind == "running":
                 opti.set_initial(self.a[k], (xs[k + 1][nq:] - xs[k][nq:]) / dt)
                 opti.set_initial(self.tau[k], us[k])
-                fn = self.knot_functions[k]
-                guess = (self._warm_forces(xs[k], xs[k + 1], us[k], fn) if warm is not None
-                         else [np.r_[0.0, 0.0, 9.81 * mass / len(fn.sizes), np.zeros(s - 3)] for s in fn.sizes])
+                guess = self._warm_forces(xs[k], xs[k + 1], us[k], self.knot_functions[k])
                 opti.set_initial(self.f[k], np.concatenate(guess))
 
     def _warm_forces(self, x: np.ndarray, x_next: np.ndarray, tau: np.ndarray, fn: KnotFunctions) -> list[np.ndarray]:
-        """The contact wrenches that close RNEA at a knot of a given trajectory (least squares)."""
+        """The contact wrenches that best close RNEA at a knot of a trajectory (least squares)."""
         import pinocchio as pin
 
         model, gp = self.source.model, self.source

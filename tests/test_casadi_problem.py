@@ -123,3 +123,11 @@ def test_kkt_fits_agree_across_derivative_backends(unfinished) -> None:
     for name in a:
         assert b[name] == pytest.approx(a[name], rel=1e-6), name
     assert fits[1].residual_ == pytest.approx(fits[0].residual_, rel=1e-6)
+
+
+def test_an_nlp_larger_than_the_memory_is_refused_up_front(fddp, monkeypatch) -> None:
+    import forward.casadi_problem as cp
+
+    monkeypatch.setattr(cp, "available_memory_gb", lambda: 1.0)
+    with pytest.raises(cp.NlpTooLarge, match=r"needs about \d+\.\d GB .* 1\.0 GB are available"):
+        CasadiGaitProblem(fddp[0], "soft")

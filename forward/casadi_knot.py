@@ -1,0 +1,126 @@
+"""One knot of the CasADi gait NLP: its cost items, dynamics equalities and hard inequalities as SX functions.
+
+Knots with the same signature (kind, contact set, items) share one set of functions; the
+targets are baked in per phase, the weights are inputs, so re-weighting never rebuilds.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from forward.casadi_dynamics import SymbolicModel
+from forward.cost_spec import CostItem
+from forward.costs import joint_bounds
+from forward.gait_problem import BAUMGARTE_GAINS, GaitProblem
+
+# In hard mode these terms are inequalities instead of penalties.
+HARD_TERMS = ("friction_cone", "joint_limits", "floor", "a3_clearance")
+
+
+class KnotFunctions:
+    """SX functions of one knot signature (contacts, items, kind) shared by the knots that have it."""
+
+    def __init__(self, sym: SymbolicModel, gp: GaitProblem, kind: str, contacts: dict[str, str],
+                 items: list[CostItem], dt_s: float, mode: str) -> None:
+        nq, nv = sym.nq, sym.nv
+        self.items = [i for i in items if not (mode == "hard" and i.term in HARD_TERMS)]
+        # A terminal knot has no dynamics, hence no contact forces.
+        self.contacts = dict(sorted(contacts.items())) if kind != "terminal" else {}
+        self.sizes = [6 if k == "6D" else 3 for k in self.contacts.values()]
+        nf = sum(self.sizes)
+        qbar, dq, v = ca.SX.sym("qbar", nq), ca.SX.sym("dq", nv), ca.SX.sym("v", nv)
+        a, tau, f = ca.SX.sym("a", nv), ca.SX.sym("tau", nv - 6), ca.SX.sym("f", nf)
+        w = ca.SX.sym("w", len(self.items))
+        q = sym.integrate(qbar, dq)
+        frames = {p: gp.contact_frame(p, k) for p, k in self.contacts.items()}
+        jacobians = {p: sym.frame_jacobian(q, frames[p])[: s, :] for p, s in zip(self.contacts, self.sizes)}
+        forces, row = {}, 0
+        for p, s in zip(self.contacts, self.sizes):
+            forces[p] = f[row: row + s]
+            row += s
+        values = ca.vertcat(*[self._cost(sym, gp, item, q, v, tau, forces) for item in self.items])
+        scale = dt_s if kind == "running" else 1.0
+        cost = scale * ca.dot(w, values) if self.items else ca.SX(0)
+        self.cost = ca.Function("cost", [qbar, dq, v, a, tau, f, w], [cost])
+        self.terms = ca.Function("terms", [qbar, dq, v, a, tau, f], [scale * values if self.items else ca.SX(0, 1)])
+        generalized = sum((jacobians[p].T @ forces[p] for p in self.contacts), ca.SX.zeros(nv))
+        if kind == "running":
+            dynamics = sym.rnea(q, v, a) - ca.vertcat(ca.SX.zeros(6), tau) - generalized
+            rest = [self._contact_acceleration(sym, q, v, a, frames[p], s) for p, s in zip(self.contacts, self.sizes)]
+        elif kind == "impulse":
+            # Here `a` holds v+ and `f` the impulses: M (v+ - v) = J^T Lambda, the new contacts at rest.
+            zero = ca.SX.zeros(nv)
+            dynamics = sym.rnea(q, zero, a - v) - sym.rnea(q, zero, zero) - generalized
+            rest = [jacobians[p] @ a for p in self.contacts]
+        else:
+            dynamics, rest = ca.SX(0, 1), []
+        self.equalities = ca.Function("eq", [qbar, dq, v, a, tau, f], [ca.vertcat(dynamics, *rest)])
+        inequalities, self.bounds = self._hard(sym, gp, items, q, forces, mode)
+        self.inequality = ca.Function("ineq", [qbar, dq, v, a, tau, f], [inequalities])
+
+    @staticmethod
+    def _contact_acceleration(sym: SymbolicModel, q, v, a, frame: int, size: int) -> ca.SX:
+        """Crocoddyl's contact condition: the contact's acceleration + Kd times its velocity = 0.
+
+        A point contact's acceleration is the classical one; a 6D contact's is the spatial one
+        (the classical minus omega x v), both in world-aligned axes.
+        """
+        eps = ca.SX.sym("eps")
+        moving = sym.frame_velocity(sym.integrate(q, eps * v), v + eps * a, frame)
+        velocity = ca.substitute(moving, eps, 0.0)
+        rate = ca.substitute(ca.jacobian(moving, eps), eps, 0.0)
+        if size == 6:
+            rate = ca.vertcat(rate[:3] - ca.cross(velocity[3:], velocity[:3]), rate[3:])
+        return rate[:size] + BAUMGARTE_GAINS[1] * velocity[:size]
+
+    def _cost(self, sym: SymbolicModel, gp: GaitProblem, item: CostItem, q, v, tau, forces) -> ca.SX:
+        """The item's unweighted activation value, as Crocoddyl computes it."""
+        model = gp.model
+        kind = item.kind
+        if kind == "com_position":
+            return 0.5 * ca.sumsqr(sym.com(q) - item.target)
+        if kind == "point_position":
+            return 0.5 * ca.sumsqr(sym.frame_placement(q, model.getFrameId(item.point))[1] - item.target)
+        if kind == "point_above":
+            z = sym.frame_placement(q, model.getFrameId(item.point))[1][2]
+            return 0.5 * ca.fmin(z - item.target, 0.0) ** 2
+        if kind == "point_velocity":
+            return 0.5 * ca.sumsqr(sym.frame_velocity(q, v, model.getFrameId(item.point), "local"))
+        if kind == "control":
+            return 0.5 * ca.sumsqr(tau)
+        if kind == "posture":
+            return 0.5 * ca.sumsqr(sym.difference(ca.DM(item.target), q)[3:])
+        if kind == "joint_limits":
+            lower, upper = joint_bounds(model)
+            joints = q[7:]
+            return 0.5 * (ca.sumsqr(ca.fmin(joints - lower[6: model.nv], 0.0))
+                          + ca.sumsqr(ca.fmax(joints - upper[6: model.nv], 0.0)))
+        if kind == "contact_cone":
+            _, cone = gp.contact_cone(item.point, self.contacts[item.point])
+            r = ca.DM(cone.A) @ forces[item.point]
+            return 0.5 * (ca.sumsqr(ca.fmin(r - cone.lb, 0.0)) + ca.sumsqr(ca.fmax(r - cone.ub, 0.0)))
+        return 0.5 * ca.sumsqr(v)
+
+    def _hard(self, sym: SymbolicModel, gp: GaitProblem, items: list[CostItem], q, forces,
+              mode: str) -> tuple[ca.SX, tuple[np.ndarray, np.ndarray]]:
+        """Hard mode's inequalities g(x) with their bounds (lower, upper) and family names."""
+        rows, lower, upper, self.families = [], [], [], []
+        if mode != "hard":
+            return ca.SX(0, 1), (np.zeros(0), np.zeros(0))
+        for item in items:
+            if item.term not in HARD_TERMS or item.kind == "joint_limits":
+                continue
+            if item.kind == "point_above":
+                rows.append(sym.frame_placement(q, gp.model.getFrameId(item.point))[1][2])
+                lower.append([item.target])
+                upper.append([np.inf])
+            else:
+                _, cone = gp.contact_cone(item.point, self.contacts[item.point])
+                rows.append(ca.DM(cone.A) @ forces[item.point])
+                lower.append(cone.lb)
+                upper.append(cone.ub)
+            self.families += [item.term] * (len(lower[-1]))
+        if not rows:
+            return ca.SX(0, 1), (np.zeros(0), np.zeros(0))
+        return ca.vertcat(*rows), (np.concatenate(lower), np.concatenate(upper))

@@ -78,7 +78,7 @@ class CasadiGaitProblem:
         if constraints not in MODES:
             raise ValueError(f"constraints must be one of {', '.join(MODES)}, got {constraints!r}")
         if build:
-            check_memory(len(problem.knots))
+            check_memory(problem.plan.n_action_models)
         self.source = problem
         self.mode = constraints
         self.sym = SymbolicModel(problem.model)

@@ -78,6 +78,11 @@ class PhasePlan:
         """Running knots over the cycle (impulse knots excluded)."""
         return sum(p.knots for p in self.phases)
 
+    @property
+    def n_action_models(self) -> int:
+        """Knots of the shooting problem: running, one impulse per heel strike, the terminal one."""
+        return self.n_knots + len(self.heel_strikes()) + 1
+
     def heel_strikes(self) -> list[int]:
         """Indices of the phases that start with a heel landing (a heel contact the previous lacks)."""
         out = []

@@ -42,7 +42,7 @@ def kkt_rows(subject_id: str) -> list[dict]:
 
 
 def backend_rows(subject_id: str, weights_name: str, dt_s: float = 0.02) -> list[dict]:
-    """FDDP and IPOPT (soft) on the same knots of the subject's cycle, both from the same guess."""
+    """FDDP and IPOPT (soft) on the same knots: IPOPT from FDDP's guess and from FDDP's solution."""
     from forward.casadi_problem import CasadiGaitProblem
     from ioc.simulate import build_simulation
     from ioc.weights import load_weights
@@ -53,16 +53,17 @@ def backend_rows(subject_id: str, weights_name: str, dt_s: float = 0.02) -> list
     start = time.perf_counter()
     nlp = CasadiGaitProblem(sim.problem, "soft")
     build_s = time.perf_counter() - start
-    ipopt = nlp.solve(weights).solution
+    cold = nlp.solve(weights).solution  # the first solve also expands and differentiates the NLP
+    warm = nlp.solve(weights, warm=fddp).solution
     label = f"{subject_id} {weights_name}, {sim.plan.n_knots} knots of {1000 * dt_s:.0f} ms"
     rows = [{"what": f"{label}: CasADi NLP build", "value": build_s, "unit": "s"}]
-    for name, sol in (("FDDP", fddp), ("IPOPT", ipopt)):
+    for name, sol in (("FDDP", fddp), ("IPOPT from the guess", cold), ("IPOPT from FDDP's solution", warm)):
         rows += [
-            {"what": f"{label}: {name} solve", "value": sol.solve_time_s, "unit": "s"},
-            {"what": f"{label}: {name} iterations", "value": sol.iterations, "unit": "iterations"},
-            {"what": f"{label}: {name} time per iteration", "value": 1e3 * sol.solve_time_s / max(sol.iterations, 1), "unit": "ms"},
-            {"what": f"{label}: {name} converged", "value": float(sol.converged), "unit": "1 = yes"},
-            {"what": f"{label}: {name} cost", "value": sol.cost, "unit": ""},
+            {"what": f"{label}: {name}, solve", "value": sol.solve_time_s, "unit": "s"},
+            {"what": f"{label}: {name}, iterations", "value": sol.iterations, "unit": "iterations"},
+            {"what": f"{label}: {name}, time per iteration", "value": 1e3 * sol.solve_time_s / max(sol.iterations, 1), "unit": "ms"},
+            {"what": f"{label}: {name}, converged", "value": float(sol.converged), "unit": "1 = yes"},
+            {"what": f"{label}: {name}, cost", "value": sol.cost, "unit": ""},
         ]
     return rows
 

@@ -102,8 +102,11 @@ def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: floa
     Returns the simulation, the solution and IPOPT's extras (status, largest constraint
     violation, active inequalities); a converged solution is cached with its extras.
     """
-    from forward.casadi_problem import CasadiGaitProblem
+    from forward.casadi_problem import CasadiGaitProblem, check_memory
+    from ioc.gait_plan import plan_from_reference
+    from ioc.reference import build_reference
 
+    check_memory(plan_from_reference(build_reference(subject_id, trial), dt_s).n_action_models)
     sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads=1)
     key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}"
     path = cache_dir() / "simulation" / f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"

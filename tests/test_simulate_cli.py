@@ -86,3 +86,24 @@ def test_a_solve_stopped_by_its_budget_says_so_and_caches_nothing(tmp_path) -> N
         assert key in report
     assert not out.exists()
     assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())
+
+
+def test_ipopt_stopped_by_its_budget_says_so_with_its_status_and_caches_nothing(tmp_path) -> None:
+    out = tmp_path / "out"
+    res = _ioc("simulate", "--subject", "s02", "--backend", "casadi", "--dt", "0.05", "--weights", "paper-e0",
+               "--max-iterations", "2", "--json", "--out", str(out))
+    assert res.returncode == 3, res.stderr
+    report = json.loads(res.stdout)  # nothing but the report on stdout (no IPOPT banner)
+    assert report["converged"] is False and report["iterations"] == 2
+    assert report["ipopt_status"] == "Maximum_Iterations_Exceeded"
+    assert report["constraint_violation_max"] > 0 and report["constraints"] == "soft"
+    assert "Maximum_Iterations_Exceeded" in report["reason"]
+    assert not out.exists()
+    assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())
+
+
+def test_an_nlp_too_large_for_the_machine_is_refused_with_its_estimate() -> None:
+    res = _ioc("simulate", "--subject", "s02", "--backend", "casadi", "--dt", "0.0005")
+    assert res.returncode == 2
+    assert "needs about" in res.stderr and "GB are available" in res.stderr and "--dt" in res.stderr
+    assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())

@@ -113,13 +113,16 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from ioc.synthetic import validate_synthetic
 
     report = validate_synthetic(get_subject(args.subject).id, seed=args.seed, base=args.weights,
-                                max_solves=args.max_solves, progress=not args.json)
+                                max_solves=args.max_solves, progress=not args.json, polish=not args.no_polish)
     if args.json:
         _print_json(report)
     else:
         status = "converged" if report["converged"] else f"NOT converged: {report['reason']}"
+        polish = report["polish"]
+        how = (f"FDDP then IPOPT ({polish['ipopt_status']}, {polish['iterations']} iterations, cost "
+               f"{polish['cost_fddp']:.6g} -> {polish['cost']:.6g})" if polish else "FDDP")
         print(f"{report['subject']}: synthetic gait with known weights ({report['base']} x factors, seed "
-              f"{report['seed']}; its solve {status})")
+              f"{report['seed']}; solved by {how}: {status})")
         print(f"  {'weight':<16} {'true':>10} {'KKT':>10} {'err %':>7} {'bilevel':>10} {'err %':>7}  identifiable")
         for name, row in report["weights"].items():
             print(f"  {name:<16} {row['true']:10.4g} {row['kkt']:10.4g} {100 * row['kkt_relative_error']:7.1f} "
@@ -164,5 +167,7 @@ def add_validate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", default="paper", choices=("paper", "paper-e6", "paper-e0"),
                    help="the weight set the true weights are drawn around (default paper)")
     p.add_argument("--max-solves", type=int, default=20, help="bilevel budget of forward solves")
+    p.add_argument("--no-polish", action="store_true",
+                   help="fit FDDP's gait as it is, without IPOPT's polish to a stationary point")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_cmd_validate)

@@ -4,6 +4,10 @@ The paper's weights (or another shipped set), each multiplied by a log-uniform f
 [0.3, 3] (fixed seed), generate a forward gait on the subject's problem; that gait is then the
 demonstration, and both fits start from the unscaled set. The torque weight
 is the normaliser, so its factor is drawn but fixed at the truth for both fits.
+
+FDDP alone leaves a full cycle short of its optimum (it stalls near stop 1e-3), and the KKT
+conditions hold only as well as the solve converged; so by default IPOPT (the same OCP in CasADi,
+exact Hessian) polishes FDDP's gait to a true stationary point before the fits see it.
 """
 
 from __future__ import annotations
@@ -26,8 +30,9 @@ def true_weights(seed: int = 0, base: str = "paper") -> CostWeights:
 
 
 def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "paper", max_solves: int = 20,
-                       max_iterations: int = 1000, progress: bool = False) -> dict:
-    """Simulate with known weights, fit KKT and bilevel to that gait, compare with the truth."""
+                       max_iterations: int = 1000, progress: bool = False, polish: bool = True,
+                       polish_iterations: int = 500) -> dict:
+    """Simulate with known weights (FDDP, then IPOPT's polish), fit KKT and bilevel, compare with the truth."""
     from ioc.bilevel import BilevelIOC
     from ioc.demonstration import from_solution
     from ioc.kkt import KKTResidualIOC
@@ -38,6 +43,16 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
     sim = build_simulation(subject_id, "normal", truth, max_iterations=max_iterations)
     sim.solver.fddp.th_stop = 1e-9  # the KKT conditions hold only as well as the solve converged
     solution = sim.solve()
+    polished = {}
+    if polish:
+        from forward.casadi_problem import CasadiGaitProblem
+
+        fddp_cost = solution.cost
+        result = CasadiGaitProblem(sim.problem, "soft", max_iterations=polish_iterations).solve(truth, warm=solution)
+        solution = result.solution
+        polished = {"ipopt_status": result.status, "iterations": solution.iterations,
+                    "solve_time_s": solution.solve_time_s, "cost_fddp": fddp_cost, "cost": solution.cost,
+                    "dynamics_gap_max": solution.dynamics_gap_max}
     demonstration = from_solution(sim, solution, f"{subject_id} synthetic gait (seed {seed})")
     start = load_weights(base)
     start = start.scaled({"a5_torque": truth.a5_torque / start.a5_torque})
@@ -51,7 +66,7 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
         rows[name] = {"true": true, "kkt": k, "kkt_relative_error": abs(k - true) / true, "kkt_identifiable": k_id,
                       "bilevel": b, "bilevel_relative_error": abs(b - true) / true, "bilevel_identifiable": b_id}
     return {"subject": subject_id, "seed": seed, "base": base, "converged": bool(solution.converged),
-            "reason": solution.reason,
+            "reason": solution.reason, "polish": polished,
             "iterations": solution.iterations, "weights": rows, "kkt_residual": kkt.residual_,
             "kkt_fit_time_s": kkt.fit_time_s_, "bilevel_loss": bilevel.loss_, "n_solves": bilevel.n_solves_,
             "bilevel_fit_time_s": bilevel.fit_time_s_}

@@ -39,7 +39,7 @@ class IpoptResult:
     solution: Solution
     status: str
     constraint_violation_max: float
-    active_constraints: dict[str, int]  # hard mode: inequality family -> knots where it binds
+    active_constraints: dict[str, int]  # hard mode: inequality family -> rows within 1e-6 of a bound
 
 
 class NlpTooLarge(MemoryError):

@@ -47,12 +47,14 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
     if polish:
         from forward.casadi_problem import CasadiGaitProblem
 
-        fddp_cost = solution.cost
         result = CasadiGaitProblem(sim.problem, "soft", max_iterations=polish_iterations).solve(truth, warm=solution)
-        solution = result.solution
-        polished = {"ipopt_status": result.status, "iterations": solution.iterations,
-                    "solve_time_s": solution.solve_time_s, "cost_fddp": fddp_cost, "cost": solution.cost,
-                    "dynamics_gap_max": solution.dynamics_gap_max}
+        ipopt = result.solution
+        # An unfinished IPOPT iterate may break the dynamics; then FDDP's gait stays the demonstration.
+        used = ipopt.dynamics_gap_max < 1e-6 and ipopt.cost < solution.cost
+        polished = {"ipopt_status": result.status, "iterations": ipopt.iterations, "used": used,
+                    "solve_time_s": ipopt.solve_time_s, "cost_fddp": solution.cost, "cost": ipopt.cost,
+                    "dynamics_gap_max": ipopt.dynamics_gap_max}
+        solution = ipopt if used else solution
     demonstration = from_solution(sim, solution, f"{subject_id} synthetic gait (seed {seed})")
     start = load_weights(base)
     start = start.scaled({"a5_torque": truth.a5_torque / start.a5_torque})

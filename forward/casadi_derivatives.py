@@ -15,7 +15,7 @@ import numpy as np
 from forward.casadi_dynamics import SymbolicModel
 from forward.casadi_knot import KnotFunctions
 from forward.casadi_problem import CasadiGaitProblem
-from forward.gait_problem import KnotDerivatives
+from forward.gait_problem import ItemGradients, KnotDerivatives
 
 
 class _Linearisation:
@@ -40,36 +40,37 @@ class _Linearisation:
                 v_next, q_next = a, q
             nxt = ca.vertcat(sym.difference(qnext, q_next), v_next)
             outputs += [eq, ca.jacobian(eq, x), ca.jacobian(eq, u), ca.jacobian(eq, y),
-                        ca.jacobian(nxt, x), ca.jacobian(nxt, u), ca.jacobian(nxt, y), q_next]
-        self.kind = kind
+                        ca.jacobian(nxt, x), ca.jacobian(nxt, u), ca.jacobian(nxt, y)]
         self.function = ca.Function("lin", [qbar, qnext, dq, v, tau, a, f], outputs)
         self.ny = nv + nf
 
 
 def knot_derivatives(nlp: CasadiGaitProblem, xs: list[np.ndarray], us: list[np.ndarray]) -> list[KnotDerivatives]:
     """Per knot, each item's gradients and the dynamics Jacobians at a trajectory (xs, us)."""
+    import pinocchio as pin
+
     gp, sym = nlp.source, nlp.sym
-    nq, nv = sym.nq, sym.nv
+    nq, nv, dt = sym.nq, sym.nv, gp.plan.dt_s
     cache: dict[int, _Linearisation] = {}
     out = []
     for k, (knot, fn) in enumerate(zip(gp.knots, nlp.knot_functions)):
         lin = cache.get(id(fn))
         if lin is None:
-            lin = cache[id(fn)] = _Linearisation(sym, fn, knot.kind, gp.plan.dt_s)
+            lin = cache[id(fn)] = _Linearisation(sym, fn, knot.kind, dt)
         q, v = np.asarray(xs[k][:nq]), np.asarray(xs[k][nq:])
         tau = np.asarray(us[k]) if knot.kind == "running" else np.zeros(nv - 6)
-        qnext = np.asarray(xs[k + 1][:nq]) if k + 1 < len(xs) else q
         zero_y = np.zeros(lin.ny)
-        res = lin.function(q, qnext, np.zeros(nv), v, tau, zero_y[:nv], zero_y[nv:])
-        Tx, Tu, Ty = (np.asarray(r) for r in res[:3])
+        res = lin.function(q, q, np.zeros(nv), v, tau, zero_y[:nv], zero_y[nv:])
         if knot.kind == "terminal":
+            Tx, Tu = np.asarray(res[0]), np.asarray(res[1])
             out.append(KnotDerivatives(knot.kind, _items(fn, Tx, Tu, knot.kind), None, None))
             continue
         # The equalities are linear in y = (a, f): one Newton step from zero solves them.
         eq, Cy = np.asarray(res[3]).ravel(), np.asarray(res[6])
         y = np.linalg.solve(Cy, -eq)
-        q_model = np.asarray(lin.function(q, qnext, np.zeros(nv), v, tau, y[:nv], y[nv:])[10]).ravel()
-        # Crocoddyl's Fx lives in the tangent space at the model's next state, not the demonstration's.
+        # Crocoddyl's Fx lives in the tangent space at the model's next state (the same Euler
+        # step, or an impulse's unchanged q), not the demonstration's.
+        q_model = pin.integrate(gp.model, q, (v + y[:nv] * dt) * dt) if knot.kind == "running" else q
         res = lin.function(q, q_model, np.zeros(nv), v, tau, y[:nv], y[nv:])
         Tx, Tu, Ty, _, Cx, Cu, Cy, Nx, Nu, Ny = (np.asarray(r) for r in res[:10])
         Yx, Yu = np.linalg.solve(Cy, -Cx), np.linalg.solve(Cy, -Cu)
@@ -79,7 +80,7 @@ def knot_derivatives(nlp: CasadiGaitProblem, xs: list[np.ndarray], us: list[np.n
     return out
 
 
-def _items(fn: KnotFunctions, Tx: np.ndarray, Tu: np.ndarray, kind: str) -> list[tuple[str, float, np.ndarray, np.ndarray]]:
-    """(name, multiplier, Lx, Lu) per item; an impulse or terminal knot has no controls."""
-    return [(item.name, item.multiplier, Tx[i], Tu[i] if kind == "running" else np.zeros(0))
+def _items(fn: KnotFunctions, Tx: np.ndarray, Tu: np.ndarray, kind: str) -> list[ItemGradients]:
+    """Each item's gradients; an impulse or terminal knot has no controls."""
+    return [ItemGradients(item.name, item.multiplier, Tx[i], Tu[i] if kind == "running" else np.zeros(0))
             for i, item in enumerate(fn.items)]

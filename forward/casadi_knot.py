@@ -31,7 +31,6 @@ class KnotFunctions:
         nf = sum(self.sizes)
         qbar, dq, v = ca.SX.sym("qbar", nq), ca.SX.sym("dq", nv), ca.SX.sym("v", nv)
         a, tau, f = ca.SX.sym("a", nv), ca.SX.sym("tau", nv - 6), ca.SX.sym("f", nf)
-        w = ca.SX.sym("w", len(self.items))
         q = sym.integrate(qbar, dq)
         frames = {p: gp.contact_frame(p, k) for p, k in self.contacts.items()}
         jacobians = {p: sym.frame_jacobian(q, frames[p])[: s, :] for p, s in zip(self.contacts, self.sizes)}
@@ -41,8 +40,6 @@ class KnotFunctions:
             row += s
         values = ca.vertcat(*[self._cost(sym, gp, item, q, v, tau, forces) for item in self.items])
         scale = dt_s if kind == "running" else 1.0
-        cost = scale * ca.dot(w, values) if self.items else ca.SX(0)
-        self.cost = ca.Function("cost", [qbar, dq, v, a, tau, f, w], [cost])
         self.terms = ca.Function("terms", [qbar, dq, v, a, tau, f], [scale * values if self.items else ca.SX(0, 1)])
         generalized = sum((jacobians[p].T @ forces[p] for p in self.contacts), ca.SX.zeros(nv))
         if kind == "running":

@@ -21,7 +21,7 @@ import numpy as np
 
 from forward.casadi_dynamics import SymbolicModel
 from forward.casadi_knot import KnotFunctions
-from forward.gait_problem import GaitProblem
+from forward.gait_problem import GaitProblem, interpolated_guess
 from forward.phase_plan import FOOT_POINTS
 from forward.solution import Solution
 from forward.weights import CostWeights
@@ -86,7 +86,10 @@ class CasadiGaitProblem:
         self.tol = tol
         self.verbose = verbose
         self.knot_functions = self._knot_functions()
-        self.qbar = self._linearisation_points()
+        # FDDP's guess (the phase-end postures in turn): the cold start, and each knot's
+        # linearisation point for the configuration increments.
+        self.guess_xs = interpolated_guess(problem.model, problem.plan, problem.problem)
+        self.qbar = [x[: self.sym.nq].copy() for x in self.guess_xs]
         if build:  # the NLP itself; its derivatives alone (forward.casadi_derivatives) need only the knots
             self._build()
 
@@ -102,12 +105,6 @@ class CasadiGaitProblem:
                 cache[key] = KnotFunctions(self.sym, gp, knot.kind, phase.contacts, items, dt, self.mode)
             out.append(cache[key])
         return out
-
-    def _linearisation_points(self) -> list[np.ndarray]:
-        from forward.gait_problem import interpolated_guess
-
-        nq = self.sym.nq
-        return [x[:nq].copy() for x in interpolated_guess(self.source.model, self.source.plan, self.source.problem)]
 
     def _build(self) -> None:
         sym, gp, opti = self.sym, self.source, ca.Opti()
@@ -140,7 +137,7 @@ class CasadiGaitProblem:
             self.tau.append(tau)
             self.f.append(f)
             self.w.append(w)
-            cost = cost + fn.cost(qb, dq, v, a, tau, f, w)
+            cost = cost + ca.dot(w, fn.terms(qb, dq, v, a, tau, f))
             if knot.kind != "terminal":
                 opti.subject_to(fn.equalities(qb, dq, v, a, tau, f) == 0)
                 qn = ca.DM(self.qbar[k + 1])
@@ -201,14 +198,12 @@ class CasadiGaitProblem:
 
         gp, opti, model = self.source, self.opti, self.source.model
         nq, dt = self.sym.nq, gp.plan.dt_s
-        if warm is None:  # FDDP's guess: the phase-end postures in turn, quasi-static torques
-            from forward.gait_problem import interpolated_guess
-
-            guess_xs = interpolated_guess(model, gp.plan, gp.problem)
-            xs = np.array(guess_xs)
-            us = [u if len(u) else np.zeros(self.sym.nv - 6) for u in gp.problem.quasiStatic(guess_xs[:-1])]
+        if warm is None:  # FDDP's guess with quasi-static torques
+            xs = np.array(self.guess_xs)
+            us = [u if len(u) else np.zeros(self.sym.nv - 6) for u in gp.problem.quasiStatic(self.guess_xs[:-1])]
         else:
             xs, us = warm.xs, np.nan_to_num(warm.us)
+        data = model.createData()
         for k, knot in enumerate(gp.knots):
             if k > 0:
                 opti.set_initial(self.dq[k], pin.difference(model, self.qbar[k], xs[k][:nq]))
@@ -216,16 +211,16 @@ class CasadiGaitProblem:
             if knot.kind == "running":
                 opti.set_initial(self.a[k], (xs[k + 1][nq:] - xs[k][nq:]) / dt)
                 opti.set_initial(self.tau[k], us[k])
-                guess = self._warm_forces(xs[k], xs[k + 1], us[k], self.knot_functions[k])
+                guess = self._warm_forces(data, xs[k], xs[k + 1], us[k], self.knot_functions[k])
                 opti.set_initial(self.f[k], np.concatenate(guess))
 
-    def _warm_forces(self, x: np.ndarray, x_next: np.ndarray, tau: np.ndarray, fn: KnotFunctions) -> list[np.ndarray]:
+    def _warm_forces(self, data, x: np.ndarray, x_next: np.ndarray, tau: np.ndarray,
+                     fn: KnotFunctions) -> list[np.ndarray]:
         """The contact wrenches that best close RNEA at a knot of a trajectory (least squares)."""
         import pinocchio as pin
 
         model, gp = self.source.model, self.source
         nq, dt = self.sym.nq, gp.plan.dt_s
-        data = model.createData()
         q, v = x[:nq], x[nq:]
         a = (x_next[nq:] - v) / dt
         rhs = pin.rnea(model, data, q, v, a) - np.r_[np.zeros(6), tau]
@@ -280,14 +275,10 @@ class CasadiGaitProblem:
         converged = status == "Solve_Succeeded"
         iterations = stats.get("iter_count", 0)
         solution = Solution(
-            time_s=np.array([self._time(k) for k in range(n)]), xs=xs, us=us, forces_n=forces,
+            time_s=gp.plan.dt_s * np.cumsum([0] + [knot.kind == "running" for knot in gp.knots[:-1]]), xs=xs, us=us, forces_n=forces,
             kinds=[k.kind for k in gp.knots], contacts=contacts,
             phase_index=np.array([k.phase for k in gp.knots]), cost_terms=terms, converged=converged,
             iterations=int(iterations), stop=float(stats["iterations"]["inf_du"][-1]) if stats.get("iterations") else np.nan,
             solve_time_s=elapsed, dynamics_gap_max=gap, nq=nq,
             reason="" if converged else f"IPOPT stopped with status {status}")
         return IpoptResult(solution, status, violation, active)
-
-    def _time(self, k: int) -> float:
-        dt = self.source.plan.dt_s
-        return dt * sum(1 for knot in self.source.knots[:k] if knot.kind == "running")

@@ -9,6 +9,7 @@ built models, so `set_weights` re-weights in place and the problem is never rebu
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
+from typing import NamedTuple
 
 import crocoddyl
 import numpy as np
@@ -57,13 +58,22 @@ class Knot:
     costs: KnotCosts
 
 
+class ItemGradients(NamedTuple):
+    """One cost item's unweighted gradients at a knot (times dt on running knots)."""
+
+    name: str
+    multiplier: float
+    Lx: np.ndarray
+    Lu: np.ndarray  # empty where the knot has no control
+
+
 @dataclass
 class KnotDerivatives:
-    """A knot's first-order data: per cost item (name, multiplier, Lx, Lu), unweighted and times
-    dt on running knots; Fx, Fu of the next state (None where the knot has none)."""
+    """A knot's first-order data: its items' gradients, Fx and Fu of the next state (None where
+    the knot has none)."""
 
     kind: str
-    items: list[tuple[str, float, np.ndarray, np.ndarray]]
+    items: list[ItemGradients]
     Fx: np.ndarray | None
     Fu: np.ndarray | None
 

@@ -78,6 +78,10 @@ class PhasePlan:
         """Running knots over the cycle (impulse knots excluded)."""
         return sum(p.knots for p in self.phases)
 
+    def first(self, n_phases: int) -> PhasePlan:
+        """The piece of the cycle made of its first n phases (same start, same knots)."""
+        return PhasePlan(self.x0, self.dt_s, self.phases[:n_phases])
+
     @property
     def n_action_models(self) -> int:
         """Knots of the shooting problem: running, one impulse per heel strike, the terminal one."""

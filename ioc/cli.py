@@ -180,15 +180,9 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     if args.backend == "casadi":
         from ioc.simulate import simulate_ipopt
 
-        from forward.casadi_problem import NlpTooLarge
-
-        try:
-            sim, solution, extras = simulate_ipopt(args.subject, args.trial, weights, args.dt,
-                                                   args.max_iterations or 1000, args.constraints,
-                                                   use_cache=not args.no_cache)
-        except NlpTooLarge as exc:
-            print(f"error: {exc}", file=sys.stderr)
-            return 2
+        sim, solution, extras = simulate_ipopt(args.subject, args.trial, weights, args.dt,
+                                               args.max_iterations or 1000, args.constraints,
+                                               use_cache=not args.no_cache)
     else:
         sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations or 400,
                                  use_cache=not args.no_cache, progress=not args.json)

@@ -113,7 +113,9 @@ class SubjectFit:
             out["reconstruction"] = {"raw_dynamics_gap": r.raw_dynamics_gap, "angle_rmse_deg": r.angle_rmse_deg,
                                      "converged": r.converged, "iterations": r.iterations}
         if self.bilevel is not None:
-            out.update(n_solves=self.bilevel.n_solves_ + len(self.final_losses) - ("paper" in self.final_losses), bilevel_start_loss=self.bilevel.start_loss_,
+            # The search's solves plus the final full solves (the paper's was solved before the search).
+            final_solves = len(self.final_losses) - ("paper" in self.final_losses)
+            out.update(n_solves=self.bilevel.n_solves_ + final_solves, bilevel_start_loss=self.bilevel.start_loss_,
                        bilevel_loss=self.bilevel.loss_, bilevel_identifiability=self.bilevel.identifiability_,
                        bilevel_history=[asdict(e) for e in self.bilevel.history_])
         return out

@@ -23,7 +23,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
 from forward.cost_spec import term_of
-from forward.gait_problem import GaitProblem, KnotDerivatives
+from forward.gait_problem import GaitProblem, ItemGradients, KnotDerivatives
 from forward.weights import COST_NAMES, CostWeights
 from ioc.demonstration import Demonstration
 from ioc.errors import IocError
@@ -105,8 +105,8 @@ def _crocoddyl_derivatives(problem: GaitProblem, xs: list[np.ndarray], us: list[
         else:  # impulse and terminal knots carry their costs unscaled
             cost_datas = data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs
             dt = 1.0
-        items = [(item, factor, dt * np.asarray(cost_datas[item].Lx),
-                  dt * np.asarray(cost_datas[item].Lu) if knot.kind == "running" else np.zeros(0))
+        items = [ItemGradients(item, factor, dt * np.asarray(cost_datas[item].Lx),
+                               dt * np.asarray(cost_datas[item].Lu) if knot.kind == "running" else np.zeros(0))
                  for item, factor in knot.costs.multipliers.items()]
         dynamics = knot.kind != "terminal"
         out.append(KnotDerivatives(knot.kind, items, np.asarray(data.Fx) if dynamics else None,
@@ -123,25 +123,25 @@ def _assemble(problem: GaitProblem, knots: list, xs: list[np.ndarray]) -> Statio
     for k, (knot, derivs) in enumerate(zip(problem.knots, knots)):
         weight = {item: knot.costs.sum.costs[item].weight for item in knot.costs.multipliers}
         # x_0 is given, so it has no condition; the terminal knot has no control.
-        grads = [(2, ndx)] if k > 0 else []
+        grads = [("Lx", ndx)] if k > 0 else []
         if derivs.Fu is not None:
-            grads.append((3, derivs.Fu.shape[1]))
-        for slot, size in grads:
+            grads.append(("Lu", derivs.Fu.shape[1]))
+        for attr, size in grads:
             per_cost = np.zeros((size, len(COST_NAMES)))
             rest = np.zeros(size)
             for entry in derivs.items:
-                item, factor, grad = entry[0], entry[1], entry[slot]
-                if term_of(item) in column:
-                    per_cost[:, column[term_of(item)]] += factor * grad
+                term, grad = term_of(entry.name), getattr(entry, attr)
+                if term in column:
+                    per_cost[:, column[term]] += entry.multiplier * grad
                 else:
-                    rest += weight[item] * grad
-                    if term_of(item) in BARRIERS and np.any(grad):
-                        barrier_cols.setdefault((k, item), []).append((row, grad))
+                    rest += weight[entry.name] * grad
+                    if term in BARRIERS and np.any(grad):
+                        barrier_cols.setdefault((k, entry.name), []).append((row, grad))
             G_rows.append(per_cost)
             e_rows.append(rest)
-            components.append(np.arange(size) + (0 if slot == 2 else ndx))
+            components.append(np.arange(size) + (0 if attr == "Lx" else ndx))
             # The costate blocks of these rows: (first row, costate block, matrix).
-            if slot == 3:
+            if attr == "Lu":
                 blocks.append((row, k, derivs.Fu.T))
             else:
                 if k < n:

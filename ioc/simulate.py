@@ -52,8 +52,8 @@ class Simulation:
 
 
 def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
-                     max_iterations: int = 400, nthreads: int = 2) -> Simulation:
-    """Reference (cached), scaled model, phase plan and the FDDP problem for one trial."""
+                     max_iterations: int = 400, nthreads: int = 2, reference: Reference | None = None) -> Simulation:
+    """Reference (cached, or the one given), scaled model, phase plan and the FDDP problem for one trial."""
     from forward.gait_problem import GaitProblem
     from forward.gait_solver import GaitSolver
     from ioc.gait_plan import plan_from_reference
@@ -61,7 +61,7 @@ def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: fl
     from ioc.subjects import get_subject
     from ioc.weights import posture_final_factor
 
-    reference = build_reference(subject_id, trial)
+    reference = reference or build_reference(subject_id, trial)
     model = reference.model()
     plan = plan_from_reference(reference, dt_s)
     problem = GaitProblem(model, plan, weights, PhysicalWeights(), posture_final_factor())
@@ -100,14 +100,20 @@ def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: floa
     """The same OCP by CasADi multiple shooting and IPOPT, from the same guess as FDDP.
 
     Returns the simulation, the solution and IPOPT's extras (status, largest constraint
-    violation, active inequalities); a converged solution is cached with its extras.
+    violation, active inequalities); a converged solution is cached with its extras. An NLP
+    larger than the machine's memory is refused before anything is built.
     """
-    from forward.casadi_problem import CasadiGaitProblem, check_memory
+    from forward.casadi_problem import CasadiGaitProblem, NlpTooLarge, check_memory
+    from ioc.errors import IocError
     from ioc.gait_plan import plan_from_reference
     from ioc.reference import build_reference
 
-    check_memory(plan_from_reference(build_reference(subject_id, trial), dt_s).n_action_models)
-    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads=1)
+    reference = build_reference(subject_id, trial)
+    try:
+        check_memory(plan_from_reference(reference, dt_s).n_action_models)
+    except NlpTooLarge as exc:
+        raise IocError(f"{subject_id} {trial}: {exc}") from exc
+    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads=1, reference=reference)
     key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}"
     path = cache_dir() / "simulation" / f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
     extras_path = path.with_suffix(".json")

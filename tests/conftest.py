@@ -1,4 +1,4 @@
-"""Shared test setup: keep every test's cache writes out of the user's ~/.cache."""
+"""Shared test setup: keep every test's cache writes out of the user's ~/.cache; s02's model and plan."""
 
 from __future__ import annotations
 
@@ -17,3 +17,13 @@ def _isolated_cache_dir(tmp_path_factory: pytest.TempPathFactory):
         os.environ.pop("IOC_CACHE_DIR", None)
     else:
         os.environ["IOC_CACHE_DIR"] = previous
+
+
+@pytest.fixture(scope="session")
+def s02():
+    """s02's scaled model and the phase plan of its normal trial (10 ms knots)."""
+    from ioc.gait_plan import plan_from_reference
+    from ioc.reference import build_reference
+
+    reference = build_reference("s02", "normal")
+    return reference.model(), plan_from_reference(reference)

@@ -14,22 +14,13 @@ from forward.casadi_derivatives import knot_derivatives
 from forward.casadi_problem import CasadiGaitProblem
 from forward.gait_problem import GaitProblem
 from forward.gait_solver import GaitSolver
-from forward.phase_plan import PhasePlan
-from ioc.gait_plan import plan_from_reference
 from ioc.kkt import KKTResidualIOC, _crocoddyl_derivatives, stationarity
-from ioc.reference import build_reference
 from ioc.weights import load_weights
-
-
-@pytest.fixture(scope="module")
-def s02():
-    reference = build_reference("s02", "normal")
-    return reference.model(), plan_from_reference(reference)
 
 
 def _piece(s02, n_phases: int) -> GaitProblem:
     model, plan = s02
-    return GaitProblem(model, PhasePlan(plan.x0, plan.dt_s, plan.phases[:n_phases]), load_weights("paper-e0"))
+    return GaitProblem(model, plan.first(n_phases), load_weights("paper-e0"))
 
 
 @pytest.fixture(scope="module")

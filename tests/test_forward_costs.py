@@ -11,28 +11,17 @@ import numpy as np
 import pytest
 
 from forward.gait_problem import GaitProblem
-from forward.phase_plan import PhasePlan
 from forward.weights import COST_NAMES, CostWeights, PhysicalWeights
-from ioc.gait_plan import plan_from_reference
-from ioc.reference import build_reference
 
 EXTRAS = ("joint_limits", "friction_cone", "floor", "state_reg")
 EPS = 1e-6
-
-
-@pytest.fixture(scope="module")
-def s02():
-    reference = build_reference("s02", "normal")
-    model = reference.model()
-    plan = plan_from_reference(reference)
-    return model, PhasePlan(plan.x0, plan.dt_s, plan.phases[:5])  # a heel strike, a half-cycle end
 
 
 def _problem(s02, term: str) -> GaitProblem:
     model, plan = s02
     weights = CostWeights(**{n: (1.0 if n == term else 0.0) for n in COST_NAMES})
     physical = PhysicalWeights(**{n: (1.0 if n == term else 0.0) for n in EXTRAS})
-    return GaitProblem(model, plan, weights, physical)
+    return GaitProblem(model, plan.first(5), weights, physical)  # a heel strike, a half-cycle end
 
 
 def _perturbed_state(gp: GaitProblem) -> np.ndarray:

@@ -12,25 +12,15 @@ import pytest
 
 from forward.gait_problem import GaitProblem
 from forward.gait_solver import GaitSolver
-from forward.phase_plan import PhasePlan
-from ioc.gait_plan import plan_from_reference
-from ioc.reference import build_reference
 from ioc.simulate import load_solution, save_solution
 from ioc.weights import load_weights
 
 MU = 0.8
 
 
-@pytest.fixture(scope="module")
-def s02():
-    reference = build_reference("s02", "normal")
-    return reference.model(), plan_from_reference(reference)
-
-
 def _solver(s02, n_phases: int) -> GaitSolver:
     model, plan = s02
-    piece = PhasePlan(plan.x0, plan.dt_s, plan.phases[:n_phases])
-    return GaitSolver(GaitProblem(model, piece, load_weights("paper-e0")))
+    return GaitSolver(GaitProblem(model, plan.first(n_phases), load_weights("paper-e0")))
 
 
 @pytest.fixture(scope="module")

@@ -12,7 +12,6 @@ import pytest
 
 from forward.gait_problem import GaitProblem
 from forward.gait_solver import GaitSolver
-from forward.phase_plan import PhasePlan
 from ioc.bilevel import BilevelIOC
 from ioc.demonstration import Demonstration, DemonstrationError, from_reference, from_solution
 from ioc.kkt import FitError, KKTResidualIOC, stationarity
@@ -26,7 +25,7 @@ TRUE = load_weights("paper-e0")
 def piece() -> Simulation:
     """s02's first two phases as a Simulation, solved with the true weights to a tight tolerance."""
     full = build_simulation("s02", "normal", TRUE)
-    plan = PhasePlan(full.plan.x0, full.plan.dt_s, full.plan.phases[:2])
+    plan = full.plan.first(2)
     problem = GaitProblem(full.model, plan, TRUE)
     solver = GaitSolver(problem, max_iterations=400, th_stop=1e-9)
     return Simulation(full.reference, full.model, plan, problem, solver, full.reference_key)

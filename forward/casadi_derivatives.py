@@ -27,8 +27,9 @@ class _Linearisation:
         qbar, qnext = ca.SX.sym("qbar", nq), ca.SX.sym("qnext", nq)
         dq, v, tau = ca.SX.sym("dq", nv), ca.SX.sym("v", nv), ca.SX.sym("tau", nv - 6)
         a, f = ca.SX.sym("a", nv), ca.SX.sym("f", nf)
+        r = ca.SX.sym("r", fn.terms.size1_in(6))
         x, u, y = ca.vertcat(dq, v), tau, ca.vertcat(a, f)
-        terms = fn.terms(qbar, dq, v, a, tau, f)
+        terms = fn.terms(qbar, dq, v, a, tau, f, r)
         outputs = [ca.jacobian(terms, x), ca.jacobian(terms, u), ca.jacobian(terms, y)]
         if kind != "terminal":
             eq = fn.equalities(qbar, dq, v, a, tau, f)
@@ -41,7 +42,7 @@ class _Linearisation:
             nxt = ca.vertcat(sym.difference(qnext, q_next), v_next)
             outputs += [eq, ca.jacobian(eq, x), ca.jacobian(eq, u), ca.jacobian(eq, y),
                         ca.jacobian(nxt, x), ca.jacobian(nxt, u), ca.jacobian(nxt, y)]
-        self.function = ca.Function("lin", [qbar, qnext, dq, v, tau, a, f], outputs)
+        self.function = ca.Function("lin", [qbar, qnext, dq, v, tau, a, f, r], outputs)
         self.ny = nv + nf
 
 
@@ -60,7 +61,8 @@ def knot_derivatives(nlp: CasadiGaitProblem, xs: list[np.ndarray], us: list[np.n
         q, v = np.asarray(xs[k][:nq]), np.asarray(xs[k][nq:])
         tau = np.asarray(us[k]) if knot.kind == "running" else np.zeros(nv - 6)
         zero_y = np.zeros(lin.ny)
-        res = lin.function(q, q, np.zeros(nv), v, tau, zero_y[:nv], zero_y[nv:])
+        targets = nlp.targets[k]
+        res = lin.function(q, q, np.zeros(nv), v, tau, zero_y[:nv], zero_y[nv:], targets)
         if knot.kind == "terminal":
             Tx, Tu = np.asarray(res[0]), np.asarray(res[1])
             out.append(KnotDerivatives(knot.kind, _items(fn, Tx, Tu, knot.kind), None, None))
@@ -71,7 +73,7 @@ def knot_derivatives(nlp: CasadiGaitProblem, xs: list[np.ndarray], us: list[np.n
         # Crocoddyl's Fx lives in the tangent space at the model's next state (the same Euler
         # step, or an impulse's unchanged q), not the demonstration's.
         q_model = pin.integrate(gp.model, q, (v + y[:nv] * dt) * dt) if knot.kind == "running" else q
-        res = lin.function(q, q_model, np.zeros(nv), v, tau, y[:nv], y[nv:])
+        res = lin.function(q, q_model, np.zeros(nv), v, tau, y[:nv], y[nv:], targets)
         Tx, Tu, Ty, _, Cx, Cu, Cy, Nx, Nu, Ny = (np.asarray(r) for r in res[:10])
         Yx, Yu = np.linalg.solve(Cy, -Cx), np.linalg.solve(Cy, -Cu)
         Fx, Fu = Nx + Ny @ Yx, Nu + Ny @ Yu

@@ -1,7 +1,8 @@
 """One knot of the CasADi gait NLP: its cost items, dynamics equalities and hard inequalities as SX functions.
 
 Knots with the same signature (kind, contact set, items) share one set of functions; the
-targets are baked in per phase, the weights are inputs, so re-weighting never rebuilds.
+CoM and point targets, which move from knot to knot, are inputs (`targets_of`), the other
+targets are baked in per phase, and the weights are inputs, so re-weighting never rebuilds.
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ from forward.gait_problem import BAUMGARTE_GAINS, GaitProblem
 
 # In hard mode these terms are inequalities instead of penalties.
 HARD_TERMS = ("friction_cone", "joint_limits", "floor", "a3_clearance")
+# Items whose 3-vector target is an input of the knot's functions.
+MOVING_TARGETS = ("com_position", "point_position")
 
 
 class KnotFunctions:
@@ -31,6 +34,9 @@ class KnotFunctions:
         nf = sum(self.sizes)
         qbar, dq, v = ca.SX.sym("qbar", nq), ca.SX.sym("dq", nv), ca.SX.sym("v", nv)
         a, tau, f = ca.SX.sym("a", nv), ca.SX.sym("tau", nv - 6), ca.SX.sym("f", nf)
+        moving = [i for i in self.items if i.kind in MOVING_TARGETS]
+        r = ca.SX.sym("r", 3 * len(moving))
+        self._target = {item.name: r[3 * j: 3 * j + 3] for j, item in enumerate(moving)}
         q = sym.integrate(qbar, dq)
         frames = {p: gp.contact_frame(p, k) for p, k in self.contacts.items()}
         jacobians = {p: sym.frame_jacobian(q, frames[p])[: s, :] for p, s in zip(self.contacts, self.sizes)}
@@ -40,7 +46,8 @@ class KnotFunctions:
             row += s
         values = ca.vertcat(*[self._cost(sym, gp, item, q, v, tau, forces) for item in self.items])
         scale = dt_s if kind == "running" else 1.0
-        self.terms = ca.Function("terms", [qbar, dq, v, a, tau, f], [scale * values if self.items else ca.SX(0, 1)])
+        self.terms = ca.Function("terms", [qbar, dq, v, a, tau, f, r],
+                                 [scale * values if self.items else ca.SX(0, 1)])
         generalized = sum((jacobians[p].T @ forces[p] for p in self.contacts), ca.SX.zeros(nv))
         if kind == "running":
             dynamics = sym.rnea(q, v, a) - ca.vertcat(ca.SX.zeros(6), tau) - generalized
@@ -55,6 +62,11 @@ class KnotFunctions:
         self.equalities = ca.Function("eq", [qbar, dq, v, a, tau, f], [ca.vertcat(dynamics, *rest)])
         inequalities, self.bounds = self._hard(sym, gp, items, q, forces, mode)
         self.inequality = ca.Function("ineq", [qbar, dq, v, a, tau, f], [inequalities])
+
+    def targets_of(self, items: list[CostItem]) -> np.ndarray:
+        """The `r` input of `terms` for a knot with these items: its CoM and point targets."""
+        kept = {i.name: i for i in items}
+        return np.concatenate([np.zeros(0)] + [np.asarray(kept[name].target, dtype=float) for name in self._target])
 
     @staticmethod
     def _contact_acceleration(sym: SymbolicModel, q, v, a, frame: int, size: int) -> ca.SX:
@@ -76,9 +88,9 @@ class KnotFunctions:
         model = gp.model
         kind = item.kind
         if kind == "com_position":
-            return 0.5 * ca.sumsqr(sym.com(q) - item.target)
+            return 0.5 * ca.sumsqr(sym.com(q) - self._target[item.name])
         if kind == "point_position":
-            return 0.5 * ca.sumsqr(sym.frame_placement(q, model.getFrameId(item.point))[1] - item.target)
+            return 0.5 * ca.sumsqr(sym.frame_placement(q, model.getFrameId(item.point))[1] - self._target[item.name])
         if kind == "point_above":
             z = sym.frame_placement(q, model.getFrameId(item.point))[1][2]
             return 0.5 * ca.fmin(z - item.target, 0.0) ** 2

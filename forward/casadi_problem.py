@@ -86,6 +86,7 @@ class CasadiGaitProblem:
         self.tol = tol
         self.verbose = verbose
         self.knot_functions = self._knot_functions()
+        self.targets = [fn.targets_of(knot.costs.items) for fn, knot in zip(self.knot_functions, problem.knots)]
         # FDDP's guess (the phase-end postures in turn): the cold start, and each knot's
         # linearisation point for the configuration increments.
         self.guess_xs = interpolated_guess(problem.model, problem.plan, problem.problem)
@@ -137,7 +138,7 @@ class CasadiGaitProblem:
             self.tau.append(tau)
             self.f.append(f)
             self.w.append(w)
-            cost = cost + ca.dot(w, fn.terms(qb, dq, v, a, tau, f))
+            cost = cost + ca.dot(w, fn.terms(qb, dq, v, a, tau, f, self.targets[k]))
             if knot.kind != "terminal":
                 opti.subject_to(fn.equalities(qb, dq, v, a, tau, f) == 0)
                 qn = ca.DM(self.qbar[k + 1])
@@ -258,7 +259,7 @@ class CasadiGaitProblem:
                 for series in forces.values():
                     series[k] = np.nan
             w = np.asarray(value(self.w[k])).ravel()
-            values = np.asarray(fn.terms(self.qbar[k], dq, v, a, tau, f)).ravel() * w
+            values = np.asarray(fn.terms(self.qbar[k], dq, v, a, tau, f, self.targets[k])).ravel() * w
             for item, val in zip(fn.items, values):
                 terms[item.term] = terms.get(item.term, 0.0) + float(val)
         stats = self.opti.stats() if solved else {"return_status": "not solved"}

@@ -53,13 +53,42 @@ def term_of(item: str) -> str:
     return item.split(":", 1)[0]
 
 
+# How the CoM (F1) and swing-foot (F2) targets run through a phase: "interpolated" moves them at a
+# constant rate from where the phase starts (the previous phase's end targets, the initial
+# state's for the first phase) to the phase's end targets, as Crocoddyl's biped example does;
+# "phase-end" holds the end targets from the phase's first knot, the paper's text read literally.
+# Both use nothing but the phase-end targets and the initial state.
+TARGET_PATHS = ("interpolated", "phase-end")
+
+
+@dataclass(frozen=True)
+class PhaseStart:
+    """Where the CoM and the heel and toe points are when a phase begins."""
+
+    com_m: np.ndarray
+    points_m: dict[str, np.ndarray]
+
+    @classmethod
+    def after(cls, phase: PhaseSpec) -> PhaseStart:
+        """The start of the phase that follows this one: its end targets."""
+        return cls(np.asarray(phase.com_m, dtype=float), {p: _xyz(phase, p) for p in phase.placements})
+
+
 def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, float],
-                posture_final_factor: float) -> list[CostItem]:
-    """The items on the state of a running or terminal knot of a phase (Sec. V's F1, F2, F3, F4, F6)."""
-    items = [CostItem("a1_com", "com_position", target=np.asarray(phase.com_m, dtype=float))]
+                posture_final_factor: float, start: PhaseStart | None = None,
+                fraction: float = 1.0) -> list[CostItem]:
+    """The items on the state of a running or terminal knot of a phase (Sec. V's F1, F2, F3, F4, F6).
+
+    With a `start`, the CoM and swing-foot targets are `fraction` of the way from it to the
+    phase's end ("interpolated"); without one they are the end targets ("phase-end").
+    """
+    end = PhaseStart.after(phase)
+    begin = start or end
+    items = [CostItem("a1_com", "com_position", target=begin.com_m + fraction * (end.com_m - begin.com_m))]
     tracked = phase.tracked_point
     if tracked not in phase.contacts:
-        items.append(CostItem("a2_swing_foot", "point_position", tracked, _xyz(phase, tracked)))
+        target = begin.points_m[tracked] + fraction * (end.points_m[tracked] - begin.points_m[tracked])
+        items.append(CostItem("a2_swing_foot", "point_position", tracked, target))
     for point in phase.free_points:
         if point.startswith(phase.swing_side):
             # F3 keeps a point above its phase-end height; capped at the ground, since a

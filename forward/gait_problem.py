@@ -15,7 +15,14 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
-from forward.cost_spec import control_items, impulse_items, state_items, term_of
+from forward.cost_spec import (
+    TARGET_PATHS,
+    PhaseStart,
+    control_items,
+    impulse_items,
+    state_items,
+    term_of,
+)
 from forward.costs import KnotCosts
 from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec
 from forward.weights import CostWeights, PhysicalWeights
@@ -83,8 +90,12 @@ class GaitProblem:
 
     def __init__(self, model: pin.Model, plan: PhasePlan, weights: CostWeights,
                  physical: PhysicalWeights | None = None, posture_final_factor: float = 100.0,
-                 tracking_xs: list[np.ndarray] | None = None, tracking_weight: float = 0.0) -> None:
+                 tracking_xs: list[np.ndarray] | None = None, tracking_weight: float = 0.0,
+                 targets: str = "interpolated") -> None:
+        if targets not in TARGET_PATHS:
+            raise ValueError(f"targets {targets!r}: expected one of {', '.join(TARGET_PATHS)}")
         self.model = with_sole_frames(model)
+        self.targets = targets
         self.plan = plan
         self.physical = physical or PhysicalWeights()
         # The paper's posture weight at the last knot of a half cycle (10) over a6 (0.1).
@@ -100,6 +111,7 @@ class GaitProblem:
         self.tracking_weight = float(tracking_weight)
         running = []
         strikes = set(plan.heel_strikes())
+        starts = self.phase_starts()
         for i, phase in enumerate(plan.phases):
             if i in strikes:
                 running.append(self._impulse_knot(i, phase))
@@ -107,9 +119,12 @@ class GaitProblem:
             # phase's end-of-half-cycle costs.
             ends = phase.ends_half_cycle and i < len(plan.phases) - 1
             for k in range(phase.knots):
-                running.append(self._running_knot(i, phase, half_cycle_end=ends and k == phase.knots - 1))
+                # The last running knot of a phase carries its end targets (fraction 1).
+                costs = self._phase_costs(phase, ends and k == phase.knots - 1, self.nu, starts[i],
+                                          (k + 1) / phase.knots)
+                running.append(self._running_knot(i, phase, costs))
         last = len(plan.phases) - 1
-        terminal = self._terminal_knot(last, plan.phases[last])
+        terminal = self._terminal_knot(last, plan.phases[last], starts[last])
         self.problem = crocoddyl.ShootingProblem(np.asarray(plan.x0, dtype=float), running, terminal)
         self.set_weights(weights)
 
@@ -151,14 +166,25 @@ class GaitProblem:
             group.addContact(point, contact)
         return group
 
-    def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, nu: int) -> KnotCosts:
+    def phase_starts(self) -> list[PhaseStart | None]:
+        """Each phase's start for interpolated targets (None for phase-end targets)."""
+        if self.targets == "phase-end":
+            return [None] * len(self.plan.phases)
+        data = self.model.createData()
+        q0 = np.asarray(self.plan.x0[: self.model.nq], dtype=float)
+        com0 = pin.centerOfMass(self.model, data, q0).copy()
+        pin.framesForwardKinematics(self.model, data, q0)
+        points = {p: data.oMf[self.model.getFrameId(p)].translation.copy() for p in FOOT_POINTS}
+        return [PhaseStart(com0, points)] + [PhaseStart.after(p) for p in self.plan.phases[:-1]]
+
+    def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, nu: int, start: PhaseStart | None,
+                     fraction: float) -> KnotCosts:
         costs = KnotCosts(self.state, nu)
-        for item in state_items(phase, half_cycle_end, self.ground_m, self.posture_final_factor):
+        for item in state_items(phase, half_cycle_end, self.ground_m, self.posture_final_factor, start, fraction):
             costs.add(item)
         return costs
 
-    def _running_knot(self, i: int, phase: PhaseSpec, half_cycle_end: bool) -> crocoddyl.ActionModelAbstract:
-        costs = self._phase_costs(phase, half_cycle_end, self.nu)
+    def _running_knot(self, i: int, phase: PhaseSpec, costs: KnotCosts) -> crocoddyl.ActionModelAbstract:
         for item in control_items(phase):
             costs.add(item, self.contact_cone(item.point, phase.contacts[item.point]) if item.point else None)
         return self._integrated(i, "running", phase, costs, self.plan.dt_s)
@@ -171,8 +197,8 @@ class GaitProblem:
             return frame, crocoddyl.WrenchCone(np.eye(3), self.physical.friction_mu, self.support_box_m(point), 4, True)
         return frame, crocoddyl.FrictionCone(np.eye(3), self.physical.friction_mu, 4, True)
 
-    def _terminal_knot(self, i: int, phase: PhaseSpec) -> crocoddyl.ActionModelAbstract:
-        costs = self._phase_costs(phase, phase.ends_half_cycle, self.nu)
+    def _terminal_knot(self, i: int, phase: PhaseSpec, start: PhaseStart | None) -> crocoddyl.ActionModelAbstract:
+        costs = self._phase_costs(phase, phase.ends_half_cycle, self.nu, start, 1.0)
         return self._integrated(i, "terminal", phase, costs, 0.0)
 
     def _integrated(self, i: int, kind: str, phase: PhaseSpec, costs: KnotCosts,

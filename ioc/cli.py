@@ -15,7 +15,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
-from ioc.cli_fit import add_fit, add_validate
+from ioc.cli_fit import add_fit, add_targets, add_validate
 from ioc.errors import IocError
 from ioc.subjects import COHORTS, Subject, cohort, get_subject
 
@@ -182,14 +182,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         sim, solution, extras = simulate_ipopt(args.subject, args.trial, weights, args.dt,
                                                args.max_iterations or 1000, args.constraints,
-                                               use_cache=not args.no_cache)
+                                               use_cache=not args.no_cache, targets=args.targets)
     else:
-        sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations or 400,
-                                 use_cache=not args.no_cache, progress=not args.json)
+        sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations or 1000,
+                                 use_cache=not args.no_cache, progress=not args.json, targets=args.targets)
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
     report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights,
-              "weights": weights.as_dict(), "dt_s": args.dt, **sim.report(solution), **extras}
+              "weights": weights.as_dict(), "dt_s": args.dt, "targets": args.targets,
+              **sim.report(solution), **extras}
     if args.out and solution.converged:
         from ioc.simulate_outputs import write_simulation_outputs
 
@@ -216,8 +217,9 @@ def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", default="paper",
                    help="paper | paper-e6 | paper-e0 (models/cost_weights.json) or a JSON file")
     p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds (default 0.01)")
+    add_targets(p)
     p.add_argument("--max-iterations", type=int,
-                   help="iteration budget (default 400 for FDDP, 1000 for IPOPT)")
+                   help="iteration budget (default 1000)")
     p.add_argument("--backend", default="fddp", choices=("fddp", "casadi"),
                    help="Crocoddyl FDDP (default) or CasADi multiple shooting with IPOPT")
     p.add_argument("--constraints", default="soft", choices=("soft", "hard"),
@@ -239,7 +241,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     subjects = [get_subject(s).id for s in args.subjects] if args.subjects else [s.id for s in cohort(args.cohort)]
     print(f"simulating {len(subjects)} subjects ({args.trial} trials) with weights "
           f"{args.weights} on {args.workers} processes...", file=sys.stderr)
-    reports = run_cohort(subjects, args.trial, weights, args.dt, args.max_iterations, args.workers)
+    reports = run_cohort(subjects, args.trial, weights, args.dt, args.max_iterations, args.workers, args.targets)
     table = table_i(reports)
     group = " ".join(subjects) if args.subjects else args.cohort
     title = f"Table I, {group} {args.trial} trials, weights {args.weights}"
@@ -278,7 +280,8 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--trial", default="normal", choices=("normal", "fast"))
     p.add_argument("--weights", default="paper", help="weight set or JSON file (as for simulate)")
     p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds")
-    p.add_argument("--max-iterations", type=int, default=200, help="FDDP iteration budget per subject")
+    add_targets(p)
+    p.add_argument("--max-iterations", type=int, default=1000, help="FDDP iteration budget per subject")
     p.add_argument("--workers", type=int, default=2, help="parallel processes (one thread each)")
     p.add_argument("--out", help="directory for table_i.csv/.md, subjects.csv and the figure")
     p.add_argument("--json", action="store_true", help="print the table as JSON")

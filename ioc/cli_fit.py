@@ -17,11 +17,20 @@ def _print_json(obj: object) -> None:
     sys.stdout.write("\n")
 
 
+def add_targets(p: argparse.ArgumentParser) -> None:
+    """The --targets option of the commands that build the forward problem."""
+    from forward.cost_spec import TARGET_PATHS
+
+    p.add_argument("--targets", default=TARGET_PATHS[0], choices=TARGET_PATHS,
+                   help="CoM and swing-foot targets within a phase: moving from the phase's start to "
+                        "its end targets (default), or the end targets from the first knot")
+
+
 def _options(args: argparse.Namespace):
     from ioc.fit import FitOptions
 
     return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
-                      final_iterations=args.max_iterations)
+                      final_iterations=args.max_iterations, targets=args.targets)
 
 
 def _print_fit(summary: dict) -> None:
@@ -150,6 +159,7 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--inner-iterations", type=int, default=60, help="FDDP iterations per bilevel solve (default 60)")
     p.add_argument("--max-iterations", type=int, default=400,
                    help="FDDP iterations of the final solves with the fitted and the paper's weights")
+    add_targets(p)
     p.add_argument("--workers", type=int, default=2, help="parallel processes for --cohort")
     p.add_argument("--out", help="directory for weights.json, tables and figures")
     p.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -46,10 +46,15 @@ class FitOptions:
     final_iterations: int = 400  # FDDP iterations of the final solves (fitted and paper weights)
     reconstruction_iterations: int = 200  # FDDP iterations of the MoCap reference's reconstruction
     loss: str = "rmse"
+    targets: str = "interpolated"  # the forward problem's CoM and swing-foot targets (forward.cost_spec)
 
     def __post_init__(self) -> None:
+        from forward.cost_spec import TARGET_PATHS
+
         if self.method not in FIT_METHODS:
             raise IocError(f"unknown fit method {self.method!r}: use one of {', '.join(FIT_METHODS)}")
+        if self.targets not in TARGET_PATHS:
+            raise IocError(f"unknown targets {self.targets!r}: use one of {', '.join(TARGET_PATHS)}")
 
 
 @dataclass
@@ -137,7 +142,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
                        "one the fit never sees (use the other of normal and fast)")
     started = time.perf_counter()
     sim, paper_solution = simulate(subject_id, trial, load_weights(PAPER), max_iterations=options.final_iterations,
-                                   nthreads=nthreads)
+                                   nthreads=nthreads, targets=options.targets)
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
     if options.method in ("kkt", "both"):
@@ -167,18 +172,20 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     result = SubjectFit(subject_id, trial, options, sim, weights, fitted, paper_solution, kkt, bilevel,
                         reconstruction, final_losses=losses, chosen=chosen)
     if test_trial:
-        result.test = transfer(subject_id, test_trial, weights, options.final_iterations, nthreads)
+        result.test = transfer(subject_id, test_trial, weights, options.final_iterations, nthreads, options.targets)
     result.fit_time_s = time.perf_counter() - started
     return result
 
 
-def transfer(subject_id: str, trial: str, weights: CostWeights, max_iterations: int, nthreads: int) -> dict:
+def transfer(subject_id: str, trial: str, weights: CostWeights, max_iterations: int, nthreads: int,
+             targets: str = "interpolated") -> dict:
     """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
     from ioc.simulate import simulate
     from ioc.weights import load_weights
 
-    sim, paper = simulate(subject_id, trial, load_weights(PAPER), max_iterations=max_iterations, nthreads=nthreads)
-    _, fitted = simulate(subject_id, trial, weights, max_iterations=max_iterations, nthreads=nthreads)
+    sim, paper = simulate(subject_id, trial, load_weights(PAPER), max_iterations=max_iterations, nthreads=nthreads,
+                          targets=targets)
+    _, fitted = simulate(subject_id, trial, weights, max_iterations=max_iterations, nthreads=nthreads, targets=targets)
     return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],
             "rmse_deg_test_paper": sim.report(paper)["rmse_deg"], "test_converged": bool(fitted.converged)}
 

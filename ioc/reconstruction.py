@@ -47,7 +47,7 @@ def reconstruct(raw: Demonstration, max_iterations: int = 200, nthreads: int = 2
     weights = CostWeights(**{n: (TORQUE_REGULARISER if n == "a5_torque" else 0.0) for n in COST_NAMES})
     built = simulation.problem
     problem = GaitProblem(built.model, built.plan, weights, built.physical, built.posture_final_factor,
-                          tracking_xs=raw.xs, tracking_weight=TRACKING_WEIGHT)
+                          tracking_xs=raw.xs, tracking_weight=TRACKING_WEIGHT, targets=built.targets)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     solution = solver.solve(initial=(raw.xs, raw.us))
     xs = [np.asarray(x) for x in solution.xs]

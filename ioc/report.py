@@ -13,12 +13,14 @@ from forward.weights import CostWeights
 CURVES = ("hip_r_flexion", "knee_r_flexion", "ankle_r_dorsiflexion")
 
 
-def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int) -> dict:
+def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int,
+                  targets: str) -> dict:
     """One subject's report and its sagittal curves (runs in a worker process, one thread)."""
     from ioc.evaluation import reference_angles, simulated_angles
     from ioc.simulate import simulate
 
-    sim, solution = simulate(subject_id, trial, CostWeights(**weights), dt_s, max_iterations, nthreads=1)
+    sim, solution = simulate(subject_id, trial, CostWeights(**weights), dt_s, max_iterations, nthreads=1,
+                             targets=targets)
     report = sim.report(solution)
     sim_a, ref_a = simulated_angles(solution, sim.model), reference_angles(sim.reference)
     report["curves"] = {n: {"sim": sim_a[n].tolist(), "ref": ref_a[n].tolist()} for n in CURVES}
@@ -27,12 +29,12 @@ def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_i
 
 
 def run_cohort(subject_ids: list[str], trial: str, weights: CostWeights, dt_s: float = 0.01,
-               max_iterations: int = 400, workers: int = 2) -> list[dict]:
+               max_iterations: int = 1000, workers: int = 2, targets: str = "interpolated") -> list[dict]:
     """Simulate every subject, `workers` processes at a time, in subject order."""
     from ioc.parallel import map_subjects
 
     return map_subjects(_simulate_one, subject_ids, workers, trial=trial, weights=weights.as_dict(), dt_s=dt_s,
-                        max_iterations=max_iterations)
+                        max_iterations=max_iterations, targets=targets)
 
 
 def table_i(reports: list[dict]) -> pd.DataFrame:

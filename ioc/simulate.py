@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # the solver stack is imported only when a simulation is buil
     from forward.phase_plan import PhasePlan
     from ioc.reference import Reference
 
-FORWARD_VERSION = 1
+FORWARD_VERSION = 2
 
 
 @dataclass
@@ -52,7 +52,8 @@ class Simulation:
 
 
 def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
-                     max_iterations: int = 400, nthreads: int = 2, reference: Reference | None = None) -> Simulation:
+                     max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None,
+                     targets: str = "interpolated") -> Simulation:
     """Reference (cached, or the one given), scaled model, phase plan and the FDDP problem for one trial."""
     from forward.gait_problem import GaitProblem
     from forward.gait_solver import GaitSolver
@@ -64,7 +65,7 @@ def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: fl
     reference = reference or build_reference(subject_id, trial)
     model = reference.model()
     plan = plan_from_reference(reference, dt_s)
-    problem = GaitProblem(model, plan, weights, PhysicalWeights(), posture_final_factor())
+    problem = GaitProblem(model, plan, weights, PhysicalWeights(), posture_final_factor(), targets=targets)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     key = cache_key(get_subject(subject_id), trial, ReferenceOptions())
     return Simulation(reference, model, plan, problem, solver, key)
@@ -75,16 +76,16 @@ def solution_key(sim: Simulation, weights: CostWeights) -> str:
     import crocoddyl
 
     payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(sim.problem.physical),
-               sim.problem.posture_final_factor, sim.solver.max_iterations, sim.solver.fddp.th_stop,
+               sim.problem.posture_final_factor, sim.problem.targets, sim.solver.max_iterations, sim.solver.fddp.th_stop,
                FORWARD_VERSION, crocoddyl.__version__]
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
 def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
-             max_iterations: int = 400, use_cache: bool = True, progress: bool = False,
-             nthreads: int = 2) -> tuple[Simulation, Solution]:
+             max_iterations: int = 1000, use_cache: bool = True, progress: bool = False,
+             nthreads: int = 2, targets: str = "interpolated") -> tuple[Simulation, Solution]:
     """Solve the subject's cycle from the standard guess; a converged solution is cached."""
-    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads)
+    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads, targets=targets)
     path = cache_dir() / "simulation" / f"{subject_id}_{trial}_{solution_key(sim, weights)[:20]}.npz"
     if use_cache and path.exists():
         return sim, load_solution(path)
@@ -96,7 +97,7 @@ def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.
 
 def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
                    max_iterations: int = 1000, constraints: str = "soft",
-                   use_cache: bool = True) -> tuple[Simulation, Solution, dict]:
+                   use_cache: bool = True, targets: str = "interpolated") -> tuple[Simulation, Solution, dict]:
     """The same OCP by CasADi multiple shooting and IPOPT, from the same guess as FDDP.
 
     Returns the simulation, the solution and IPOPT's extras (status, largest constraint
@@ -113,7 +114,8 @@ def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: floa
         check_memory(plan_from_reference(reference, dt_s).n_action_models)
     except NlpTooLarge as exc:
         raise IocError(f"{subject_id} {trial}: {exc}") from exc
-    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads=1, reference=reference)
+    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads=1, reference=reference,
+                           targets=targets)
     key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}"
     path = cache_dir() / "simulation" / f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
     extras_path = path.with_suffix(".json")

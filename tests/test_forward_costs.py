@@ -83,3 +83,42 @@ def test_set_weights_rescales_terms_in_place(s02) -> None:
         d = m.createData()
         m.calc(d, x, u)
         assert d.cost == pytest.approx(2.0 * c, rel=1e-12)
+
+
+def _targets(gp: GaitProblem, item: str) -> list[tuple[int, np.ndarray]]:
+    return [(knot.phase, next(i.target for i in knot.costs.items if i.name == item))
+            for knot in gp.knots if knot.kind != "impulse" and item in knot.costs.multipliers]
+
+
+def test_interpolated_targets_move_from_each_phase_start_to_its_end(s02) -> None:
+    import pinocchio as pin
+
+    model, plan = s02
+    plan = plan.first(3)
+    gp = GaitProblem(model, plan, CostWeights(*([1.0] * 6)))
+    com = _targets(gp, "a1_com")
+    data = gp.model.createData()
+    com0 = pin.centerOfMass(gp.model, data, plan.x0[: gp.model.nq])
+    first = plan.phases[0]
+    np.testing.assert_allclose(com[0][1], com0 + (first.com_m - com0) / first.knots, atol=1e-12)
+    for i, phase in enumerate(plan.phases):
+        in_phase = [t for p, t in com if p == i]
+        start = com0 if i == 0 else plan.phases[i - 1].com_m
+        # Equal steps along the segment from the phase's start to its end target, ending on it.
+        steps = np.diff(np.vstack([start] + in_phase[: phase.knots]), axis=0)
+        np.testing.assert_allclose(steps, np.tile((phase.com_m - start) / phase.knots, (phase.knots, 1)), atol=1e-12)
+    swing = _targets(gp, "a2_swing_foot")
+    for i, phase in enumerate(plan.phases):
+        last = [t for p, t in swing if p == i][phase.knots - 1] if phase.tracked_point not in phase.contacts else None
+        if last is not None:
+            np.testing.assert_allclose(last, phase.placements[phase.tracked_point][:3, 3], atol=1e-12)
+
+
+def test_phase_end_targets_hold_the_end_target_at_every_knot(s02) -> None:
+    model, plan = s02
+    plan = plan.first(3)
+    gp = GaitProblem(model, plan, CostWeights(*([1.0] * 6)), targets="phase-end")
+    for phase, target in _targets(gp, "a1_com"):
+        np.testing.assert_array_equal(target, plan.phases[phase].com_m)
+    with pytest.raises(ValueError, match="targets 'linear': expected one of interpolated, phase-end"):
+        GaitProblem(model, plan, CostWeights(*([1.0] * 6)), targets="linear")

@@ -234,7 +234,7 @@ def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
 def _cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ioc.report import markdown_table, run_cohort, table_i, write_report
+    from ioc.report import markdown_table, run_cohort, subject_row, table_i, write_report
     from ioc.weights import load_weights
 
     weights = load_weights(args.weights)
@@ -254,10 +254,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
         "table": table.to_dict(orient="records"),
         "mean_abs_rom_diff_deg": float(table["abs_diff_mean_deg"].mean()),
         "converged": converged,
-        "subjects": [{k: r[k] for k in ("subject", "converged", "reason", "iterations", "rmse_deg",
-                                        "mean_abs_rom_diff_deg", "com_error_m", "min_normal_force_n",
-                                        "max_friction_cone_violation_n", "min_swing_clearance_m",
-                                        "max_abs_torque_nm_per_kg", "stride_length_m")} for r in reports],
+        "subjects": [subject_row(r) for r in reports],
     }
     if args.json:
         _print_json(summary)

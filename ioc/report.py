@@ -37,6 +37,17 @@ def run_cohort(subject_ids: list[str], trial: str, weights: CostWeights, dt_s: f
                         max_iterations=max_iterations, targets=targets)
 
 
+def subject_row(report: dict) -> dict:
+    """One subject's line of the cohort: convergence and every physical check, flat and in SI units."""
+    row = {k: report[k] for k in ("subject", "converged", "reason", "iterations", "dynamics_gap_max", "rmse_deg",
+                                  "mean_abs_rom_diff_deg")}
+    row["com_error_max_m"] = report["com_error_m"]["max"]
+    row.update({k: report[k] for k in ("min_normal_force_n", "max_friction_cone_violation_n",
+                                       "min_swing_clearance_m", "max_abs_torque_nm_per_kg")})
+    row["stride_sim_m"], row["stride_ref_m"] = report["stride_length_m"]["sim"], report["stride_length_m"]["ref"]
+    return row
+
+
 def table_i(reports: list[dict]) -> pd.DataFrame:
     """Table I: ROM mean and SD, simulated and reference, the difference and the paper's tests."""
     from scipy import stats
@@ -76,11 +87,8 @@ def write_report(reports: list[dict], table: pd.DataFrame, out_dir: Path, title:
     def fill(staging: Path) -> None:
         table.to_csv(staging / "table_i.csv", index=False, float_format=FLOAT_FORMAT)
         (staging / "table_i.md").write_text(f"# {title}\n\n" + markdown_table(table))
-        pd.DataFrame([{"subject": r["subject"], "converged": r["converged"], "iterations": r["iterations"],
-                       "rmse_deg": r["rmse_deg"], "mean_abs_rom_diff_deg": r["mean_abs_rom_diff_deg"],
-                       "com_error_max_m": r["com_error_m"]["max"], "min_normal_force_n": r["min_normal_force_n"],
-                       "max_abs_torque_nm_per_kg": r["max_abs_torque_nm_per_kg"]} for r in reports]
-                     ).to_csv(staging / "subjects.csv", index=False, float_format=FLOAT_FORMAT)
+        pd.DataFrame([subject_row(r) for r in reports]).to_csv(staging / "subjects.csv", index=False,
+                                                               float_format=FLOAT_FORMAT)
         _curves_figure(reports, staging / "mean_sd_curves.png", title)
 
     return write_directory(out_dir, fill)

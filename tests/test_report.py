@@ -7,6 +7,7 @@ import subprocess
 import sys
 
 import numpy as np
+import pandas as pd
 import pytest
 from scipy import stats
 
@@ -51,3 +52,9 @@ def test_report_command_on_three_subjects(tmp_path) -> None:
     assert summary["mean_abs_rom_diff_deg"] == pytest.approx(
         np.mean([row["abs_diff_mean_deg"] for row in summary["table"]]))
     assert sorted(p.name for p in out.iterdir()) == ["mean_sd_curves.png", "subjects.csv", "table_i.csv", "table_i.md"]
+    rows = pd.read_csv(out / "subjects.csv")
+    assert list(rows["subject"]) == ["s02", "s05", "s07"] and not rows["converged"].any()
+    # Every physical check of a subject is a column, as in the JSON.
+    assert list(rows.columns) == list(summary["subjects"][0])
+    for column in ("dynamics_gap_max", "min_swing_clearance_m", "max_friction_cone_violation_n", "stride_sim_m"):
+        assert rows[column].notna().all(), column

@@ -56,9 +56,10 @@ def term_of(item: str) -> str:
 # How the CoM (F1) and swing-foot (F2) targets run through a phase: "interpolated" moves them at a
 # constant rate from where the phase starts (the previous phase's end targets, the initial
 # state's for the first phase) to the phase's end targets, as Crocoddyl's biped example does;
-# "phase-end" holds the end targets from the phase's first knot, the paper's text read literally.
-# Both use nothing but the phase-end targets and the initial state.
-TARGET_PATHS = ("interpolated", "phase-end")
+# "phase-end" holds the end targets from the phase's first knot, the paper's text read literally;
+# "pivoting" interpolates too, with the swing heel's end target held consistent with its pinned
+# toe (see `end_points`). All use nothing but the phase-end targets and the initial state.
+TARGET_PATHS = ("interpolated", "phase-end", "pivoting")
 
 
 @dataclass(frozen=True)
@@ -67,11 +68,42 @@ class PhaseStart:
 
     com_m: np.ndarray
     points_m: dict[str, np.ndarray]
+    pivoting: bool = False
 
     @classmethod
-    def after(cls, phase: PhaseSpec) -> PhaseStart:
-        """The start of the phase that follows this one: its end targets."""
-        return cls(np.asarray(phase.com_m, dtype=float), {p: _xyz(phase, p) for p in phase.placements})
+    def after(cls, phase: PhaseSpec, start: PhaseStart | None = None) -> PhaseStart:
+        """The start of the phase that follows this one: its end targets (see `end_points`)."""
+        pivoting = start is not None and start.pivoting
+        return cls(np.asarray(phase.com_m, dtype=float), end_points(phase, start), pivoting)
+
+
+def end_points(phase: PhaseSpec, start: PhaseStart | None = None) -> dict[str, np.ndarray]:
+    """Where each heel and toe point ends a phase, given where the phase starts.
+
+    These are the reference's placements, unless the start is `pivoting`: then a point in
+    contact stays where it started, and a free point whose foot stands on its other point keeps
+    the reference's offset from that pivot instead of its absolute position: the model's toe point
+    sits under the metatarsal heads while a person rolls on over the toe tips, so the
+    reference's heel at toe off is out of reach of a heel pivoting on a pinned toe point (it
+    would stand the foot on end).
+    """
+    points = {p: _xyz(phase, p) for p in phase.placements}
+    if start is None or not start.pivoting:
+        return points
+    ends = dict(points)
+    for point in phase.contacts:
+        ends[point] = start.points_m[point].copy()
+    for point in phase.free_points:
+        pivot = other_point(point)
+        if pivot in phase.contacts:
+            ends[point] = start.points_m[pivot] + points[point] - points[pivot]
+    return ends
+
+
+def other_point(point: str) -> str:
+    """The other contact point of the same foot (heel <-> toe)."""
+    side, part = point.split("_")
+    return f"{side}_{'toe' if part == 'heel' else 'heel'}"
 
 
 def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, float],
@@ -82,7 +114,7 @@ def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, floa
     With a `start`, the CoM and swing-foot targets are `fraction` of the way from it to the
     phase's end ("interpolated"); without one they are the end targets ("phase-end").
     """
-    end = PhaseStart.after(phase)
+    end = PhaseStart.after(phase, start)
     begin = start or end
     items = [CostItem("a1_com", "com_position", target=begin.com_m + fraction * (end.com_m - begin.com_m))]
     tracked = phase.tracked_point

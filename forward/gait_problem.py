@@ -175,7 +175,10 @@ class GaitProblem:
         com0 = pin.centerOfMass(self.model, data, q0).copy()
         pin.framesForwardKinematics(self.model, data, q0)
         points = {p: data.oMf[self.model.getFrameId(p)].translation.copy() for p in FOOT_POINTS}
-        return [PhaseStart(com0, points)] + [PhaseStart.after(p) for p in self.plan.phases[:-1]]
+        starts = [PhaseStart(com0, points, pivoting=self.targets == "pivoting")]
+        for phase in self.plan.phases[:-1]:
+            starts.append(PhaseStart.after(phase, starts[-1]))
+        return starts
 
     def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, nu: int, start: PhaseStart | None,
                      fraction: float) -> KnotCosts:

@@ -23,7 +23,8 @@ def add_targets(p: argparse.ArgumentParser) -> None:
 
     p.add_argument("--targets", default=TARGET_PATHS[0], choices=TARGET_PATHS,
                    help="CoM and swing-foot targets within a phase: moving from the phase's start to "
-                        "its end targets (default), or the end targets from the first knot")
+                        "its end targets (default), the end targets from the first knot, or moving "
+                        "with a rising heel's target kept at the foot's length from its pinned toe")
 
 
 def _options(args: argparse.Namespace):

@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from forward.cost_spec import other_point
 from forward.gait_problem import GaitProblem
 from forward.weights import COST_NAMES, CostWeights, PhysicalWeights
 
@@ -112,6 +113,34 @@ def test_interpolated_targets_move_from_each_phase_start_to_its_end(s02) -> None
         last = [t for p, t in swing if p == i][phase.knots - 1] if phase.tracked_point not in phase.contacts else None
         if last is not None:
             np.testing.assert_allclose(last, phase.placements[phase.tracked_point][:3, 3], atol=1e-12)
+
+
+def test_pivoting_targets_keep_a_rising_heel_within_reach_of_its_pinned_toe(s02) -> None:
+    model, plan = s02
+    plan = plan.first(3)
+    gp = GaitProblem(model, plan, CostWeights(*([1.0] * 6)), targets="pivoting")
+    swing = _targets(gp, "a2_swing_foot")
+    starts = gp.phase_starts()
+    pivoting = 0
+    for i, phase in enumerate(plan.phases):
+        tracked = phase.tracked_point
+        if tracked in phase.contacts:
+            continue
+        last = [t for p, t in swing if p == i][phase.knots - 1]
+        end = phase.placements[tracked][:3, 3]
+        pivot = other_point(tracked)
+        if pivot not in phase.contacts:
+            np.testing.assert_allclose(last, end, atol=1e-12)
+            continue
+        # The heel keeps the reference's offset from its pinned toe, so the target is at the
+        # foot's own heel-toe distance; s02's reference heel at toe off is out of its reach.
+        pivoting += 1
+        held = starts[i].points_m[pivot]
+        np.testing.assert_allclose(last - held, end - phase.placements[pivot][:3, 3], atol=1e-12)
+        foot_m = np.linalg.norm(end - phase.placements[pivot][:3, 3])
+        assert np.linalg.norm(last - held) == pytest.approx(foot_m, rel=1e-9)
+        assert np.linalg.norm(end - held) > foot_m + 0.005
+    assert pivoting == 1
 
 
 def test_phase_end_targets_hold_the_end_target_at_every_knot(s02) -> None:

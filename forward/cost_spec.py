@@ -68,35 +68,32 @@ class PhaseStart:
 
     com_m: np.ndarray
     points_m: dict[str, np.ndarray]
-    pivoting: bool = False
 
     @classmethod
-    def after(cls, phase: PhaseSpec, start: PhaseStart | None = None) -> PhaseStart:
+    def after(cls, phase: PhaseSpec, pivot_from: PhaseStart | None = None) -> PhaseStart:
         """The start of the phase that follows this one: its end targets (see `end_points`)."""
-        pivoting = start is not None and start.pivoting
-        return cls(np.asarray(phase.com_m, dtype=float), end_points(phase, start), pivoting)
+        return cls(np.asarray(phase.com_m, dtype=float), end_points(phase, pivot_from))
 
 
-def end_points(phase: PhaseSpec, start: PhaseStart | None = None) -> dict[str, np.ndarray]:
-    """Where each heel and toe point ends a phase, given where the phase starts.
+def end_points(phase: PhaseSpec, pivot_from: PhaseStart | None = None) -> dict[str, np.ndarray]:
+    """Where each heel and toe point ends a phase: the reference's placements, or pivoted.
 
-    These are the reference's placements, unless the start is `pivoting`: then a point in
-    contact stays where it started, and a free point whose foot stands on its other point keeps
-    the reference's offset from that pivot instead of its absolute position: the model's toe point
-    sits under the metatarsal heads while a person rolls on over the toe tips, so the
-    reference's heel at toe off is out of reach of a heel pivoting on a pinned toe point (it
-    would stand the foot on end).
+    Pivoted from the phase's start, a point in contact stays where it started, and a free point
+    whose foot stands on its other point keeps the reference's offset from that pivot instead of
+    its absolute position: the model's toe point sits under the metatarsal heads while a person
+    rolls on over the toe tips, so the reference's heel at toe off is out of reach of a heel
+    pivoting on a pinned toe point (it would stand the foot on end).
     """
     points = {p: _xyz(phase, p) for p in phase.placements}
-    if start is None or not start.pivoting:
+    if pivot_from is None:
         return points
     ends = dict(points)
     for point in phase.contacts:
-        ends[point] = start.points_m[point].copy()
+        ends[point] = pivot_from.points_m[point].copy()
     for point in phase.free_points:
         pivot = other_point(point)
         if pivot in phase.contacts:
-            ends[point] = start.points_m[pivot] + points[point] - points[pivot]
+            ends[point] = pivot_from.points_m[pivot] + points[point] - points[pivot]
     return ends
 
 
@@ -107,14 +104,13 @@ def other_point(point: str) -> str:
 
 
 def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, float],
-                posture_final_factor: float, start: PhaseStart | None = None,
+                posture_final_factor: float, end: PhaseStart, start: PhaseStart | None = None,
                 fraction: float = 1.0) -> list[CostItem]:
     """The items on the state of a running or terminal knot of a phase (Sec. V's F1, F2, F3, F4, F6).
 
     With a `start`, the CoM and swing-foot targets are `fraction` of the way from it to the
-    phase's end ("interpolated"); without one they are the end targets ("phase-end").
+    phase's `end` ("interpolated", "pivoting"); without one they are the end targets ("phase-end").
     """
-    end = PhaseStart.after(phase, start)
     begin = start or end
     items = [CostItem("a1_com", "com_position", target=begin.com_m + fraction * (end.com_m - begin.com_m))]
     tracked = phase.tracked_point

@@ -111,7 +111,7 @@ class GaitProblem:
         self.tracking_weight = float(tracking_weight)
         running = []
         strikes = set(plan.heel_strikes())
-        starts = self.phase_starts()
+        starts, phase_ends = self._phase_spans()
         for i, phase in enumerate(plan.phases):
             if i in strikes:
                 running.append(self._impulse_knot(i, phase))
@@ -120,11 +120,11 @@ class GaitProblem:
             ends = phase.ends_half_cycle and i < len(plan.phases) - 1
             for k in range(phase.knots):
                 # The last running knot of a phase carries its end targets (fraction 1).
-                costs = self._phase_costs(phase, ends and k == phase.knots - 1, self.nu, starts[i],
-                                          (k + 1) / phase.knots)
+                costs = self._phase_costs(phase, ends and k == phase.knots - 1, self.nu, phase_ends[i],
+                                          starts[i], (k + 1) / phase.knots)
                 running.append(self._running_knot(i, phase, costs))
         last = len(plan.phases) - 1
-        terminal = self._terminal_knot(last, plan.phases[last], starts[last])
+        terminal = self._terminal_knot(last, plan.phases[last], phase_ends[last], starts[last])
         self.problem = crocoddyl.ShootingProblem(np.asarray(plan.x0, dtype=float), running, terminal)
         self.set_weights(weights)
 
@@ -167,23 +167,29 @@ class GaitProblem:
         return group
 
     def phase_starts(self) -> list[PhaseStart | None]:
-        """Each phase's start for interpolated targets (None for phase-end targets)."""
+        """Each phase's start for moving targets (None for phase-end targets)."""
+        return self._phase_spans()[0]
+
+    def _phase_spans(self) -> tuple[list[PhaseStart | None], list[PhaseStart]]:
+        """Where each phase's CoM and swing-foot targets start and end."""
+        phases = self.plan.phases
         if self.targets == "phase-end":
-            return [None] * len(self.plan.phases)
+            return [None] * len(phases), [PhaseStart.after(p) for p in phases]
         data = self.model.createData()
         q0 = np.asarray(self.plan.x0[: self.model.nq], dtype=float)
         com0 = pin.centerOfMass(self.model, data, q0).copy()
         pin.framesForwardKinematics(self.model, data, q0)
         points = {p: data.oMf[self.model.getFrameId(p)].translation.copy() for p in FOOT_POINTS}
-        starts = [PhaseStart(com0, points, pivoting=self.targets == "pivoting")]
-        for phase in self.plan.phases[:-1]:
-            starts.append(PhaseStart.after(phase, starts[-1]))
-        return starts
+        starts = [PhaseStart(com0, points)]
+        for phase in phases:
+            starts.append(PhaseStart.after(phase, starts[-1] if self.targets == "pivoting" else None))
+        return starts[:-1], starts[1:]
 
-    def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, nu: int, start: PhaseStart | None,
-                     fraction: float) -> KnotCosts:
+    def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, nu: int, end: PhaseStart,
+                     start: PhaseStart | None, fraction: float) -> KnotCosts:
         costs = KnotCosts(self.state, nu)
-        for item in state_items(phase, half_cycle_end, self.ground_m, self.posture_final_factor, start, fraction):
+        for item in state_items(phase, half_cycle_end, self.ground_m, self.posture_final_factor, end, start,
+                                fraction):
             costs.add(item)
         return costs
 
@@ -200,8 +206,9 @@ class GaitProblem:
             return frame, crocoddyl.WrenchCone(np.eye(3), self.physical.friction_mu, self.support_box_m(point), 4, True)
         return frame, crocoddyl.FrictionCone(np.eye(3), self.physical.friction_mu, 4, True)
 
-    def _terminal_knot(self, i: int, phase: PhaseSpec, start: PhaseStart | None) -> crocoddyl.ActionModelAbstract:
-        costs = self._phase_costs(phase, phase.ends_half_cycle, self.nu, start, 1.0)
+    def _terminal_knot(self, i: int, phase: PhaseSpec, end: PhaseStart,
+                       start: PhaseStart | None) -> crocoddyl.ActionModelAbstract:
+        costs = self._phase_costs(phase, phase.ends_half_cycle, self.nu, end, start, 1.0)
         return self._integrated(i, "terminal", phase, costs, 0.0)
 
     def _integrated(self, i: int, kind: str, phase: PhaseSpec, costs: KnotCosts,

@@ -4,7 +4,11 @@ The outer loop works on log10 of the free weights with Nelder-Mead (scipy): deri
 because the loss (an angle RMSE of the FDDP solution) is only piecewise smooth in the weights:
 FDDP can land in another local optimum when a weight moves, and finite-difference gradients
 over 5 weights would cost 6 solves per step against Nelder-Mead's 1-2. Every inner solve
-re-weights the one built problem and is warm-started from the best solution so far.
+re-weights the one built problem. The starts are solved from the same cold guess, and every later
+solve is warm-started from the best start's solution, never from the best so far: the inner solves
+stop on their budget before FDDP converges, so a chain of warm starts would keep improving the gait
+whatever the weights, and the search would follow the order of its evaluations (it did: 6 of the 9
+paper9 fits returned the same weights).
 """
 
 from __future__ import annotations
@@ -101,8 +105,9 @@ class BilevelIOC:
         try:
             first = self.start or load_weights("paper")
             for candidate in (first, *self.extra_starts):
-                self._evaluate(candidate)
-            # Where the search starts: the best of the starts.
+                self._evaluate(candidate, warm=None)
+            # Where the search starts: the best of the starts, whose solution every later solve
+            # is warm-started from.
             self.start_loss_, self.start_solution_, self.start_weights_ = self._best
             base = self._best[2].as_dict()
             # A weight at zero (a KKT bound) starts eight decades under the paper's, from where
@@ -112,13 +117,13 @@ class BilevelIOC:
             simplex = np.vstack([x0] + [x0 + self.step_decades * np.eye(len(x0))[i] for i in range(len(x0))])
 
             def objective(x: np.ndarray) -> float:
-                if np.array_equal(x, x0):  # scipy's first call: the start, already solved
-                    return self.start_loss_
+                # The start too is solved again from its own solution, so that every point of
+                # the simplex has had the same iterations.
                 if len(self.history_) >= self.max_solves:
                     raise _BudgetSpent
                 values = dict(base)
                 values.update({n: float(10.0**v) for n, v in zip(self.free, x)})
-                return self._evaluate(CostWeights(**values))
+                return self._evaluate(CostWeights(**values), warm=self.start_solution_)
 
             try:
                 minimize(objective, x0, method="Nelder-Mead",
@@ -141,16 +146,17 @@ class BilevelIOC:
         best_loss, _, best = self._best
         out = {}
         for name in self.free:
-            changes = [self._evaluate(best.scaled({name: f})) - best_loss for f in (0.5, 2.0)]
+            changes = [self._evaluate(best.scaled({name: f}), warm=self.start_solution_) - best_loss
+                       for f in (0.5, 2.0)]
             change = max(abs(c) for c in changes)
             out[name] = {"identifiable": bool(change > self.min_loss_change * best_loss),
                          "loss_change_half": changes[0], "loss_change_double": changes[1]}
         return out
 
-    def _evaluate(self, weights: CostWeights) -> float:
-        """One inner solve, warm-started from the best solution so far; its loss."""
+    def _evaluate(self, weights: CostWeights, warm: Solution | None) -> float:
+        """One inner solve, from `warm` (or the standard guess); its loss."""
         sim = self.demonstration_.simulation
-        solution = sim.solve(weights, warm=self._best[1])
+        solution = sim.solve(weights, warm=warm)
         loss, rmse = gait_loss(solution, self.demonstration_, self.loss)
         self.history_.append(Evaluation(weights.as_dict(), loss, rmse, solution.converged, solution.iterations,
                                         solution.solve_time_s))

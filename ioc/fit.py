@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 FIT_METHODS = ("kkt", "bilevel", "both")
 SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexion"), ("knee", "flexion"),
                                                                    ("ankle", "dorsiflexion")))
-FIT_VERSION = 2
+FIT_VERSION = 3
 PAPER = "paper"
 # Readings of the paper's weights the bilevel search also starts from (models/cost_weights.json).
 EXTRA_STARTS = ("paper", "paper-e0")
@@ -148,23 +148,24 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     if options.method in ("kkt", "both"):
         reconstruction = reconstruct(demonstration, options.reconstruction_iterations, nthreads=nthreads)
         kkt = KKTResidualIOC().fit(reconstruction.demonstration)
-        weights, warm = kkt.weights_, None
+        weights = kkt.weights_
     if options.method in ("bilevel", "both"):
         starts = [load_weights(name) for name in EXTRA_STARTS]
         first = kkt.weights_ if kkt is not None else starts.pop(0)
         bilevel = BilevelIOC(start=first, extra_starts=tuple(starts), max_solves=options.max_solves,
                              max_iterations=options.inner_iterations, loss=options.loss, progress=progress)
         bilevel.fit(demonstration)
-        weights, warm = bilevel.weights_, bilevel.solution_
+        weights = bilevel.weights_
     sim.solver.max_iterations = options.final_iterations
-    candidates = {"fitted": (weights, sim.solve(weights, warm=warm))}
+    # Every candidate is solved as the paper's weights are, from the standard guess with the same
+    # budget: a warm start from the search would add its iterations to the fitted gait only.
+    candidates = {"fitted": (weights, sim.solve(weights))}
     if bilevel is not None:
         # The search judged solves of options.inner_iterations; with the full budget the ranking
         # can change, so the search's start and the paper's weights are judged the same way and
         # the best is kept: the fit is never worse than where it started, or than the paper.
         if bilevel.start_weights_ != weights:
-            candidates["start"] = (bilevel.start_weights_,
-                                   sim.solve(bilevel.start_weights_, warm=bilevel.start_solution_))
+            candidates["start"] = (bilevel.start_weights_, sim.solve(bilevel.start_weights_))
         candidates["paper"] = (load_weights(PAPER), paper_solution)
     losses = {k: gait_loss(solution, demonstration, options.loss)[0] for k, (_, solution) in candidates.items()}
     chosen = min(losses, key=losses.get)

@@ -12,7 +12,8 @@ import pytest
 
 from forward.gait_problem import GaitProblem
 from forward.gait_solver import GaitSolver
-from ioc.bilevel import BilevelIOC
+from forward.weights import CostWeights
+from ioc.bilevel import BilevelIOC, gait_loss
 from ioc.demonstration import Demonstration, DemonstrationError, from_reference, from_solution
 from ioc.kkt import FitError, KKTResidualIOC, stationarity
 from ioc.simulate import Simulation, build_simulation
@@ -93,6 +94,20 @@ def test_bilevel_decreases_its_loss_within_its_budget(piece, exact) -> None:
     assert bilevel.loss_ < bilevel.start_loss_
     assert bilevel.loss_ == min(e.loss for e in bilevel.history_)
     assert piece.solver.max_iterations == 400  # the inner budget is restored
+
+
+def test_a_bilevel_loss_depends_on_the_weights_not_on_when_they_were_tried(piece, exact) -> None:
+    start = TRUE.scaled({"a6_posture": 10.0, "a1_com": 0.2})
+    bilevel = BilevelIOC(start=start, max_solves=6, max_iterations=5, assess_identifiability=False,
+                         progress=False).fit(exact)
+    first_search = bilevel.history_[2]  # after the start, and the start again from its own solve
+    piece.solver.max_iterations = 5
+    try:
+        again = piece.solve(CostWeights(**first_search.weights), warm=bilevel.start_solution_)
+    finally:
+        piece.solver.max_iterations = 400
+    assert not again.converged  # the inner solves stop on their budget, where order could matter
+    assert gait_loss(again, exact)[0] == pytest.approx(first_search.loss, rel=1e-9)
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -91,7 +91,9 @@ def test_bilevel_decreases_its_loss_within_its_budget(piece, exact) -> None:
     bilevel = BilevelIOC(start=start, max_solves=8, max_iterations=60, assess_identifiability=False,
                          progress=False).fit(exact)
     assert bilevel.n_solves_ <= 8 and len(bilevel.history_) == bilevel.n_solves_
-    assert bilevel.loss_ < bilevel.start_loss_
+    # Better than the start solved the same way (from its own solve, the search's first call).
+    assert bilevel.history_[1].weights == pytest.approx(start.as_dict())
+    assert bilevel.loss_ < bilevel.history_[1].loss <= bilevel.start_loss_
     assert bilevel.loss_ == min(e.loss for e in bilevel.history_)
     assert piece.solver.max_iterations == 400  # the inner budget is restored
 

@@ -111,7 +111,7 @@ class GaitProblem:
         self.tracking_weight = float(tracking_weight)
         running = []
         strikes = set(plan.heel_strikes())
-        starts, phase_ends = self._phase_spans()
+        starts, phase_ends = self.phase_spans()
         for i, phase in enumerate(plan.phases):
             if i in strikes:
                 running.append(self._impulse_knot(i, phase))
@@ -166,12 +166,8 @@ class GaitProblem:
             group.addContact(point, contact)
         return group
 
-    def phase_starts(self) -> list[PhaseStart | None]:
-        """Each phase's start for moving targets (None for phase-end targets)."""
-        return self._phase_spans()[0]
-
-    def _phase_spans(self) -> tuple[list[PhaseStart | None], list[PhaseStart]]:
-        """Where each phase's CoM and swing-foot targets start and end."""
+    def phase_spans(self) -> tuple[list[PhaseStart | None], list[PhaseStart]]:
+        """Where each phase's CoM and swing-foot targets start (None for phase-end targets) and end."""
         phases = self.plan.phases
         if self.targets == "phase-end":
             return [None] * len(phases), [PhaseStart.after(p) for p in phases]

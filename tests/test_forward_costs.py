@@ -120,7 +120,7 @@ def test_pivoting_targets_keep_a_rising_heel_within_reach_of_its_pinned_toe(s02)
     plan = plan.first(3)
     gp = GaitProblem(model, plan, CostWeights(*([1.0] * 6)), targets="pivoting")
     swing = _targets(gp, "a2_swing_foot")
-    starts = gp.phase_starts()
+    starts, _ = gp.phase_spans()
     pivoting = 0
     for i, phase in enumerate(plan.phases):
         tracked = phase.tracked_point

@@ -1,20 +1,26 @@
 """Bilevel inverse optimal control: search the weights whose forward gait best matches a demonstration.
 
-The outer loop works on log10 of the free weights with Nelder-Mead (scipy): derivative-free,
-because the loss (an angle RMSE of the FDDP solution) is only piecewise smooth in the weights:
-FDDP can land in another local optimum when a weight moves, and finite-difference gradients
-over 5 weights would cost 6 solves per step against Nelder-Mead's 1-2. Every inner solve
-re-weights the one built problem. The starts are solved from the same cold guess, and every later
-solve is warm-started from the best start's solution, never from the best so far: the inner solves
-stop on their budget before FDDP converges, so a chain of warm starts would keep improving the gait
-whatever the weights, and the search would follow the order of its evaluations (it did: 6 of the 9
-paper9 fits returned the same weights).
+The outer loop works on log10 of the free weights, by default with Nelder-Mead (scipy):
+derivative-free, because the loss (an angle RMSE of the FDDP solution) is only piecewise smooth
+in the weights when the solves start far from their optimum (FDDP can land in another local
+optimum when a weight moves), and finite-difference gradients over 5 weights cost 6 solves per
+step against Nelder-Mead's 1-2. From an optimum the residuals are smooth, and Gauss-Newton
+(`outer="least-squares"`) converges where Nelder-Mead's budget would not. Every inner solve
+re-weights the one built problem. Every solve starts from one fixed trajectory, never from the best
+so far: the inner solves stop on their budget before FDDP converges, so a chain of warm starts
+would keep improving the gait whatever the weights, and the search would follow the order of its
+evaluations (it did: 6 of the 9 paper9 fits returned the same weights). That trajectory is either
+the best start's solution (`warm_start="start"`: the starts solved from the same cold guess) or the
+demonstration itself (`"demonstration"`): when the demonstration is an optimum of the problem, a
+solve from it at the right weights stays there and at wrong ones moves away, so the truncated solve
+measures what a converged one would, where a cold one measures mostly how far 60 iterations get.
 """
 
 from __future__ import annotations
 
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,6 +31,8 @@ from ioc.demonstration import Demonstration
 from ioc.kkt import FitError, check_free_weights
 
 LOSSES = ("rmse", "rmse+com")
+WARM_STARTS = ("start", "demonstration")
+OUTERS = ("nelder-mead", "least-squares")
 
 
 @dataclass
@@ -39,12 +47,23 @@ class Evaluation:
     solve_time_s: float
 
 
+def angle_residuals(solution: Solution, demonstration: Demonstration) -> np.ndarray:
+    """Simulated minus demonstrated Table I angles (degrees) over the cycle, scaled so their norm is the RMSE."""
+    from forward.angles import TABLE_I
+    from ioc.evaluation import simulated_angles
+
+    sim, target = demonstration.simulation, demonstration.angles_deg
+    angles = simulated_angles(solution, sim.model)
+    r = np.concatenate([angles[n] - target[n] for n in TABLE_I])
+    return r / np.sqrt(r.size)
+
+
 def gait_loss(solution: Solution, demonstration: Demonstration, kind: str = "rmse") -> tuple[float, float]:
     """(loss, angle RMSE in degrees) of a forward solution against the demonstration."""
-    from ioc.evaluation import phase_end_com_errors_m, rmse_deg, simulated_angles
+    from ioc.evaluation import phase_end_com_errors_m
 
     sim = demonstration.simulation
-    rmse = rmse_deg(simulated_angles(solution, sim.model), demonstration.angles_deg)
+    rmse = float(np.linalg.norm(angle_residuals(solution, demonstration)))
     if kind == "rmse":
         return rmse, rmse
     # 1 cm of CoM error at the phase ends counts as 1 degree of RMSE.
@@ -59,6 +78,10 @@ class BilevelIOC:
     held by default, the scale the loss cannot fix). start: the first weights (e.g. the KKT
     fit's); extra_starts are evaluated too and the search begins from the best of all.
     max_solves: the budget of inner forward solves; max_iterations: FDDP iterations per solve.
+    warm_start: what every solve starts from, "start" (the best start's cold solution) or
+    "demonstration" (its states and controls). outer: "nelder-mead" on the loss, or
+    "least-squares" (trust-region Gauss-Newton on the angle residuals whose norm is the RMSE loss,
+    Jacobian by forward differences of fd_step_decades in log10 weight: one solve per free weight).
     With assess_identifiability, each free weight is then halved and doubled (2 more solves per
     weight, outside the budget): a weight is identifiable when that moves the loss by more than
     min_loss_change of its value.
@@ -67,8 +90,9 @@ class BilevelIOC:
     def __init__(self, free: tuple[str, ...] = tuple(n for n in COST_NAMES if n != "a5_torque"),
                  start: CostWeights | None = None, extra_starts: tuple[CostWeights, ...] = (),
                  max_solves: int = 20, max_iterations: int = 60, step_decades: float = 0.5,
-                 loss: str = "rmse", assess_identifiability: bool = True, min_loss_change: float = 0.01,
-                 progress: bool = True) -> None:
+                 loss: str = "rmse", warm_start: str = "start", outer: str = "nelder-mead",
+                 fd_step_decades: float = 0.01, assess_identifiability: bool = True,
+                 min_loss_change: float = 0.01, progress: bool = True) -> None:
         self.free = tuple(free)
         self.start = start
         self.extra_starts = tuple(extra_starts)
@@ -76,14 +100,25 @@ class BilevelIOC:
         self.max_iterations = max_iterations
         self.step_decades = step_decades
         self.loss = loss
+        self.warm_start = warm_start
+        self.outer = outer
+        self.fd_step_decades = fd_step_decades
         self.assess_identifiability = assess_identifiability
         self.min_loss_change = min_loss_change
         self.progress = progress
 
-    def _check(self) -> None:
+    def check_options(self) -> None:
+        """Raise FitError on an option the search cannot run with (fit calls it first)."""
         check_free_weights(self.free)
         if self.loss not in LOSSES:
             raise FitError(f"unknown loss {self.loss!r}: use one of {', '.join(LOSSES)}")
+        if self.warm_start not in WARM_STARTS:
+            raise FitError(f"unknown warm_start {self.warm_start!r}: use one of {', '.join(WARM_STARTS)}")
+        if self.outer not in OUTERS:
+            raise FitError(f"unknown outer method {self.outer!r}: use one of {', '.join(OUTERS)}")
+        if self.outer == "least-squares" and self.loss != "rmse":
+            raise FitError(f"outer='least-squares' fits the angle residuals, the 'rmse' loss; loss={self.loss!r} "
+                           "needs outer='nelder-mead'")
         if self.max_solves < len(self.extra_starts) + 2:
             raise FitError(f"max_solves={self.max_solves} leaves no room to search: it needs at least "
                            f"{len(self.extra_starts) + 2}")
@@ -94,7 +129,7 @@ class BilevelIOC:
 
         from ioc.weights import load_weights
 
-        self._check()
+        self.check_options()
         started = time.perf_counter()
         sim = demonstration.simulation
         saved_budget = sim.solver.max_iterations
@@ -102,33 +137,38 @@ class BilevelIOC:
         self.history_: list[Evaluation] = []
         self._best: tuple[float, Solution | None, CostWeights | None] = (np.inf, None, None)
         self.demonstration_ = demonstration
+        from_demonstration = (demonstration.xs, demonstration.us) if self.warm_start == "demonstration" else None
+        self._initial = from_demonstration
         try:
             first = self.start or load_weights("paper")
             for candidate in (first, *self.extra_starts):
-                self._evaluate(candidate, warm=None)
+                self._evaluate(candidate)
             # Where the search starts: the best of the starts, whose solution every later solve
-            # is warm-started from.
+            # is warm-started from unless the demonstration is.
             self.start_loss_, self.start_solution_, self.start_weights_ = self._best
+            if from_demonstration is None:
+                self._initial = ([np.asarray(x) for x in self.start_solution_.xs], self.start_solution_.controls())
             base = self._best[2].as_dict()
             # A weight at zero (a KKT bound) starts eight decades under the paper's, from where
             # the search can still raise it.
             paper = load_weights("paper").as_dict()
             x0 = np.log10([base[n] if base[n] > 0 else 1e-8 * paper[n] for n in self.free])
-            simplex = np.vstack([x0] + [x0 + self.step_decades * np.eye(len(x0))[i] for i in range(len(x0))])
 
-            def objective(x: np.ndarray) -> float:
-                # The start too is solved again from its own solution, so that every point of
-                # the simplex has had the same iterations.
-                if len(self.history_) >= self.max_solves:
-                    raise _BudgetSpent
+            def weights_at(x: np.ndarray) -> CostWeights:
                 values = dict(base)
                 values.update({n: float(10.0**v) for n, v in zip(self.free, x)})
-                return self._evaluate(CostWeights(**values), warm=self.start_solution_)
+                return CostWeights(**values)
 
+            # The start too is solved again from the search's fixed trajectory, so that every
+            # point of the search has had the same iterations.
             try:
-                minimize(objective, x0, method="Nelder-Mead",
-                         options={"initial_simplex": simplex, "maxfev": self.max_solves, "xatol": 0.02,
-                                  "fatol": 0.01})
+                if self.outer == "nelder-mead":
+                    simplex = np.vstack([x0] + [x0 + self.step_decades * e for e in np.eye(len(x0))])
+                    minimize(lambda x: self._evaluate(weights_at(x))[0], x0, method="Nelder-Mead",
+                             options={"initial_simplex": simplex, "maxfev": self.max_solves, "xatol": 0.02,
+                                      "fatol": 0.01})
+                else:
+                    self._least_squares(x0, weights_at)
             except _BudgetSpent:
                 pass
             self.identifiability_ = self._sensitivity() if self.assess_identifiability else {}
@@ -141,22 +181,43 @@ class BilevelIOC:
         self.fit_time_s_ = time.perf_counter() - started
         return self
 
+    def _least_squares(self, x0: np.ndarray, weights_at: Callable[[np.ndarray], CostWeights]) -> None:
+        """Trust-region Gauss-Newton (scipy) on the angle residuals over log10 of the free weights."""
+        from scipy.optimize import least_squares
+
+        last: dict[str, np.ndarray] = {}
+
+        def residuals(x: np.ndarray) -> np.ndarray:
+            solution = self._evaluate(weights_at(x))[1]
+            last["x"], last["r"] = x.copy(), angle_residuals(solution, self.demonstration_)
+            return last["r"]
+
+        def jacobian(x: np.ndarray) -> np.ndarray:
+            r0 = last["r"] if np.array_equal(last.get("x"), x) else residuals(x)
+            h = self.fd_step_decades
+            return np.column_stack([(residuals(x + h * e) - r0) / h for e in np.eye(len(x))])
+
+        # xtol 1e-3 of |x| (log10 weights of order 1-5): steps under about 1 % of a weight.
+        least_squares(residuals, x0, jac=jacobian, method="trf", xtol=1e-3, ftol=1e-4)
+
     def _sensitivity(self) -> dict:
         """Per free weight: the loss change when it is halved and doubled around the best weights."""
         best_loss, _, best = self._best
         out = {}
         for name in self.free:
-            changes = [self._evaluate(best.scaled({name: f}), warm=self.start_solution_) - best_loss
+            changes = [self._evaluate(best.scaled({name: f}), spend=False)[0] - best_loss
                        for f in (0.5, 2.0)]
             change = max(abs(c) for c in changes)
             out[name] = {"identifiable": bool(change > self.min_loss_change * best_loss),
                          "loss_change_half": changes[0], "loss_change_double": changes[1]}
         return out
 
-    def _evaluate(self, weights: CostWeights, warm: Solution | None) -> float:
-        """One inner solve, from `warm` (or the standard guess); its loss."""
+    def _evaluate(self, weights: CostWeights, spend: bool = True) -> tuple[float, Solution]:
+        """One inner solve from the search's fixed trajectory (the standard guess before it is set)."""
+        if spend and len(self.history_) >= self.max_solves:
+            raise _BudgetSpent
         sim = self.demonstration_.simulation
-        solution = sim.solve(weights, warm=warm)
+        solution = sim.solve(weights, initial=self._initial)
         loss, rmse = gait_loss(solution, self.demonstration_, self.loss)
         self.history_.append(Evaluation(weights.as_dict(), loss, rmse, solution.converged, solution.iterations,
                                         solution.solve_time_s))
@@ -166,7 +227,7 @@ class BilevelIOC:
             sys.stderr.write(f"\r  bilevel solve {len(self.history_):3d}/{self.max_solves}  loss {loss:8.3f}  "
                              f"best {self._best[0]:8.3f}")
             sys.stderr.flush()
-        return loss
+        return loss, solution
 
     def simulate(self) -> Solution:
         """The forward solution of the best weights (the one the search found)."""

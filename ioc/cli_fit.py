@@ -123,7 +123,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     from ioc.synthetic import validate_synthetic
 
     report = validate_synthetic(get_subject(args.subject).id, seed=args.seed, base=args.weights,
-                                max_solves=args.max_solves, progress=not args.json, polish=not args.no_polish)
+                                max_solves=args.max_solves, progress=not args.json, polish=not args.no_polish,
+                                outer=args.outer, warm_start=args.warm_start)
     if args.json:
         _print_json(report)
     else:
@@ -177,7 +178,13 @@ def add_validate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--weights", default="paper", choices=("paper", "paper-e6", "paper-e0"),
                    help="the weight set the true weights are drawn around (default paper)")
-    p.add_argument("--max-solves", type=int, default=20, help="bilevel budget of forward solves")
+    p.add_argument("--max-solves", type=int, default=60, help="bilevel budget of forward solves (default 60)")
+    # No argparse choices: the lists live with the estimator, whose import would slow every command.
+    p.add_argument("--outer", default="least-squares",
+                   help="the bilevel's outer method, least-squares (default) or nelder-mead (`ioc fit`'s)")
+    p.add_argument("--warm-start", default="demonstration",
+                   help="what the bilevel's solves start from: the demonstration (default) or the start's "
+                        "cold solution (start, `ioc fit`'s)")
     p.add_argument("--no-polish", action="store_true",
                    help="fit FDDP's gait as it is, without IPOPT's polish to a stationary point")
     p.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -46,6 +46,8 @@ class FitOptions:
     final_iterations: int = 400  # FDDP iterations of the final solves (fitted and paper weights)
     reconstruction_iterations: int = 200  # FDDP iterations of the MoCap reference's reconstruction
     loss: str = "rmse"
+    outer: str = "nelder-mead"  # the bilevel's outer method (ioc.bilevel.OUTERS)
+    warm_start: str = "start"  # the bilevel's solves from the start's solution, or the reconstructed MoCap
     targets: str = "interpolated"  # the forward problem's CoM and swing-foot targets (forward.cost_spec)
 
     def __post_init__(self) -> None:
@@ -53,6 +55,10 @@ class FitOptions:
 
         if self.method not in FIT_METHODS:
             raise IocError(f"unknown fit method {self.method!r}: use one of {', '.join(FIT_METHODS)}")
+        if self.method != "kkt":
+            from ioc.bilevel import BilevelIOC
+
+            BilevelIOC(loss=self.loss, outer=self.outer, warm_start=self.warm_start).check_options()
         if self.targets not in TARGET_PATHS:
             raise IocError(f"unknown targets {self.targets!r}: use one of {', '.join(TARGET_PATHS)}")
 
@@ -145,16 +151,20 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
                                    nthreads=nthreads, targets=options.targets)
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
-    if options.method in ("kkt", "both"):
+    searched = options.method in ("bilevel", "both")
+    if options.method in ("kkt", "both") or (searched and options.warm_start == "demonstration"):
         reconstruction = reconstruct(demonstration, options.reconstruction_iterations, nthreads=nthreads)
+    if options.method in ("kkt", "both"):
         kkt = KKTResidualIOC().fit(reconstruction.demonstration)
         weights = kkt.weights_
-    if options.method in ("bilevel", "both"):
+    if searched:
         starts = [load_weights(name) for name in EXTRA_STARTS]
         first = kkt.weights_ if kkt is not None else starts.pop(0)
         bilevel = BilevelIOC(start=first, extra_starts=tuple(starts), max_solves=options.max_solves,
-                             max_iterations=options.inner_iterations, loss=options.loss, progress=progress)
-        bilevel.fit(demonstration)
+                             max_iterations=options.inner_iterations, loss=options.loss, outer=options.outer,
+                             warm_start=options.warm_start, progress=progress)
+        # Solves start from the MoCap reconstructed on the model's dynamics; the loss is against the MoCap.
+        bilevel.fit(reconstruction.demonstration if options.warm_start == "demonstration" else demonstration)
         weights = bilevel.weights_
     sim.solver.max_iterations = options.final_iterations
     # Every candidate is solved as the paper's weights are, from the standard guess with the same

@@ -39,10 +39,11 @@ class Simulation:
     reference_key: str
 
     def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
-              progress: bool = False) -> Solution:
+              progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
         """Solve with these weights (the problem is re-weighted, never rebuilt)."""
         show = progress and sys.stderr.isatty()  # a \r-updated line is noise in a log file
-        return self.solver.solve(weights, warm=warm, callback=progress_callback() if show else None)
+        return self.solver.solve(weights, warm=warm, callback=progress_callback() if show else None,
+                                 initial=initial)
 
     def report(self, solution: Solution) -> dict:
         """The evaluation of a solution against this reference."""

@@ -8,6 +8,12 @@ is the normaliser, so its factor is drawn but fixed at the truth for both fits.
 FDDP alone leaves a full cycle short of its optimum (it stalls near stop 1e-3), and the KKT
 conditions hold only as well as the solve converged; so by default IPOPT (the same OCP in CasADi,
 exact Hessian) polishes FDDP's gait to a true stationary point before the fits see it.
+
+The bilevel search runs by default as the gait allows here: its solves start from the
+demonstration (an optimum of the problem, so a solve at the true weights stays on it) and a
+Gauss-Newton outer step fits the angle residuals. `ioc fit` keeps Nelder-Mead from the start's
+cold solution, because a MoCap demonstration is no optimum: searched from its reconstruction, s07's
+fitted weights gave a cold-solved gait 12.3 degrees from the MoCap against 7.4.
 """
 
 from __future__ import annotations
@@ -29,9 +35,10 @@ def true_weights(seed: int = 0, base: str = "paper") -> CostWeights:
     return load_weights(base).scaled(dict(zip(COST_NAMES, factors)))
 
 
-def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "paper", max_solves: int = 20,
+def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "paper", max_solves: int = 60,
                        max_iterations: int = 1000, progress: bool = False, polish: bool = True,
-                       polish_iterations: int = 500) -> dict:
+                       polish_iterations: int = 500, outer: str = "least-squares",
+                       warm_start: str = "demonstration") -> dict:
     """Simulate with known weights (FDDP, then IPOPT's polish), fit KKT and bilevel, compare with the truth."""
     from ioc.bilevel import BilevelIOC
     from ioc.demonstration import from_solution
@@ -40,6 +47,10 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
     from ioc.weights import load_weights
 
     truth = true_weights(seed, base)
+    start = load_weights(base)
+    start = start.scaled({"a5_torque": truth.a5_torque / start.a5_torque})
+    bilevel = BilevelIOC(start=start, max_solves=max_solves, outer=outer, warm_start=warm_start, progress=progress)
+    bilevel.check_options()  # before minutes of forward solves
     sim = build_simulation(subject_id, "normal", truth, max_iterations=max_iterations)
     sim.solver.fddp.th_stop = 1e-9  # the KKT conditions hold only as well as the solve converged
     solution = sim.solve()
@@ -56,10 +67,8 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
                     "dynamics_gap_max": ipopt.dynamics_gap_max}
         solution = ipopt if used else solution
     demonstration = from_solution(sim, solution, f"{subject_id} synthetic gait (seed {seed})")
-    start = load_weights(base)
-    start = start.scaled({"a5_torque": truth.a5_torque / start.a5_torque})
     kkt = KKTResidualIOC(start=start).fit(demonstration)
-    bilevel = BilevelIOC(start=start, max_solves=max_solves, progress=progress).fit(demonstration)
+    bilevel.fit(demonstration)
     rows = {}
     for name in COST_NAMES:
         true, k, b = truth.as_dict()[name], kkt.weights_.as_dict()[name], bilevel.weights_.as_dict()[name]
@@ -71,4 +80,5 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
             "reason": solution.reason, "polish": polished,
             "iterations": solution.iterations, "weights": rows, "kkt_residual": kkt.residual_,
             "kkt_fit_time_s": kkt.fit_time_s_, "bilevel_loss": bilevel.loss_, "n_solves": bilevel.n_solves_,
+            "bilevel_outer": outer, "bilevel_warm_start": warm_start,
             "bilevel_fit_time_s": bilevel.fit_time_s_}

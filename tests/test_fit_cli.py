@@ -34,6 +34,16 @@ def test_bad_input_is_refused_with_a_message(args, message) -> None:
     assert res.returncode == 2 and message in res.stderr, res.stderr
 
 
+@pytest.mark.parametrize("args, message", [
+    (("--outer", "newton"), "unknown outer method 'newton'"),
+    (("--warm-start", "best"), "unknown warm_start 'best'"),
+    (("--max-solves", "1"), "max_solves=1 leaves no room"),
+])
+def test_validate_synthetic_refuses_bad_options_before_solving(args, message) -> None:
+    res = _ioc("validate-synthetic", *args, timeout=60)
+    assert res.returncode == 2 and message in res.stderr, res.stderr
+
+
 def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     out = tmp_path / "fit"
     res = _ioc("fit", "--subject", "s02", "--max-solves", "4", "--inner-iterations", "3",

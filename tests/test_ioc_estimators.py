@@ -121,10 +121,29 @@ def test_kkt_bad_options(exact, kwargs, message) -> None:
         KKTResidualIOC(**kwargs).fit(exact)
 
 
+def test_least_squares_bilevel_from_the_demonstration_recovers_the_weights(exact) -> None:
+    """Solves from an optimum stay there at its weights and move away at others: the loss's zero."""
+    start = TRUE.scaled({"a1_com": 2.0, "a2_swing_foot": 0.6, "a3_clearance": 1.5, "a6_posture": 0.5})
+    bilevel = BilevelIOC(start=start, max_solves=40, max_iterations=60, outer="least-squares",
+                         warm_start="demonstration", progress=False).fit(exact)
+    assert bilevel.n_solves_ <= 40 + 2 * len(bilevel.free)  # the budget, then the sensitivity solves
+    assert bilevel.loss_ < 0.01 * bilevel.start_loss_
+    fitted, true = bilevel.weights_.as_dict(), TRUE.as_dict()
+    for name in ("a2_swing_foot", "a3_clearance", "a6_posture"):
+        assert bilevel.identifiability_[name]["identifiable"], name
+        assert fitted[name] == pytest.approx(true[name], rel=0.01), name
+    # The angles hardly see the CoM weight on two phases (doubling it moves their RMSE by 0.02 deg).
+    assert fitted["a1_com"] == pytest.approx(true["a1_com"], rel=0.10)
+    assert bilevel.identifiability_["a4_toe_velocity"]["identifiable"] is False  # no knot in the piece
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"max_solves": 1}, "max_solves=1"),
     ({"loss": "huber"}, "unknown loss"),
     ({"free": ()}, "subset of"),
+    ({"outer": "newton"}, "unknown outer method"),
+    ({"warm_start": "best"}, "unknown warm_start"),
+    ({"outer": "least-squares", "loss": "rmse+com"}, "needs outer='nelder-mead'"),
 ])
 def test_bilevel_bad_options(exact, kwargs, message) -> None:
     with pytest.raises(FitError, match=message):

@@ -34,7 +34,7 @@ class GaitSolver:
             self.problem.set_weights(weights)
         shooting = self.problem.problem
         if warm is not None:
-            initial = ([np.asarray(x) for x in warm.xs], warm.controls())
+            initial = warm.trajectory()
         if initial is not None:
             xs, us = [np.asarray(x) for x in initial[0]], [np.asarray(u) for u in initial[1]]
         else:

@@ -47,6 +47,10 @@ class Solution:
         """The controls as a ShootingProblem takes them: one per non-terminal knot, empty at impulses."""
         return [np.asarray(u) if kind == "running" else np.zeros(0) for u, kind in zip(self.us[:-1], self.kinds[:-1])]
 
+    def trajectory(self) -> tuple[list[np.ndarray], list[np.ndarray]]:
+        """States and controls as a ShootingProblem takes them, e.g. to start another solve from."""
+        return [np.asarray(x) for x in self.xs], self.controls()
+
     def angles_deg(self, model: pin.Model) -> dict[str, np.ndarray]:
         """The named joint angles (Table I's first), degrees, at every knot."""
         return angles_deg(model, self.q())

@@ -58,12 +58,15 @@ def angle_residuals(solution: Solution, demonstration: Demonstration) -> np.ndar
     return r / np.sqrt(r.size)
 
 
-def gait_loss(solution: Solution, demonstration: Demonstration, kind: str = "rmse") -> tuple[float, float]:
-    """(loss, angle RMSE in degrees) of a forward solution against the demonstration."""
+def gait_loss(solution: Solution, demonstration: Demonstration, kind: str = "rmse",
+              residuals: np.ndarray | None = None) -> tuple[float, float]:
+    """(loss, angle RMSE in degrees) of a forward solution against the demonstration (its angle_residuals if known)."""
     from ioc.evaluation import phase_end_com_errors_m
 
     sim = demonstration.simulation
-    rmse = float(np.linalg.norm(angle_residuals(solution, demonstration)))
+    if residuals is None:
+        residuals = angle_residuals(solution, demonstration)
+    rmse = float(np.linalg.norm(residuals))
     if kind == "rmse":
         return rmse, rmse
     # 1 cm of CoM error at the phase ends counts as 1 degree of RMSE.
@@ -147,7 +150,7 @@ class BilevelIOC:
             # is warm-started from unless the demonstration is.
             self.start_loss_, self.start_solution_, self.start_weights_ = self._best
             if from_demonstration is None:
-                self._initial = ([np.asarray(x) for x in self.start_solution_.xs], self.start_solution_.controls())
+                self._initial = self.start_solution_.trajectory()
             base = self._best[2].as_dict()
             # A weight at zero (a KKT bound) starts eight decades under the paper's, from where
             # the search can still raise it.
@@ -188,8 +191,7 @@ class BilevelIOC:
         last: dict[str, np.ndarray] = {}
 
         def residuals(x: np.ndarray) -> np.ndarray:
-            solution = self._evaluate(weights_at(x))[1]
-            last["x"], last["r"] = x.copy(), angle_residuals(solution, self.demonstration_)
+            last["x"], last["r"] = x.copy(), self._evaluate(weights_at(x))[1]
             return last["r"]
 
         def jacobian(x: np.ndarray) -> np.ndarray:
@@ -212,13 +214,14 @@ class BilevelIOC:
                          "loss_change_half": changes[0], "loss_change_double": changes[1]}
         return out
 
-    def _evaluate(self, weights: CostWeights, spend: bool = True) -> tuple[float, Solution]:
-        """One inner solve from the search's fixed trajectory (the standard guess before it is set)."""
+    def _evaluate(self, weights: CostWeights, spend: bool = True) -> tuple[float, np.ndarray]:
+        """One inner solve from the search's fixed trajectory (the standard guess before it is set): loss, residuals."""
         if spend and len(self.history_) >= self.max_solves:
             raise _BudgetSpent
         sim = self.demonstration_.simulation
         solution = sim.solve(weights, initial=self._initial)
-        loss, rmse = gait_loss(solution, self.demonstration_, self.loss)
+        residuals = angle_residuals(solution, self.demonstration_)
+        loss, rmse = gait_loss(solution, self.demonstration_, self.loss, residuals)
         self.history_.append(Evaluation(weights.as_dict(), loss, rmse, solution.converged, solution.iterations,
                                         solution.solve_time_s))
         if loss < self._best[0]:
@@ -227,7 +230,7 @@ class BilevelIOC:
             sys.stderr.write(f"\r  bilevel solve {len(self.history_):3d}/{self.max_solves}  loss {loss:8.3f}  "
                              f"best {self._best[0]:8.3f}")
             sys.stderr.flush()
-        return loss, solution
+        return loss, residuals
 
     def simulate(self) -> Solution:
         """The forward solution of the best weights (the one the search found)."""

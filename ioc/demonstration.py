@@ -96,5 +96,5 @@ def from_solution(simulation: Simulation, solution: Solution, label: str) -> Dem
     """A forward solution of the same problem as the gait to explain (the synthetic check)."""
     from ioc.evaluation import simulated_angles
 
-    xs = [np.asarray(x) for x in solution.xs]
-    return Demonstration(simulation, xs, solution.controls(), simulated_angles(solution, simulation.model), label)
+    xs, us = solution.trajectory()
+    return Demonstration(simulation, xs, us, simulated_angles(solution, simulation.model), label)

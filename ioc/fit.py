@@ -151,10 +151,10 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
                                    nthreads=nthreads, targets=options.targets)
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
-    searched = options.method in ("bilevel", "both")
-    if options.method in ("kkt", "both") or (searched and options.warm_start == "demonstration"):
+    kkt_fitted, searched = options.method in ("kkt", "both"), options.method in ("bilevel", "both")
+    if kkt_fitted or (searched and options.warm_start == "demonstration"):
         reconstruction = reconstruct(demonstration, options.reconstruction_iterations, nthreads=nthreads)
-    if options.method in ("kkt", "both"):
+    if kkt_fitted:
         kkt = KKTResidualIOC().fit(reconstruction.demonstration)
         weights = kkt.weights_
     if searched:

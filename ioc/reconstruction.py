@@ -50,8 +50,8 @@ def reconstruct(raw: Demonstration, max_iterations: int = 200, nthreads: int = 2
                           tracking_xs=raw.xs, tracking_weight=TRACKING_WEIGHT, targets=built.targets)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     solution = solver.solve(initial=(raw.xs, raw.us))
-    xs = [np.asarray(x) for x in solution.xs]
+    xs, us = solution.trajectory()
     label = f"{raw.label}, reconstructed on the model's dynamics"
-    demonstration = Demonstration(simulation, xs, solution.controls(), raw.angles_deg, label)
+    demonstration = Demonstration(simulation, xs, us, raw.angles_deg, label)
     error = rmse_deg(simulated_angles(solution, simulation.model), raw.angles_deg)
     return Reconstruction(demonstration, gap, error, solution.converged, solution.iterations, solution.solve_time_s)

@@ -26,12 +26,12 @@ def kkt_rows(subject_id: str) -> list[dict]:
     from ioc.demonstration import from_reference
     from ioc.kkt import KKTResidualIOC
     from ioc.reconstruction import reconstruct
-    from ioc.simulate import build_simulation
+    from ioc.simulate import simulate
     from ioc.weights import load_weights
 
-    sim = build_simulation(subject_id, "normal", load_weights("paper"))
+    sim, paper = simulate(subject_id, "normal", load_weights("paper"))
     start = time.perf_counter()
-    rec = reconstruct(from_reference(sim))
+    rec = reconstruct(from_reference(sim), paper)
     kkt = KKTResidualIOC().fit(rec.demonstration)
     total = time.perf_counter() - start
     return [

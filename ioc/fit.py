@@ -30,7 +30,7 @@ if TYPE_CHECKING:
 FIT_METHODS = ("kkt", "bilevel", "both")
 SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexion"), ("knee", "flexion"),
                                                                    ("ankle", "dorsiflexion")))
-FIT_VERSION = 3
+FIT_VERSION = 4
 PAPER = "paper"
 # Readings of the paper's weights the bilevel search also starts from (models/cost_weights.json).
 EXTRA_STARTS = ("paper", "paper-e0")
@@ -121,7 +121,8 @@ class SubjectFit:
                        kkt_at_bound=self.kkt.at_bound_, kkt_fit_time_s=self.kkt.fit_time_s_)
         if self.reconstruction is not None:
             r = self.reconstruction
-            out["reconstruction"] = {"raw_dynamics_gap": r.raw_dynamics_gap, "angle_rmse_deg": r.angle_rmse_deg,
+            out["reconstruction"] = {"raw_dynamics_gap": r.raw_dynamics_gap, "dynamics_gap": r.dynamics_gap,
+                                     "angle_rmse_deg": r.angle_rmse_deg,
                                      "converged": r.converged, "iterations": r.iterations}
         if self.bilevel is not None:
             # The search's solves plus the final full solves (the paper's was solved before the search).
@@ -153,7 +154,8 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     kkt = reconstruction = bilevel = None
     kkt_fitted, searched = options.method in ("kkt", "both"), options.method in ("bilevel", "both")
     if kkt_fitted or (searched and options.warm_start == "demonstration"):
-        reconstruction = reconstruct(demonstration, options.reconstruction_iterations, nthreads=nthreads)
+        reconstruction = reconstruct(demonstration, paper_solution, options.reconstruction_iterations,
+                                     nthreads=nthreads)
     if kkt_fitted:
         kkt = KKTResidualIOC().fit(reconstruction.demonstration)
         weights = kkt.weights_

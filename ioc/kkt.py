@@ -30,6 +30,9 @@ from ioc.errors import IocError
 
 # The physical extras that are barriers: inequality constraints in the KKT sense.
 BARRIERS = ("joint_limits", "friction_cone", "floor")
+# An unidentifiable weight is held at its start value if that lies within this many standard
+# errors of its estimate (about 95 %), else at the nearest value that does.
+HOLD_WITHIN_SE = 2.0
 
 
 class FitError(IocError):
@@ -237,8 +240,9 @@ class KKTResidualIOC:
     weights; "fixed" keeps the barriers' built-in weights. A weight is identifiable when the data
     pin it down: its relative standard error (residual noise over the curvature along it, the
     others, the multipliers and the costates re-fitted) is below `max_relative_error`.
-    Unidentifiable weights are held at their start value and the rest re-fitted, so no value the
-    data do not determine is returned as if they did. backend: the derivatives' source,
+    Unidentifiable weights are held (at their start value where it lies within HOLD_WITHIN_SE
+    standard errors of the estimate, else at the nearest value that does) and the rest
+    re-fitted, so no value the data do not determine is returned as if they did. backend: the derivatives' source,
     Crocoddyl's action models or the CasADi functions of the same OCP.
     """
 
@@ -286,9 +290,16 @@ class KKTResidualIOC:
         var = [i for i in range(len(COST_NAMES)) if i not in held]
         z, mu = self._solve(red, var, label)
         self.identifiability_ = self._identifiability(red, var, z, mu)
-        unidentified = [i for i in var if not self.identifiability_["weights"][COST_NAMES[i]]["identifiable"]]
+        per_weight = self.identifiability_["weights"]
+        unidentified = [i for i in var if not per_weight[COST_NAMES[i]]["identifiable"]]
         if unidentified:
-            z, mu = self._solve(red, [i for i in var if i not in unidentified], label)
+            # Held at the start value where the data allow it, else at the allowed value nearest to it:
+            # a weight the data bound to a few units must not go back to a start 1e5 times larger.
+            held_at = {}
+            for i in unidentified:
+                se = per_weight[COST_NAMES[i]]["standard_error"] / red.scale[i]
+                held_at[i] = float(np.clip(1.0, max(z[i] - HOLD_WITHIN_SE * se, 0.0), z[i] + HOLD_WITHIN_SE * se))
+            z, mu = self._solve(red, [i for i in var if i not in unidentified], label, held_at)
         self.weights_ = CostWeights(**{n: float(v) for n, v in zip(COST_NAMES, z * red.scale)})
         r = red.M @ z + red.Cm @ mu + red.m
         size = float(np.linalg.norm(red.gradients @ z))
@@ -300,9 +311,12 @@ class KKTResidualIOC:
         self.at_bound_ = [COST_NAMES[i] for i in var if i not in unidentified and z[i] < 1e-6]
         return self
 
-    def _solve(self, red: _Reduced, var: list[int], label: str) -> tuple[np.ndarray, np.ndarray]:
-        """z (all six; those outside `var` at their start value, z = 1) and the barrier multipliers."""
+    def _solve(self, red: _Reduced, var: list[int], label: str,
+               held_at: dict[int, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """z (all six; those outside `var` at `held_at` or their start value, z = 1) and the barrier multipliers."""
         z = np.ones(len(COST_NAMES))
+        for i, value in (held_at or {}).items():
+            z[i] = value
         held = [i for i in range(len(z)) if i not in var]
         offset = red.m + red.M[:, held] @ z[held]
         x = _least_squares(np.column_stack([red.M[:, var], red.Cm]), offset, len(var),
@@ -327,9 +341,11 @@ class KKTResidualIOC:
             coupled = H[j, others] @ np.linalg.pinv(H[np.ix_(others, others)]) @ H[others, j] if others else 0.0
             curvature = float(H[j, j] - coupled)
             size = z[i] if z[i] > 1e-6 else 1.0  # a weight at zero: relative to its start value
-            error = sigma / (np.sqrt(curvature) * size) if curvature > tiny else float("inf")
+            z_error = sigma / np.sqrt(curvature) if curvature > tiny else float("inf")
+            error = z_error / size
             out[COST_NAMES[i]] = {"identifiable": bool(error < self.max_relative_error),
-                                  "relative_standard_error": float(error)}
+                                  "relative_standard_error": float(error),
+                                  "standard_error": float(z_error * red.scale[i])}
         return {"condition_number": float(eig[-1] / eig[0]) if eig[0] > 0 else float("inf"), "weights": out}
 
     def simulate(self, warm=None):

@@ -7,6 +7,8 @@ problem the estimators analyse.
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -70,6 +72,21 @@ def test_kkt_flags_a_weight_without_a_knot_and_holds_it(exact) -> None:
     assert kkt.weights_.a4_toe_velocity == start.a4_toe_velocity
 
 
+def test_kkt_holds_an_unidentifiable_weight_where_the_data_allow(exact) -> None:
+    """Noisy conditions leave a1..a3 undetermined but bounded: not sent back to a start 1e5 times too large."""
+    st = stationarity(exact.simulation.problem, exact.xs, exact.us)
+    w = np.array(list(TRUE.as_dict().values()))
+    noise = np.random.default_rng(0).standard_normal(len(st.e)) * 1e-2 * np.abs(st.G @ w)
+    start = load_weights("paper")
+    kkt = KKTResidualIOC(start=start).fit_stationarity(replace(st, e=st.e + noise))
+    assert kkt.unidentifiable_ == ["a1_com", "a2_swing_foot", "a3_clearance", "a4_toe_velocity"]
+    fitted, true, first = kkt.weights_.as_dict(), TRUE.as_dict(), start.as_dict()
+    for name in ("a1_com", "a2_swing_foot", "a3_clearance"):
+        se = kkt.identifiability_["weights"][name]["standard_error"]
+        assert abs(fitted[name] - true[name]) <= 4 * se < 0.01 * first[name], name
+    assert fitted["a4_toe_velocity"] == first["a4_toe_velocity"]  # no knot: nothing bounds it
+
+
 def test_kkt_does_not_depend_on_a_common_scale_of_the_conditions(exact) -> None:
     st = stationarity(exact.simulation.problem, exact.xs, exact.us)
     a = KKTResidualIOC().fit_stationarity(st).weights_.as_dict()
@@ -84,6 +101,25 @@ def test_kkt_on_mocap_reports_the_gap_it_ignores(piece) -> None:
     assert kkt.dynamics_gap_ > 1.0
     assert np.isfinite(kkt.residual_)
     assert all(w >= 0.0 for w in kkt.weights_.as_dict().values())
+
+
+def test_the_reconstruction_closes_the_mocap_gaps_and_stays_near_it(piece) -> None:
+    """The KKT fit's input follows the model's dynamics and still looks like the person."""
+    from ioc.reconstruction import reconstruct
+
+    raw = from_reference(piece)
+    paper = piece.solve(load_weights("paper"))
+    rec = reconstruct(raw, paper, max_iterations=100)
+    assert rec.raw_dynamics_gap > 1.0
+    assert rec.dynamics_gap < 1e-6
+    assert stationarity(piece.problem, rec.demonstration.xs, rec.demonstration.us).dynamics_gap < 1e-6
+    nq = piece.model.nq
+
+    def joint_rms_deg(xs) -> float:
+        return float(np.degrees(np.sqrt(np.mean((np.asarray(xs)[:, 7:nq] - np.asarray(raw.xs)[:, 7:nq]) ** 2))))
+
+    # (Table I angles are on the whole cycle's axis, which a two-phase piece does not span.)
+    assert joint_rms_deg(rec.demonstration.xs) < min(3.0, 0.5 * joint_rms_deg(paper.xs))
 
 
 def test_bilevel_decreases_its_loss_within_its_budget(piece, exact) -> None:

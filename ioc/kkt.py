@@ -242,8 +242,8 @@ class KKTResidualIOC:
     others, the multipliers and the costates re-fitted) is below `max_relative_error`.
     Unidentifiable weights are held (at their start value where it lies within HOLD_WITHIN_SE
     standard errors of the estimate, else at the nearest value that does) and the rest
-    re-fitted, so no value the data do not determine is returned as if they did. backend: the derivatives' source,
-    Crocoddyl's action models or the CasADi functions of the same OCP.
+    re-fitted, so no value the data do not determine is returned as if they did. backend: the
+    derivatives' source, Crocoddyl's action models or the CasADi functions of the same OCP.
     """
 
     def __init__(self, free: tuple[str, ...] = COST_NAMES, start: CostWeights | None = None,

@@ -3,8 +3,13 @@
 from __future__ import annotations
 
 import time
+from typing import TYPE_CHECKING
 
 from ioc.reference import ReferenceOptions
+
+if TYPE_CHECKING:
+    from forward.solution import Solution
+    from ioc.simulate import Simulation
 
 
 def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = True,
@@ -12,8 +17,8 @@ def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = Tr
     """Rows {what, value, unit}: the reference pipeline's steps, the forward solver's, the IOC fits'."""
     rows = reference_rows(subject_id)
     if solver:
-        rows += solver_rows(subject_id, weights)
-        rows += kkt_rows(subject_id)
+        solver, sim, cold = solver_rows(subject_id, weights)
+        rows += solver + kkt_rows(sim, cold)
     if casadi:
         rows += backend_rows(subject_id, weights)
     if fit_subject_id:
@@ -21,17 +26,15 @@ def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = Tr
     return rows
 
 
-def kkt_rows(subject_id: str) -> list[dict]:
-    """The KKT fit on the subject's normal trial: reconstruction of the reference, then the QP."""
+def kkt_rows(sim: Simulation, forward: Solution) -> list[dict]:
+    """The KKT fit on a simulation's trial: reconstruction of the reference from `forward`, then the QP."""
     from ioc.demonstration import from_reference
     from ioc.kkt import KKTResidualIOC
     from ioc.reconstruction import reconstruct
-    from ioc.simulate import simulate
-    from ioc.weights import load_weights
 
-    sim, paper = simulate(subject_id, "normal", load_weights("paper"))
+    subject_id = sim.reference.subject
     start = time.perf_counter()
-    rec = reconstruct(from_reference(sim), paper)
+    rec = reconstruct(from_reference(sim), forward)
     kkt = KKTResidualIOC().fit(rec.demonstration)
     total = time.perf_counter() - start
     return [
@@ -100,8 +103,11 @@ def reference_rows(subject_id: str) -> list[dict]:
     return rows
 
 
-def solver_rows(subject_id: str, weights_name: str, seed: int = 0) -> list[dict]:
-    """FDDP on the subject's full cycle, cold and warm after a weight change, and Talos's cycle."""
+def solver_rows(subject_id: str, weights_name: str, seed: int = 0) -> tuple[list[dict], Simulation, Solution]:
+    """FDDP on the subject's full cycle, cold and warm after a weight change, and Talos's cycle.
+
+    Returns the rows, the simulation and its cold solution (the KKT rows' reconstruction starts from it).
+    """
     import numpy as np
 
     from ioc.simulate import build_simulation
@@ -115,7 +121,7 @@ def solver_rows(subject_id: str, weights_name: str, seed: int = 0) -> list[dict]
     talos = talos_biped_cycle()
     label = f"{subject_id} FDDP ({weights_name}, {sim.plan.n_knots} knots)"
     per_iteration = 1e3 * cold.solve_time_s / max(cold.iterations, 1)
-    return [
+    rows = [
         {"what": f"{label} cold solve", "value": cold.solve_time_s, "unit": "s"},
         {"what": f"{label} cold iterations", "value": cold.iterations, "unit": "iterations"},
         {"what": f"{label} cold converged", "value": float(cold.converged), "unit": "1 = yes"},
@@ -130,6 +136,7 @@ def solver_rows(subject_id: str, weights_name: str, seed: int = 0) -> list[dict]
         {"what": "ours / Talos, time per iteration", "value": per_iteration / talos["ms_per_iteration"], "unit": "ratio"},
         {"what": "ours / Talos, cold solve", "value": cold.solve_time_s / talos["solve_s"], "unit": "ratio"},
     ]
+    return rows, sim, cold
 
 
 def talos_biped_cycle(nthreads: int = 2) -> dict[str, float]:

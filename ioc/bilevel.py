@@ -49,13 +49,9 @@ class Evaluation:
 
 def angle_residuals(solution: Solution, demonstration: Demonstration) -> np.ndarray:
     """Simulated minus demonstrated Table I angles (degrees) over the cycle, scaled so their norm is the RMSE."""
-    from forward.angles import TABLE_I
-    from ioc.evaluation import simulated_angles
+    from ioc.evaluation import angle_residuals_deg, simulated_angles
 
-    sim, target = demonstration.simulation, demonstration.angles_deg
-    angles = simulated_angles(solution, sim.model)
-    r = np.concatenate([angles[n] - target[n] for n in TABLE_I])
-    return r / np.sqrt(r.size)
+    return angle_residuals_deg(simulated_angles(solution, demonstration.simulation.model), demonstration.angles_deg)
 
 
 def gait_loss(solution: Solution, demonstration: Demonstration, kind: str = "rmse",
@@ -140,8 +136,7 @@ class BilevelIOC:
         self.history_: list[Evaluation] = []
         self._best: tuple[float, Solution | None, CostWeights | None] = (np.inf, None, None)
         self.demonstration_ = demonstration
-        from_demonstration = (demonstration.xs, demonstration.us) if self.warm_start == "demonstration" else None
-        self._initial = from_demonstration
+        self._initial = (demonstration.xs, demonstration.us) if self.warm_start == "demonstration" else None
         try:
             first = self.start or load_weights("paper")
             for candidate in (first, *self.extra_starts):
@@ -149,7 +144,7 @@ class BilevelIOC:
             # Where the search starts: the best of the starts, whose solution every later solve
             # is warm-started from unless the demonstration is.
             self.start_loss_, self.start_solution_, self.start_weights_ = self._best
-            if from_demonstration is None:
+            if self.warm_start == "start":
                 self._initial = self.start_solution_.trajectory()
             base = self._best[2].as_dict()
             # A weight at zero (a KKT bound) starts eight decades under the paper's, from where

@@ -36,9 +36,15 @@ def rom_deg(angles: dict[str, np.ndarray]) -> dict[str, float]:
     return {n: float(np.ptp(angles[n])) for n in TABLE_I}
 
 
+def angle_residuals_deg(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> np.ndarray:
+    """a - b over the cycle and Table I's 12 rotations, scaled so that their norm is `rmse_deg`."""
+    r = np.concatenate([a[n] - b[n] for n in TABLE_I])
+    return r / np.sqrt(r.size)
+
+
 def rmse_deg(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> float:
     """RMS difference over the cycle and Table I's 12 rotations."""
-    return float(np.sqrt(np.mean([(a[n] - b[n]) ** 2 for n in TABLE_I])))
+    return float(np.linalg.norm(angle_residuals_deg(a, b)))
 
 
 def phase_end_com_errors_m(solution: Solution, model: pin.Model, plan: PhasePlan) -> list[float]:

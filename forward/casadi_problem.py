@@ -40,6 +40,7 @@ class IpoptResult:
     status: str
     constraint_violation_max: float
     active_constraints: dict[str, int]  # hard mode: inequality family -> rows within 1e-6 of a bound
+    setup_time_s: float = 0.0  # expanding and differentiating the NLP: paid by the first solve only
 
 
 class NlpTooLarge(MemoryError):
@@ -162,7 +163,7 @@ class CasadiGaitProblem:
         # Expanded to SX: slower to build, several times faster per iteration (measured).
         options = {"expand": True, "ipopt.max_iter": self.max_iterations, "ipopt.tol": self.tol,
                    "ipopt.constr_viol_tol": 0.1 * self.tol,
-                   "ipopt.print_level": 5 if self.verbose else 0, "print_time": False,
+                   "ipopt.print_level": 5 if self.verbose else 0, "print_time": False, "record_time": True,
                    "ipopt.linear_solver": "mumps", "ipopt.sb": "yes"}
         opti.solver("ipopt", options)
         self.opti, self.cost, self.gaps, self.inequalities = opti, cost, gaps, inequalities
@@ -186,7 +187,10 @@ class CasadiGaitProblem:
         except RuntimeError:
             value = self.opti.debug.value
         elapsed = time.perf_counter() - start
-        return self._read(value, elapsed)
+        ipopt_s = float(self.opti.stats().get("t_wall_total", elapsed))
+        result = self._read(value, ipopt_s)
+        result.setup_time_s = elapsed - ipopt_s
+        return result
 
     def evaluate(self, trajectory: Solution, weights: CostWeights | None = None) -> IpoptResult:
         """The NLP's cost terms and constraint residuals at a trajectory (e.g. FDDP's), unsolved."""
@@ -212,19 +216,23 @@ class CasadiGaitProblem:
             if knot.kind == "running":
                 opti.set_initial(self.a[k], (xs[k + 1][nq:] - xs[k][nq:]) / dt)
                 opti.set_initial(self.tau[k], us[k])
-                guess = self._warm_forces(data, xs[k], xs[k + 1], us[k], self.knot_functions[k])
+            if knot.kind != "terminal":
+                guess = self._warm_forces(data, knot.kind, xs[k], xs[k + 1], us[k], self.knot_functions[k])
                 opti.set_initial(self.f[k], np.concatenate(guess))
 
-    def _warm_forces(self, data, x: np.ndarray, x_next: np.ndarray, tau: np.ndarray,
+    def _warm_forces(self, data, kind: str, x: np.ndarray, x_next: np.ndarray, tau: np.ndarray,
                      fn: KnotFunctions) -> list[np.ndarray]:
-        """The contact wrenches that best close RNEA at a knot of a trajectory (least squares)."""
+        """The contact wrenches (impulses at a heel strike) that best close a knot's dynamics (least squares)."""
         import pinocchio as pin
 
         model, gp = self.source.model, self.source
         nq, dt = self.sym.nq, gp.plan.dt_s
         q, v = x[:nq], x[nq:]
-        a = (x_next[nq:] - v) / dt
-        rhs = pin.rnea(model, data, q, v, a) - np.r_[np.zeros(6), tau]
+        if kind == "running":
+            rhs = pin.rnea(model, data, q, v, (x_next[nq:] - v) / dt) - np.r_[np.zeros(6), tau]
+        else:  # M (v+ - v-) = J^T Lambda
+            zero = np.zeros(model.nv)
+            rhs = pin.rnea(model, data, q, zero, x_next[nq:] - v) - pin.rnea(model, data, q, zero, zero)
         pin.computeJointJacobians(model, data, q)
         pin.updateFramePlacements(model, data)
         blocks = [pin.getFrameJacobian(model, data, gp.contact_frame(p, k), pin.LOCAL_WORLD_ALIGNED)[:s]

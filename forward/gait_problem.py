@@ -141,6 +141,11 @@ class GaitProblem:
                 knot.costs.sum.costs[item].weight = factor * values[term_of(item)]
         self._weights = weights
 
+    def set_physical(self, physical: PhysicalWeights) -> None:
+        """Re-weight the physical terms in place (the six weights stay as they are)."""
+        self.physical = physical
+        self.set_weights(self._weights)
+
     def contact_frame(self, point: str, kind: str) -> int:
         """The frame a contact acts on: a flat foot's sole centre, else the point itself."""
         side, part = point.split("_")

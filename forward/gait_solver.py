@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 from collections import defaultdict
+from dataclasses import replace
 
 import crocoddyl
 import numpy as np
@@ -44,6 +45,24 @@ class GaitSolver:
         start = time.perf_counter()
         converged = bool(self.fddp.solve(xs, us, self.max_iterations, initial is not None))
         return self._read(converged, time.perf_counter() - start)
+
+    def solve_cones_last(self, weights: CostWeights | None = None,
+                         callback: crocoddyl.CallbackAbstract | None = None) -> Solution:
+        """From the guess, first without the contact-cone barriers, then with them from that solution.
+
+        The cone barriers are what make FDDP crawl from the guess (on s02 at the paper's weights,
+        20 ms knots: 1000 iterations unconverged at cost 18.83 against 200 + 219 converged at 17.14).
+        The iterations and time reported are both stages'.
+        """
+        physical = self.problem.physical
+        self.problem.set_physical(replace(physical, friction_cone=0.0))
+        try:
+            free = self.solve(weights, callback=callback)
+        finally:
+            self.problem.set_physical(physical)
+        final = self.solve(warm=free, callback=callback)
+        return replace(final, iterations=free.iterations + final.iterations,
+                       solve_time_s=free.solve_time_s + final.solve_time_s)
 
     def _read(self, converged: bool, elapsed: float) -> Solution:
         gp, shooting, fddp = self.problem, self.problem.problem, self.fddp

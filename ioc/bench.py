@@ -45,30 +45,38 @@ def kkt_rows(sim: Simulation, forward: Solution) -> list[dict]:
 
 
 def backend_rows(subject_id: str, weights_name: str, dt_s: float = 0.02) -> list[dict]:
-    """FDDP and IPOPT (soft) on the same knots: IPOPT from FDDP's guess and from FDDP's solution."""
+    """FDDP (as is, and with the cone barriers added last), then IPOPT soft and hard from the latter, on the same knots."""
     from forward.casadi_problem import CasadiGaitProblem
     from ioc.simulate import build_simulation
     from ioc.weights import load_weights
 
     weights = load_weights(weights_name)
     sim = build_simulation(subject_id, "normal", weights, dt_s, max_iterations=1000)
-    fddp = sim.solve()
-    start = time.perf_counter()
-    nlp = CasadiGaitProblem(sim.problem, "soft")
-    build_s = time.perf_counter() - start
-    cold = nlp.solve(weights).solution  # the first solve also expands and differentiates the NLP
-    warm = nlp.solve(weights, warm=fddp).solution
     label = f"{subject_id} {weights_name}, {sim.plan.n_knots} knots of {1000 * dt_s:.0f} ms"
-    rows = [{"what": f"{label}: CasADi NLP build", "value": build_s, "unit": "s"}]
-    for name, sol in (("FDDP", fddp), ("IPOPT from the guess", cold), ("IPOPT from FDDP's solution", warm)):
-        rows += [
-            {"what": f"{label}: {name}, solve", "value": sol.solve_time_s, "unit": "s"},
-            {"what": f"{label}: {name}, iterations", "value": sol.iterations, "unit": "iterations"},
-            {"what": f"{label}: {name}, time per iteration", "value": 1e3 * sol.solve_time_s / max(sol.iterations, 1), "unit": "ms"},
-            {"what": f"{label}: {name}, converged", "value": float(sol.converged), "unit": "1 = yes"},
-            {"what": f"{label}: {name}, cost", "value": sol.cost, "unit": ""},
-        ]
+    rows = _solve_rows(f"{label}: FDDP", sim.solve())
+    fddp = sim.solve(cones_last=True)
+    rows += _solve_rows(f"{label}: FDDP, cones last", fddp)
+    for mode in ("soft", "hard"):
+        start = time.perf_counter()
+        nlp = CasadiGaitProblem(sim.problem, mode)
+        build_s = time.perf_counter() - start
+        result = nlp.solve(weights, warm=fddp)
+        name = f"{label}: IPOPT {mode} from FDDP's (cones last)"
+        rows.append({"what": f"{name}, NLP build + expansion", "value": build_s + result.setup_time_s, "unit": "s"})
+        rows += _solve_rows(name, result.solution)
+        rows.append({"what": f"{name}, constraint violation", "value": result.constraint_violation_max, "unit": ""})
     return rows
+
+
+def _solve_rows(name: str, solution: Solution) -> list[dict]:
+    """Solve time, iterations, time per iteration, convergence and cost of one solve."""
+    return [
+        {"what": f"{name}, solve", "value": solution.solve_time_s, "unit": "s"},
+        {"what": f"{name}, iterations", "value": solution.iterations, "unit": "iterations"},
+        {"what": f"{name}, time per iteration", "value": 1e3 * solution.solve_time_s / max(solution.iterations, 1), "unit": "ms"},
+        {"what": f"{name}, converged", "value": float(solution.converged), "unit": "1 = yes"},
+        {"what": f"{name}, cost", "value": solution.cost, "unit": ""},
+    ]
 
 
 def fit_rows(subject_id: str) -> list[dict]:

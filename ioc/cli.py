@@ -182,7 +182,8 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         sim, solution, extras = simulate_ipopt(args.subject, args.trial, weights, args.dt,
                                                args.max_iterations or 1000, args.constraints,
-                                               use_cache=not args.no_cache, targets=args.targets)
+                                               use_cache=not args.no_cache, targets=args.targets,
+                                               start=args.ipopt_start)
     else:
         sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations or 1000,
                                  use_cache=not args.no_cache, progress=not args.json, targets=args.targets)
@@ -208,9 +209,10 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "simulate",
-        help="generate a subject's gait cycle with FDDP from weighted costs",
+        help="generate a subject's gait cycle from weighted costs (FDDP or IPOPT)",
         description="Solve the paper's 8-phase gait OCP on the subject's scaled model (Crocoddyl "
-        "FDDP) and compare it with the MoCap reference. Exit status 3 if FDDP does not converge.",
+        "FDDP, or CasADi multiple shooting with IPOPT) and compare it with the MoCap reference. "
+        "Exit status 3 if the solver does not converge.",
     )
     p.add_argument("--subject", required=True, help="subject id, e.g. s02")
     p.add_argument("--trial", default="normal", choices=("normal", "fast"))
@@ -225,6 +227,10 @@ def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--constraints", default="soft", choices=("soft", "hard"),
                    help="casadi backend: penalties as FDDP (soft) or cones, limits, floor and "
                         "clearance as inequalities (hard)")
+    p.add_argument("--ipopt-start", default="fddp-cones-last", choices=("fddp-cones-last", "fddp", "guess"),
+                   help="casadi backend: start IPOPT from FDDP's solution with the cone barriers added "
+                        "last (default), from FDDP's solution as the fddp backend gives it, or from "
+                        "FDDP's cold guess (slower, and it can end in a worse local optimum)")
     p.add_argument("--out", help="directory for CSV tables and PNG figures")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--no-cache", action="store_true", help="solve even if a solution is cached")
@@ -296,7 +302,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
         width = max(len(r["what"]) for r in rows)
         print(f"{'what':<{width}}  {'value':>10}  unit")
         for r in rows:
-            print(f"{r['what']:<{width}}  {r['value']:>10.3f}  {r['unit']}")
+            # Small values (violations, gaps) would print as 0.000.
+            value = f"{r['value']:>10.3f}" if r["value"] == 0 or abs(r["value"]) >= 0.01 else f"{r['value']:>10.2e}"
+            print(f"{r['what']:<{width}}  {value}  {r['unit']}")
     return 0
 
 

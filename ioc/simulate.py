@@ -25,6 +25,9 @@ if TYPE_CHECKING:  # the solver stack is imported only when a simulation is buil
     from ioc.reference import Reference
 
 FORWARD_VERSION = 2
+# Where IPOPT starts: FDDP's solution with the cone barriers added last, FDDP's solution as the
+# fddp backend gives it, or FDDP's cold guess.
+IPOPT_STARTS = ("fddp-cones-last", "fddp", "guess")
 
 
 @dataclass
@@ -39,11 +42,14 @@ class Simulation:
     reference_key: str
 
     def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
-              progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
-        """Solve with these weights (the problem is re-weighted, never rebuilt)."""
+              progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None,
+              cones_last: bool = False) -> Solution:
+        """Solve with these weights (the problem is re-weighted, never rebuilt); `cones_last`: see GaitSolver."""
         show = progress and sys.stderr.isatty()  # a \r-updated line is noise in a log file
-        return self.solver.solve(weights, warm=warm, callback=progress_callback() if show else None,
-                                 initial=initial)
+        callback = progress_callback() if show else None
+        if cones_last:
+            return self.solver.solve_cones_last(weights, callback=callback)
+        return self.solver.solve(weights, warm=warm, callback=callback, initial=initial)
 
     def report(self, solution: Solution) -> dict:
         """The evaluation of a solution against this reference."""
@@ -72,13 +78,13 @@ def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: fl
     return Simulation(reference, model, plan, problem, solver, key)
 
 
-def solution_key(sim: Simulation, weights: CostWeights) -> str:
+def solution_key(sim: Simulation, weights: CostWeights, cones_last: bool = False) -> str:
     """Hash of everything a solution depends on."""
     import crocoddyl
 
     payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(sim.problem.physical),
                sim.problem.posture_final_factor, sim.problem.targets, sim.solver.max_iterations, sim.solver.fddp.th_stop,
-               FORWARD_VERSION, crocoddyl.__version__]
+               FORWARD_VERSION, crocoddyl.__version__] + (["cones-last"] if cones_last else [])
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
@@ -87,23 +93,33 @@ def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.
              nthreads: int = 2, targets: str = "interpolated") -> tuple[Simulation, Solution]:
     """Solve the subject's cycle from the standard guess; a converged solution is cached."""
     sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads, targets=targets)
-    path = cache_dir() / "simulation" / f"{subject_id}_{trial}_{solution_key(sim, weights)[:20]}.npz"
+    return sim, cached_solve(sim, weights, use_cache, progress)
+
+
+def cached_solve(sim: Simulation, weights: CostWeights, use_cache: bool = True, progress: bool = False,
+                 cones_last: bool = False) -> Solution:
+    """FDDP from the standard guess, or the cached solution of the same inputs; a converged one is cached."""
+    key = solution_key(sim, weights, cones_last)
+    path = cache_dir() / "simulation" / f"{sim.reference.subject}_{sim.reference.trial}_{key[:20]}.npz"
     if use_cache and path.exists():
-        return sim, load_solution(path)
-    solution = sim.solve(progress=progress)
+        return load_solution(path)
+    solution = sim.solve(weights, progress=progress, cones_last=cones_last)
     if solution.converged:
         save_solution(solution, path)
-    return sim, solution
+    return solution
 
 
 def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
-                   max_iterations: int = 1000, constraints: str = "soft",
-                   use_cache: bool = True, targets: str = "interpolated") -> tuple[Simulation, Solution, dict]:
-    """The same OCP by CasADi multiple shooting and IPOPT, from the same guess as FDDP.
+                   max_iterations: int = 1000, constraints: str = "soft", use_cache: bool = True,
+                   targets: str = "interpolated", start: str = "fddp-cones-last") -> tuple[Simulation, Solution, dict]:
+    """The same OCP by CasADi multiple shooting and IPOPT, from an FDDP solution or from FDDP's guess.
 
+    From the guess IPOPT can end in a far worse local optimum than FDDP's (measured on s02), so
+    by default FDDP solves first (or its cached solution is read) and IPOPT refines that; FDDP
+    with the cone barriers added last gives IPOPT a start it converges from in fewer iterations.
     Returns the simulation, the solution and IPOPT's extras (status, largest constraint
-    violation, active inequalities); a converged solution is cached with its extras. An NLP
-    larger than the machine's memory is refused before anything is built.
+    violation, active inequalities, start); a converged solution is cached with its extras. An
+    NLP larger than the machine's memory is refused before anything is built.
     """
     from forward.casadi_problem import CasadiGaitProblem, NlpTooLarge, check_memory
     from ioc.errors import IocError
@@ -115,18 +131,22 @@ def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: floa
         check_memory(plan_from_reference(reference, dt_s).n_action_models)
     except NlpTooLarge as exc:
         raise IocError(f"{subject_id} {trial}: {exc}") from exc
-    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads=1, reference=reference,
-                           targets=targets)
-    key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}"
+    if start not in IPOPT_STARTS:
+        raise IocError(f"unknown IPOPT start {start!r}: use one of {', '.join(IPOPT_STARTS)}")
+    sim = build_simulation(subject_id, trial, weights, dt_s, reference=reference, targets=targets)
+    key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}-{start}"
     path = cache_dir() / "simulation" / f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
     extras_path = path.with_suffix(".json")
     if use_cache and path.exists() and extras_path.exists():
         return sim, load_solution(path), json.loads(extras_path.read_text())
+    warm = None if start == "guess" else cached_solve(sim, weights, use_cache, cones_last=start == "fddp-cones-last")
     nlp = CasadiGaitProblem(sim.problem, constraints, max_iterations=max_iterations)
-    result = nlp.solve(weights)
-    extras = {"backend": "casadi", "constraints": constraints, "ipopt_status": result.status,
-              "constraint_violation_max": result.constraint_violation_max,
+    result = nlp.solve(weights, warm=warm)
+    extras = {"backend": "casadi", "constraints": constraints, "ipopt_start": start,
+              "ipopt_status": result.status, "constraint_violation_max": result.constraint_violation_max,
               "active_constraints": result.active_constraints}
+    if warm is not None:
+        extras.update(start_cost=warm.cost, start_converged=warm.converged)
     if result.solution.converged:
         from ioc.atomic import write_file
 

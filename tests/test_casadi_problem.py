@@ -87,12 +87,23 @@ def unfinished(s02):
     """Five phases (a heel strike, a half-cycle end) after 30 FDDP iterations: far from optimal."""
     problem = _piece(s02, 5)
     solution = GaitSolver(problem, max_iterations=30).solve()
-    return problem, list(solution.xs), solution.controls()
+    return problem, list(solution.xs), solution.controls(), solution
+
+
+def test_the_nlp_holds_at_fddps_trajectory_through_a_heel_strike(unfinished) -> None:
+    """The heel strike's impulses are recovered from FDDP's velocity jump, so its equalities hold too."""
+    problem, _, _, solution = unfinished
+    assert solution.dynamics_gap_max < 1e-9
+    at = CasadiGaitProblem(problem, "soft").evaluate(solution)
+    assert "impulse" in solution.kinds
+    assert at.constraint_violation_max < 1e-8
+    for term, value in solution.cost_terms.items():
+        assert at.solution.cost_terms[term] == pytest.approx(value, rel=1e-8, abs=1e-12), term
 
 
 def test_casadi_derivatives_are_crocoddyls(unfinished) -> None:
     """Per knot and cost item, the CasADi gradients and dynamics Jacobians equal calcDiff's."""
-    problem, xs, us = unfinished
+    problem, xs, us, _ = unfinished
     ours = knot_derivatives(CasadiGaitProblem(problem, build=False), xs, us)
     theirs = _crocoddyl_derivatives(problem, xs, us)
     kinds = set()
@@ -112,7 +123,7 @@ def test_casadi_derivatives_are_crocoddyls(unfinished) -> None:
 
 
 def test_kkt_fits_agree_across_derivative_backends(unfinished) -> None:
-    problem, xs, us = unfinished
+    problem, xs, us, _ = unfinished
     fits = [KKTResidualIOC().fit_stationarity(stationarity(problem, xs, us, backend)) for backend in ("crocoddyl", "casadi")]
     a, b = (f.weights_.as_dict() for f in fits)
     for name in a:
@@ -126,3 +137,30 @@ def test_an_nlp_larger_than_the_memory_is_refused_up_front(fddp, monkeypatch) ->
     monkeypatch.setattr(cp, "available_memory_gb", lambda: 1.0)
     with pytest.raises(cp.NlpTooLarge, match=r"needs about \d+\.\d GB .* 1\.0 GB are available"):
         CasadiGaitProblem(fddp[0], "soft")
+
+
+@pytest.mark.slow
+def test_ipopt_refines_fddps_full_cycle_to_an_optimum_fddp_accepts() -> None:
+    """s02's whole cycle at the paper's weights and 20 ms knots: IPOPT from FDDP's solution.
+
+    FDDP stops on a point that is no minimum; IPOPT, with the exact Hessian, must converge
+    below FDDP's cost with its constraints met, and FDDP started there must find nothing to improve.
+    """
+    from ioc.simulate import build_simulation
+
+    weights = load_weights("paper")
+    sim = build_simulation("s02", "normal", weights, dt_s=0.02, max_iterations=1000)
+    fddp = sim.solve(cones_last=True)
+    assert fddp.converged, fddp.reason
+    result = CasadiGaitProblem(sim.problem, "soft").solve(weights, warm=fddp)
+    assert result.status == "Solve_Succeeded", result.status
+    assert result.constraint_violation_max < 1e-6
+    assert result.solution.dynamics_gap_max < 1e-8
+    assert result.solution.cost < fddp.cost
+    physics = result.solution.physics(sim.model, sim.problem.physical.friction_mu)
+    assert physics["min_normal_force_n"] > 0.0  # the feet push on the ground
+    assert physics["min_swing_clearance_m"] > -2e-3
+    back = sim.solve(warm=result.solution)
+    assert back.converged and back.iterations <= 2, back.reason
+    assert back.cost == pytest.approx(result.solution.cost, rel=1e-6)  # IPOPT stops at its tol 1e-6
+    assert np.degrees(np.max(np.abs(back.q()[:, 7:] - result.solution.q()[:, 7:]))) < 0.1

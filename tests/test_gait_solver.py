@@ -102,6 +102,21 @@ def test_heel_strike_lands_and_feet_stay_above_ground(s02, with_heel_strike) -> 
         assert np.linalg.norm(v) < 0.05, (point, v)
 
 
+def test_cones_last_puts_the_cone_barriers_back_and_ends_physical(s02) -> None:
+    from forward.cost_spec import term_of
+
+    solver = _solver(s02, 5)
+    physical = solver.problem.physical
+    solution = solver.solve_cones_last()
+    assert solver.problem.physical == physical
+    cone_weights = [(knot.costs.sum.costs[item].weight, factor) for knot in solver.problem.knots
+                    for item, factor in knot.costs.multipliers.items() if term_of(item) == "friction_cone"]
+    assert cone_weights and all(w == factor * physical.friction_cone for w, factor in cone_weights)
+    assert solution.converged, solution.reason
+    assert solution.dynamics_gap_max < 1e-6
+    _check_physics(s02[0], solution)
+
+
 def test_warm_resolve_after_reweighting_is_faster_and_reuses_the_problem(two_phases) -> None:
     solver, solution = two_phases
     problem = solver.problem.problem

@@ -98,8 +98,10 @@ def test_ipopt_stopped_by_its_budget_says_so_with_its_status_and_caches_nothing(
     assert report["ipopt_status"] == "Maximum_Iterations_Exceeded"
     assert report["constraint_violation_max"] > 0 and report["constraints"] == "soft"
     assert "Maximum_Iterations_Exceeded" in report["reason"]
+    # IPOPT started from FDDP's solution, which may be cached; IPOPT's own is not.
+    assert report["ipopt_start"] == "fddp-cones-last" and report["start_cost"] > 0
     assert not out.exists()
-    assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())
+    assert not list(_simulation_cache().glob("*_ipopt_*"))
 
 
 def test_an_nlp_too_large_for_the_machine_is_refused_with_its_estimate() -> None:

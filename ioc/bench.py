@@ -45,7 +45,7 @@ def kkt_rows(sim: Simulation, forward: Solution) -> list[dict]:
 
 
 def backend_rows(subject_id: str, weights_name: str, dt_s: float = 0.02) -> list[dict]:
-    """FDDP (as is, and with the cone barriers added last), then IPOPT soft and hard from the latter, on the same knots."""
+    """FDDP (as is, and with the cones last), then IPOPT soft and hard from the latter, on the same knots."""
     from forward.casadi_problem import CasadiGaitProblem
     from ioc.simulate import build_simulation
     from ioc.weights import load_weights
@@ -73,7 +73,8 @@ def _solve_rows(name: str, solution: Solution) -> list[dict]:
     return [
         {"what": f"{name}, solve", "value": solution.solve_time_s, "unit": "s"},
         {"what": f"{name}, iterations", "value": solution.iterations, "unit": "iterations"},
-        {"what": f"{name}, time per iteration", "value": 1e3 * solution.solve_time_s / max(solution.iterations, 1), "unit": "ms"},
+        {"what": f"{name}, time per iteration", "value": 1e3 * solution.solve_time_s / max(solution.iterations, 1),
+         "unit": "ms"},
         {"what": f"{name}, converged", "value": float(solution.converged), "unit": "1 = yes"},
         {"what": f"{name}, cost", "value": solution.cost, "unit": ""},
     ]

@@ -186,11 +186,7 @@ class CasadiGaitProblem:
             value = self.opti.value
         except RuntimeError:
             value = self.opti.debug.value
-        elapsed = time.perf_counter() - start
-        ipopt_s = float(self.opti.stats().get("t_wall_total", elapsed))
-        result = self._read(value, ipopt_s)
-        result.setup_time_s = elapsed - ipopt_s
-        return result
+        return self._read(value, time.perf_counter() - start)
 
     def evaluate(self, trajectory: Solution, weights: CostWeights | None = None) -> IpoptResult:
         """The NLP's cost terms and constraint residuals at a trajectory (e.g. FDDP's), unsolved."""
@@ -271,6 +267,8 @@ class CasadiGaitProblem:
             for item, val in zip(fn.items, values):
                 terms[item.term] = terms.get(item.term, 0.0) + float(val)
         stats = self.opti.stats() if solved else {"return_status": "not solved"}
+        # The wall time includes the NLP's expansion on a first solve; IPOPT's own run is timed apart.
+        ipopt_s = float(stats.get("t_wall_total", elapsed))
         status = str(stats.get("return_status", "unknown"))
         g, lbg, ubg = (np.asarray(value(x)).ravel() for x in (self.opti.g, self.opti.lbg, self.opti.ubg))
         violation = float(max(np.max(np.maximum(lbg - g, 0.0), initial=0.0), np.max(np.maximum(g - ubg, 0.0), initial=0.0)))
@@ -288,6 +286,6 @@ class CasadiGaitProblem:
             kinds=[k.kind for k in gp.knots], contacts=contacts,
             phase_index=np.array([k.phase for k in gp.knots]), cost_terms=terms, converged=converged,
             iterations=int(iterations), stop=float(stats["iterations"]["inf_du"][-1]) if stats.get("iterations") else np.nan,
-            solve_time_s=elapsed, dynamics_gap_max=gap, nq=nq,
+            solve_time_s=ipopt_s, dynamics_gap_max=gap, nq=nq,
             reason="" if converged else f"IPOPT stopped with status {status}")
-        return IpoptResult(solution, status, violation, active)
+        return IpoptResult(solution, status, violation, active, setup_time_s=elapsed - ipopt_s)

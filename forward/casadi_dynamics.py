@@ -130,6 +130,15 @@ def _log6(dq: ca.SX, p: ca.SX) -> ca.SX:
     return ca.vertcat(p - 0.5 * wxp + d * ca.cross(w, wxp), w)
 
 
+def log3(r: ca.SX) -> ca.SX:
+    """SO3 log of a rotation matrix (angle below pi), as pin.log3."""
+    vee = 0.5 * ca.vertcat(r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1])  # sin(theta) axis
+    s2 = ca.dot(vee, vee)
+    c = 0.5 * (r[0, 0] + r[1, 1] + r[2, 2] - 1.0)
+    coef = _guarded(s2, _SMALL_SIN2, 1 + s2 / 6 + 3 * s2**2 / 40, lambda m: ca.atan2(ca.sqrt(m), c) / ca.sqrt(m))
+    return coef * vee
+
+
 class SymbolicModel:
     """CasADi SX kinematics and dynamics of a pinocchio Model (free-flyer + revolute joints)."""
 

@@ -10,15 +10,14 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from forward.casadi_dynamics import SymbolicModel
+from forward.casadi_dynamics import SymbolicModel, log3
 from forward.cost_spec import CostItem
-from forward.costs import joint_bounds
 from forward.gait_problem import BAUMGARTE_GAINS, GaitProblem
 
 # In hard mode these terms are inequalities instead of penalties.
-HARD_TERMS = ("friction_cone", "joint_limits", "floor", "a3_clearance")
-# Items whose 3-vector target is an input of the knot's functions.
-MOVING_TARGETS = ("com_position", "point_position")
+HARD_TERMS = ("friction_cone", "joint_limits", "velocity_limits", "torque_limits", "floor", "a3_clearance")
+# Items whose target moves from knot to knot: an input of the knot's functions (flattened).
+MOVING_TARGETS = ("com_position", "point_position", "point_rotation", "posture")
 
 
 class KnotFunctions:
@@ -35,8 +34,10 @@ class KnotFunctions:
         qbar, dq, v = ca.SX.sym("qbar", nq), ca.SX.sym("dq", nv), ca.SX.sym("v", nv)
         a, tau, f = ca.SX.sym("a", nv), ca.SX.sym("tau", nv - 6), ca.SX.sym("f", nf)
         moving = [i for i in self.items if i.kind in MOVING_TARGETS]
-        r = ca.SX.sym("r", 3 * len(moving))
-        self._target = {item.name: r[3 * j: 3 * j + 3] for j, item in enumerate(moving)}
+        sizes = [np.size(i.target) for i in moving]
+        r = ca.SX.sym("r", sum(sizes))
+        starts = np.concatenate([[0], np.cumsum(sizes)]).astype(int)
+        self._target = {item.name: r[starts[j]: starts[j + 1]] for j, item in enumerate(moving)}
         q = sym.integrate(qbar, dq)
         frames = {p: gp.contact_frame(p, k) for p, k in self.contacts.items()}
         jacobians = {p: sym.frame_jacobian(q, frames[p])[: s, :] for p, s in zip(self.contacts, self.sizes)}
@@ -60,13 +61,14 @@ class KnotFunctions:
         else:
             dynamics, rest = ca.SX(0, 1), []
         self.equalities = ca.Function("eq", [qbar, dq, v, a, tau, f], [ca.vertcat(dynamics, *rest)])
-        inequalities, self.bounds = self._hard(sym, gp, items, q, forces, mode)
+        inequalities, self.bounds = self._hard(sym, gp, items, q, v, tau, forces, mode)
         self.inequality = ca.Function("ineq", [qbar, dq, v, a, tau, f], [inequalities])
 
     def targets_of(self, items: list[CostItem]) -> np.ndarray:
         """The `r` input of `terms` for a knot with these items: its CoM and point targets."""
         kept = {i.name: i for i in items}
-        return np.concatenate([np.zeros(0)] + [np.asarray(kept[name].target, dtype=float) for name in self._target])
+        return np.concatenate([np.zeros(0)] + [np.asarray(kept[name].target, dtype=float).ravel()
+                                               for name in self._target])
 
     @staticmethod
     def _contact_acceleration(sym: SymbolicModel, q, v, a, frame: int, size: int) -> ca.SX:
@@ -91,6 +93,10 @@ class KnotFunctions:
             return 0.5 * ca.sumsqr(sym.com(q) - self._target[item.name])
         if kind == "point_position":
             return 0.5 * ca.sumsqr(sym.frame_placement(q, model.getFrameId(item.point))[1] - self._target[item.name])
+        if kind == "point_rotation":
+            rotation = sym.frame_placement(q, model.getFrameId(item.point))[0]
+            target = ca.reshape(self._target[item.name], 3, 3).T  # the row-major 3x3 flattened by targets_of
+            return 0.5 * ca.sumsqr(log3(ca.mtimes(target.T, rotation)))
         if kind == "point_above":
             z = sym.frame_placement(q, model.getFrameId(item.point))[1][2]
             return 0.5 * ca.fmin(z - item.target, 0.0) ** 2
@@ -99,19 +105,22 @@ class KnotFunctions:
         if kind == "control":
             return 0.5 * ca.sumsqr(tau)
         if kind == "posture":
-            return 0.5 * ca.sumsqr(sym.difference(ca.DM(item.target), q)[3:])
+            r = ca.vertcat(sym.difference(self._target[item.name], q), v)
+            return 0.5 * ca.dot(ca.DM(item.weights), r * r)
         if kind == "joint_limits":
-            lower, upper = joint_bounds(model)
-            joints = q[7:]
-            return 0.5 * (ca.sumsqr(ca.fmin(joints - lower[6: model.nv], 0.0))
-                          + ca.sumsqr(ca.fmax(joints - upper[6: model.nv], 0.0)))
-        if kind == "contact_cone":
-            _, cone = gp.contact_cone(item.point, self.contacts[item.point])
-            r = ca.DM(cone.A) @ forces[item.point]
-            return 0.5 * (ca.sumsqr(ca.fmin(r - cone.lb, 0.0)) + ca.sumsqr(ca.fmax(r - cone.ub, 0.0)))
-        return 0.5 * ca.sumsqr(v)
+            return _outside(q[7:], item.target[0], item.target[1])
+        if kind == "velocity_limits":
+            return _outside(v[6:], -item.target, item.target)
+        if kind == "torque_limits":
+            return _outside(tau, -item.target, item.target)
+        if kind == "contact_force":
+            r = forces[item.point] - ca.DM(item.target)
+            return 0.5 * ca.dot(ca.DM(item.weights), r * r)
+        # contact_cone
+        _, cone = gp.contact_cone(item.point, self.contacts[item.point])
+        return _outside(ca.DM(cone.A) @ forces[item.point], cone.lb, cone.ub)
 
-    def _hard(self, sym: SymbolicModel, gp: GaitProblem, items: list[CostItem], q, forces,
+    def _hard(self, sym: SymbolicModel, gp: GaitProblem, items: list[CostItem], q, v, tau, forces,
               mode: str) -> tuple[ca.SX, tuple[np.ndarray, np.ndarray]]:
         """Hard mode's inequalities g(x) with their bounds (lower, upper) and family names."""
         rows, lower, upper, self.families = [], [], [], []
@@ -120,7 +129,11 @@ class KnotFunctions:
         for item in items:
             if item.term not in HARD_TERMS or item.kind == "joint_limits":
                 continue
-            if item.kind == "point_above":
+            if item.kind in ("velocity_limits", "torque_limits"):
+                rows.append(v[6:] if item.kind == "velocity_limits" else tau)
+                lower.append(-item.target)
+                upper.append(item.target)
+            elif item.kind == "point_above":
                 rows.append(sym.frame_placement(q, gp.model.getFrameId(item.point))[1][2])
                 lower.append([item.target])
                 upper.append([np.inf])
@@ -133,3 +146,8 @@ class KnotFunctions:
         if not rows:
             return ca.SX(0, 1), (np.zeros(0), np.zeros(0))
         return ca.vertcat(*rows), (np.concatenate(lower), np.concatenate(upper))
+
+
+def _outside(x: ca.SX, lower, upper) -> ca.SX:
+    """Crocoddyl's quadratic barrier: 0.5 ||x below lower or above upper||^2."""
+    return 0.5 * (ca.sumsqr(ca.fmin(x - ca.DM(lower), 0.0)) + ca.sumsqr(ca.fmax(x - ca.DM(upper), 0.0)))

@@ -101,7 +101,9 @@ class CasadiGaitProblem:
         for knot in gp.knots:
             phase = gp.plan.phases[knot.phase]
             items = knot.costs.items
-            key = (knot.kind, knot.phase, tuple((i.name, i.multiplier) for i in items))
+            # Targets that move are inputs; what else an item holds (posture weights) is baked in.
+            key = (knot.kind, knot.phase, tuple((i.name, i.multiplier, None if i.weights is None else
+                                                 np.asarray(i.weights).tobytes()) for i in items))
             if key not in cache:
                 dt = gp.plan.dt_s if knot.kind == "running" else 0.0
                 cache[key] = KnotFunctions(self.sym, gp, knot.kind, phase.contacts, items, dt, self.mode)

@@ -16,16 +16,20 @@ from forward.phase_plan import PhaseSpec
 
 # What an item measures, with its activation:
 #   com_position          0.5 ||c(q) - target||^2
-#   point_position        0.5 ||p(q) - target||^2 of a heel/toe point
+#   point_position        0.5 ||p(q) - target||^2 of a heel/toe point (world frame)
+#   point_rotation        0.5 ||log3(target^T R(q))||^2 of a heel/toe point's frame (rad)
 #   point_above           0.5 min(z(q) - target, 0)^2 (quadratic barrier on a point's height)
 #   point_velocity        0.5 ||spatial velocity of a point||^2 (its local frame)
 #   control               0.5 ||tau||^2
-#   posture               0.5 ||q (-) target||^2 without the pelvis position
-#   joint_limits          0.5 ||q_joint outside the model's range||^2
+#   posture               0.5 sum_i w_i (x (-) target)_i^2: the per-DoF profile over q and v
+#   joint_limits          0.5 ||q_joint outside its range||^2
+#   velocity_limits       0.5 ||v_joint outside its admissible speed||^2
+#   torque_limits         0.5 ||tau outside its admissible torques||^2
+#   contact_force         0.5 sum_i w_i (f - target)_i^2 of a contact's force/wrench (world-aligned axes, N, N m)
 #   contact_cone          0.5 ||cone rows of a contact's force/wrench outside the cone||^2
-#   velocity              0.5 ||v||^2
-KINDS = ("com_position", "point_position", "point_above", "point_velocity", "control", "posture",
-         "joint_limits", "contact_cone", "velocity")
+KINDS = ("com_position", "point_position", "point_rotation", "point_above", "point_velocity", "control",
+         "posture", "joint_limits", "velocity_limits", "torque_limits", "contact_force", "contact_cone")
+ROTATION = "rotation"  # the suffix of the swing foot's orientation item: "a2_swing_foot:rotation"
 
 
 @dataclass(frozen=True)
@@ -37,6 +41,7 @@ class CostItem:
     point: str | None = None
     target: np.ndarray | float | None = None
     multiplier: float = 1.0
+    weights: np.ndarray | None = None  # per-component activation weights (the posture profile)
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -53,48 +58,83 @@ def term_of(item: str) -> str:
     return item.split(":", 1)[0]
 
 
-# How the CoM (F1) and swing-foot (F2) targets run through a phase: "interpolated" moves them at a
-# constant rate from where the phase starts (the previous phase's end targets, the initial
-# state's for the first phase) to the phase's end targets, as Crocoddyl's biped example does;
-# "phase-end" holds the end targets from the phase's first knot, the paper's text read literally;
-# "pivoting" interpolates too, with the swing heel's end target held consistent with its pinned
-# toe (see `end_points`). All use nothing but the phase-end targets and the initial state.
-TARGET_PATHS = ("interpolated", "phase-end", "pivoting")
+@dataclass(frozen=True)
+class KnotTargets:
+    """Where a knot's CoM, swing-foot placement and posture targets are (see `GaitProblem.knot_targets`).
+
+    The CoM, the swinging foot's placement and the posture move at a constant rate through a
+    phase, from where it starts (the previous phase's end targets, the initial state's for the
+    first) to its end targets, as in Crocoddyl's biped example: the OCP sees no other reference
+    data than the phase-end targets and the initial state.
+    """
+
+    com_m: np.ndarray  # (3,)
+    swing_m: np.ndarray  # (4, 4) world placement of the phase's tracked point
+    q: np.ndarray  # (nq,) posture
 
 
 @dataclass(frozen=True)
-class PhaseStart:
-    """Where the CoM and the heel and toe points are when a phase begins."""
+class Admissible:
+    """What the OCP reads of the admissible sets (4a)-(4b) and of the posture profile, per knot."""
 
-    com_m: np.ndarray
-    points_m: dict[str, np.ndarray]
-
-    @classmethod
-    def after(cls, phase: PhaseSpec, pivot_from: PhaseStart | None = None) -> PhaseStart:
-        """The start of the phase that follows this one: its end targets (see `end_points`)."""
-        return cls(np.asarray(phase.com_m, dtype=float), end_points(phase, pivot_from))
+    q_bounds: np.ndarray  # (2, nj): lower and upper joint positions (rad)
+    v_bounds: np.ndarray  # (nj,): the speed at which the velocity barrier starts (rad/s)
+    tau_bounds: np.ndarray  # (nj,): the torque at which the torque barrier starts (N m)
+    posture_weights: np.ndarray  # (2 nv,): the posture profile over (q, v)
 
 
-def end_points(phase: PhaseSpec, pivot_from: PhaseStart | None = None) -> dict[str, np.ndarray]:
-    """Where each heel and toe point ends a phase: the reference's placements, or pivoted.
+def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, float], posture_final_factor: float,
+                targets: KnotTargets, rotation_scale_m: float, admissible: Admissible) -> list[CostItem]:
+    """The items on the state of a running or terminal knot of a phase (Sec. V's F1, F2, F3, F4, F6).
 
-    Pivoted from the phase's start, a point in contact stays where it started, and a free point
-    whose foot stands on its other point keeps the reference's offset from that pivot instead of
-    its absolute position: the model's toe point sits under the metatarsal heads while a person
-    rolls on over the toe tips, so the reference's heel at toe off is out of reach of a heel
-    pivoting on a pinned toe point (it would stand the foot on end).
+    The swing foot (F2) tracks its whole placement: its point's position and its frame's
+    orientation, the rotation error (rad) weighted by `rotation_scale_m`^2, so that a tilt of
+    the foot costs what moving its point by the tilt times that length would.
     """
-    points = {p: _xyz(phase, p) for p in phase.placements}
-    if pivot_from is None:
-        return points
-    ends = dict(points)
-    for point in phase.contacts:
-        ends[point] = pivot_from.points_m[point].copy()
+    items = [CostItem("a1_com", "com_position", target=targets.com_m)]
+    tracked = phase.tracked_point
+    if tracked not in phase.contacts:
+        items += swing_items(tracked, targets.swing_m, rotation_scale_m, pivoting=other_point(tracked) in phase.contacts)
     for point in phase.free_points:
-        pivot = other_point(point)
-        if pivot in phase.contacts:
-            ends[point] = pivot_from.points_m[pivot] + points[point] - points[pivot]
-    return ends
+        if phase.contacts.get(other_point(point)) == "6D":
+            continue  # on a foot held flat by a 6D contact the point cannot move
+        if point.startswith(phase.swing_side):
+            # F3 keeps a point above its phase-end height; capped at the ground, since a
+            # mid-swing end height right after toe off makes the optimum whip the foot up.
+            height = min(phase.placements[point][2, 3], ground_m[point])
+            items.append(CostItem(f"a3_clearance:{point}", "point_above", point, float(height)))
+        # A point may not go below the floor, nor below where it stands when in contact (its
+        # calibrated level can be a few mm under z = 0).
+        items.append(CostItem(f"floor:{point}", "point_above", point, min(0.0, ground_m[point])))
+    if half_cycle_end:
+        items.append(CostItem("a4_toe_velocity", "point_velocity", f"{phase.swing_side}_toe"))
+    # The paper's heavier posture weight at a half cycle's last knot holds the posture, not rest:
+    # it multiplies the position block only.
+    weights = np.array(admissible.posture_weights, dtype=float)
+    if half_cycle_end:
+        weights[: len(weights) // 2] *= posture_final_factor
+    items.append(CostItem("a6_posture", "posture", target=np.asarray(targets.q, dtype=float), weights=weights))
+    return items + limit_items(admissible)
+
+
+def limit_items(admissible: Admissible) -> list[CostItem]:
+    """The barriers of the admissible joint positions and velocities."""
+    return [CostItem("joint_limits", "joint_limits", target=admissible.q_bounds),
+            CostItem("velocity_limits", "velocity_limits", target=admissible.v_bounds)]
+
+
+def swing_items(point: str, placement: np.ndarray, rotation_scale_m: float, pivoting: bool = False) -> list[CostItem]:
+    """F2 on one point: its position and its frame's orientation towards a world placement.
+
+    A foot `pivoting` on its other point, pinned by a contact, is placed by its orientation
+    alone: the position target would lie on the chord of the arc the point must follow.
+    """
+    placement = np.asarray(placement, dtype=float)
+    rotation = CostItem(f"a2_swing_foot:{ROTATION}", "point_rotation", point, placement[:3, :3].copy(),
+                        multiplier=rotation_scale_m**2)
+    if pivoting:
+        return [rotation]
+    return [CostItem("a2_swing_foot", "point_position", point, placement[:3, 3].copy()), rotation]
 
 
 def other_point(point: str) -> str:
@@ -103,48 +143,45 @@ def other_point(point: str) -> str:
     return f"{side}_{'toe' if part == 'heel' else 'heel'}"
 
 
-def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, float],
-                posture_final_factor: float, end: PhaseStart, start: PhaseStart | None = None,
-                fraction: float = 1.0) -> list[CostItem]:
-    """The items on the state of a running or terminal knot of a phase (Sec. V's F1, F2, F3, F4, F6).
+def control_items(phase: PhaseSpec, admissible: Admissible, weight_n: float) -> list[CostItem]:
+    """The items on the controls of a running knot: torque (F5), its limits, each contact's cone and load.
 
-    With a `start`, the CoM and swing-foot targets are `fraction` of the way from it to the
-    phase's `end` ("interpolated", "pivoting"); without one they are the end targets ("phase-end").
+    The load item pulls each contact's wrench towards an equal share of the body weight
+    (`weight_n`), which the contact forces, free in the paper's OCP, would otherwise trade
+    knot to knot for tiny tracking gains (two body weights, then none, 10 ms apart).
     """
-    begin = start or end
-    items = [CostItem("a1_com", "com_position", target=begin.com_m + fraction * (end.com_m - begin.com_m))]
-    tracked = phase.tracked_point
-    if tracked not in phase.contacts:
-        target = begin.points_m[tracked] + fraction * (end.points_m[tracked] - begin.points_m[tracked])
-        items.append(CostItem("a2_swing_foot", "point_position", tracked, target))
-    for point in phase.free_points:
-        if point.startswith(phase.swing_side):
-            # F3 keeps a point above its phase-end height; capped at the ground, since a
-            # mid-swing end height right after toe off makes the optimum whip the foot up.
-            height = min(phase.placements[point][2, 3], ground_m[point])
-            items.append(CostItem(f"a3_clearance:{point}", "point_above", point, float(height)))
-        items.append(CostItem(f"floor:{point}", "point_above", point, 0.0))
-    if half_cycle_end:
-        items.append(CostItem("a4_toe_velocity", "point_velocity", f"{phase.swing_side}_toe"))
-    items.append(CostItem("a6_posture", "posture", target=np.asarray(phase.q_end, dtype=float),
-                          multiplier=posture_final_factor if half_cycle_end else 1.0))
-    items.append(CostItem("joint_limits", "joint_limits"))
-    items.append(CostItem("state_reg", "velocity"))
+    items = [CostItem("a5_torque", "control"), CostItem("torque_limits", "torque_limits", target=admissible.tau_bounds)]
+    for point, kind in phase.contacts.items():
+        size = 6 if kind == "6D" else 3
+        share = np.zeros(size)
+        share[2] = weight_n / len(phase.contacts)
+        items.append(CostItem(f"friction_cone:{point}", "contact_cone", point))
+        items.append(CostItem(f"contact_force:{point}", "contact_force", point, share, weights=np.ones(size)))
     return items
 
 
-def control_items(phase: PhaseSpec) -> list[CostItem]:
-    """The items on the controls of a running knot: torque (F5) and each contact's cone."""
-    return [CostItem("a5_torque", "control")] + [
-        CostItem(f"friction_cone:{point}", "contact_cone", point) for point in phase.contacts]
+def release_items(phase: PhaseSpec, after: PhaseSpec) -> list[CostItem]:
+    """The items of a phase's last knot that unload what the next phase's contacts let go.
+
+    A contact the next phase lacks (a toe off) carries no force when it lets go, nor does a 6D
+    contact that becomes a point (the stance toe at the other heel's strike) carry a moment: a
+    load dropped within one knot is a jolt the body answers with one-knot torque spikes.
+    """
+    items = []
+    for point, kind in phase.contacts.items():
+        size = 6 if kind == "6D" else 3
+        if point not in after.contacts:
+            mask = np.ones(size)
+        elif kind == "6D" and after.contacts[point] == "3D":
+            mask = np.r_[np.zeros(3), np.ones(3)]
+        else:
+            continue
+        items.append(CostItem(f"contact_release:{point}", "contact_force", point, np.zeros(size), weights=mask))
+    return items
 
 
-def impulse_items(previous: PhaseSpec) -> list[CostItem]:
-    """The items of a heel-strike knot: the landing point on its placement, limits, damping."""
+def impulse_items(previous: PhaseSpec, rotation_scale_m: float, admissible: Admissible) -> list[CostItem]:
+    """The items of a contact switch: the landing point on its phase-end placement, and the limits."""
     landing = previous.tracked_point
-    return [CostItem("a2_swing_foot", "point_position", landing, _xyz(previous, landing)),
-            CostItem("joint_limits", "joint_limits"), CostItem("state_reg", "velocity")]
-
-
-def _xyz(phase: PhaseSpec, point: str) -> np.ndarray:
-    return np.asarray(phase.placements[point], dtype=float)[:3, 3].copy()
+    pivoting = other_point(landing) in previous.contacts
+    return swing_items(landing, previous.placements[landing], rotation_scale_m, pivoting) + limit_items(admissible)

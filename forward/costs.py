@@ -15,11 +15,14 @@ from forward.cost_spec import CostItem
 _INF = 1e10  # "unbounded" for Crocoddyl's activation bounds
 
 
-def joint_bounds(model: pin.Model) -> tuple[np.ndarray, np.ndarray]:
-    """Bounds of the state residual diff(x0, x) that keep every joint within the model's range."""
-    nv = model.nv
-    lower = np.concatenate([np.full(6, -_INF), model.lowerPositionLimit[7:], np.full(nv, -_INF)])
-    upper = np.concatenate([np.full(6, _INF), model.upperPositionLimit[7:], np.full(nv, _INF)])
+def state_bounds(nv: int, q_bounds: np.ndarray | None = None,
+                 v_bound: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Bounds of the state residual diff(x0, x) on the joints' positions and/or velocities."""
+    free = np.full(nv - 6, _INF)
+    lower_q, upper_q = (-free, free) if q_bounds is None else (q_bounds[0], q_bounds[1])
+    speed = free if v_bound is None else np.asarray(v_bound)
+    lower = np.concatenate([np.full(6, -_INF), lower_q, np.full(6, -_INF), -speed])
+    upper = np.concatenate([np.full(6, _INF), upper_q, np.full(6, _INF), speed])
     return lower, upper
 
 
@@ -47,7 +50,7 @@ class KnotCosts:
     def add(self, item: CostItem, contact: tuple | None = None) -> None:
         """Add a specification item as its Crocoddyl residual and activation.
 
-        `contact` is (frame id, FrictionCone or WrenchCone) of a contact_cone item's contact.
+        `contact` is (frame id, FrictionCone or WrenchCone) of a contact_cone or contact_force item's contact.
         """
         residual, activation = self._residual(item, contact)
         self._add(item.name, residual, activation, item.multiplier)
@@ -60,6 +63,8 @@ class KnotCosts:
             return crocoddyl.ResidualModelCoMPosition(state, np.asarray(item.target), nu), None
         if kind == "point_position":
             return crocoddyl.ResidualModelFrameTranslation(state, self.frame(item.point), np.asarray(item.target), nu), None
+        if kind == "point_rotation":
+            return crocoddyl.ResidualModelFrameRotation(state, self.frame(item.point), np.asarray(item.target), nu), None
         if kind == "point_above":
             residual = crocoddyl.ResidualModelFrameTranslation(
                 state, self.frame(item.point), np.array([0.0, 0.0, item.target]), nu)
@@ -73,24 +78,32 @@ class KnotCosts:
                                                         pin.LOCAL, nu), None
         if kind == "control":
             return crocoddyl.ResidualModelControl(state, nu), None
+        if kind == "torque_limits":
+            bound = np.asarray(item.target, dtype=float)
+            return (crocoddyl.ResidualModelControl(state, nu),
+                    crocoddyl.ActivationModelQuadraticBarrier(crocoddyl.ActivationBounds(-bound, bound)))
         if kind == "posture":
             xref = np.concatenate([item.target, np.zeros(nv)])
-            weights = np.concatenate([np.zeros(3), np.ones(nv - 3), np.zeros(nv)])
-            return (crocoddyl.ResidualModelState(state, xref, nu), crocoddyl.ActivationModelWeightedQuad(weights))
-        if kind == "joint_limits":
-            lower, upper = joint_bounds(self.model)
+            return (crocoddyl.ResidualModelState(state, xref, nu),
+                    crocoddyl.ActivationModelWeightedQuad(np.asarray(item.weights, dtype=float)))
+        if kind in ("joint_limits", "velocity_limits"):
+            lower, upper = (state_bounds(nv, q_bounds=item.target) if kind == "joint_limits"
+                            else state_bounds(nv, v_bound=item.target))
             bounds = crocoddyl.ActivationBounds(lower, upper)
             return crocoddyl.ResidualModelState(state, nu), crocoddyl.ActivationModelQuadraticBarrier(bounds)
-        if kind == "contact_cone":
-            frame, cone = contact
-            if isinstance(cone, crocoddyl.WrenchCone):
-                residual = crocoddyl.ResidualModelContactWrenchCone(state, frame, cone, nu)
-            else:
-                residual = crocoddyl.ResidualModelContactFrictionCone(state, frame, cone, nu)
-            bounds = crocoddyl.ActivationBounds(cone.lb, cone.ub)
-            return residual, crocoddyl.ActivationModelQuadraticBarrier(bounds)
-        weights = np.concatenate([np.zeros(nv), np.ones(nv)])
-        return crocoddyl.ResidualModelState(state, nu), crocoddyl.ActivationModelWeightedQuad(weights)
+        if kind == "contact_force":
+            frame, _ = contact
+            reference = np.zeros(6)
+            reference[: len(item.target)] = item.target
+            return (crocoddyl.ResidualModelContactForce(state, frame, pin.Force(reference), len(item.target), nu),
+                    crocoddyl.ActivationModelWeightedQuad(np.asarray(item.weights, dtype=float)))
+        frame, cone = contact  # contact_cone
+        if isinstance(cone, crocoddyl.WrenchCone):
+            residual = crocoddyl.ResidualModelContactWrenchCone(state, frame, cone, nu)
+        else:
+            residual = crocoddyl.ResidualModelContactFrictionCone(state, frame, cone, nu)
+        bounds = crocoddyl.ActivationBounds(cone.lb, cone.ub)
+        return residual, crocoddyl.ActivationModelQuadraticBarrier(bounds)
 
     def tracking(self, x_ref: np.ndarray, velocity_weight: float) -> None:
         """Outside the OCP: the state towards a given one (reconstructing a reference on the model)."""

@@ -16,19 +16,26 @@ import numpy as np
 import pinocchio as pin
 
 from forward.cost_spec import (
-    TARGET_PATHS,
-    PhaseStart,
+    Admissible,
+    KnotTargets,
     control_items,
     impulse_items,
+    release_items,
     state_items,
     term_of,
 )
+from forward.contacts import contact_frame_name, with_sole_frames
 from forward.costs import KnotCosts
+from forward.limits import JointLimits
 from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec
+from forward.posture import PostureProfile
+from forward.target_paths import hermite_path, placement_path, posture_path
 from forward.weights import CostWeights, PhysicalWeights
 
-# Contact velocity damping only: a position gain would pull a foot to where the reference put
-# it, which the simulated foot need not be (Crocoddyl's biped uses the same [0, 50]).
+# Contact velocity damping only: a position gain would pull a foot to where the reference put it,
+# which the simulated foot need not be (Crocoddyl's biped uses the same [0, 50]). The drift the
+# damping leaves scales as 1/Kd: at 10 ms knots Kd 25 lets a pivoting toe slide 8-11 mm over its
+# phase, 50 up to 5.6 mm; 100 (deadbeat) is no better and slows FDDP (s06: 464 iterations, 195).
 BAUMGARTE_GAINS = np.array([0.0, 50.0])
 # Support areas of a 6D contact, as fractions of the heel-toe distance (length, width): the sole
 # between heel and metatarsal heads for a flat foot, the forefoot around the toe point.
@@ -36,24 +43,9 @@ SOLE_BOX = (1.0, 0.4)
 FOREFOOT_BOX = (0.3, 0.4)
 # Tracking weighs velocities (rad/s) well below positions (rad): MoCap velocities are the noisier.
 TRACKING_VELOCITY_WEIGHT = 0.01
-
-
-def with_sole_frames(model: pin.Model) -> pin.Model:
-    """A copy of the model with a `<side>_sole` frame midway between each foot's heel and toe.
-
-    A 6D contact fixes the whole foot wherever its frame is; placing it at the sole's centre lets
-    the wrench cone bound the centre of pressure to the sole, which a box centred on the heel
-    point could not.
-    """
-    model = pin.Model(model)
-    for side in ("right", "left"):
-        if model.existFrame(f"{side}_sole"):
-            continue
-        heel, toe = model.frames[model.getFrameId(f"{side}_heel")], model.frames[model.getFrameId(f"{side}_toe")]
-        placement = pin.SE3(heel.placement.rotation, 0.5 * (heel.placement.translation + toe.placement.translation))
-        model.addFrame(pin.Frame(f"{side}_sole", heel.parentJoint, heel.parentFrame, placement,
-                                 pin.FrameType.OP_FRAME))
-    return model
+# The velocity and torque barriers start short of each joint's admissible speed and torque, so
+# that the little a quadratic barrier lets through stays within them.
+LIMIT_MARGIN = 0.95
 
 
 @dataclass
@@ -86,16 +78,20 @@ class KnotDerivatives:
 
 
 class GaitProblem:
-    """The shooting problem of a phase plan on a model, with re-weightable cost terms."""
+    """The shooting problem of a phase plan on a model, with re-weightable cost terms.
+
+    `limits` are the admissible sets (4a)-(4c): joint ranges and speeds enter as barriers, the
+    torque limits as the action models' control bounds (held by a box solver, `GaitSolver`);
+    by default the model's own. `posture` is the posture term's per-DoF profile.
+    """
 
     def __init__(self, model: pin.Model, plan: PhasePlan, weights: CostWeights,
                  physical: PhysicalWeights | None = None, posture_final_factor: float = 100.0,
-                 tracking_xs: list[np.ndarray] | None = None, tracking_weight: float = 0.0,
-                 targets: str = "interpolated") -> None:
-        if targets not in TARGET_PATHS:
-            raise ValueError(f"targets {targets!r}: expected one of {', '.join(TARGET_PATHS)}")
-        self.model = with_sole_frames(model)
-        self.targets = targets
+                 posture: PostureProfile | None = None, limits: JointLimits | None = None,
+                 tracking_xs: list[np.ndarray] | None = None, tracking_weight: float = 0.0) -> None:
+        self.limits = limits or JointLimits.from_model(model)
+        self.model = self.limits.applied_to(with_sole_frames(model))
+        self.posture = posture or PostureProfile.uniform(self.model)
         self.plan = plan
         self.physical = physical or PhysicalWeights()
         # The paper's posture weight at the last knot of a half cycle (10) over a6 (0.1).
@@ -105,26 +101,31 @@ class GaitProblem:
         self.nu = self.actuation.nu
         self.knots: list[Knot] = []
         self.ground_m = contact_levels(plan)
+        self.weight_n = 9.81 * float(pin.computeTotalMass(self.model))
+        self.admissible = Admissible(np.vstack([self.limits.lower_rad, self.limits.upper_rad]),
+                                     LIMIT_MARGIN * self.limits.velocity_rad_s, LIMIT_MARGIN * self.limits.effort_nm,
+                                     self.posture.weights)
         # Not part of the paper's OCP: a pull towards given states per knot, which projects a
         # trajectory the model cannot follow exactly (a MoCap reference) onto its dynamics.
         self.tracking_xs = tracking_xs
         self.tracking_weight = float(tracking_weight)
+        self._target_paths()
         running = []
-        strikes = set(plan.heel_strikes())
-        starts, phase_ends = self.phase_spans()
+        switches = set(plan.contact_switches())
         for i, phase in enumerate(plan.phases):
-            if i in strikes:
+            if i in switches:
                 running.append(self._impulse_knot(i, phase))
             # The state at the end of the last phase is the terminal knot's: it takes that
             # phase's end-of-half-cycle costs.
             ends = phase.ends_half_cycle and i < len(plan.phases) - 1
             for k in range(phase.knots):
                 # The last running knot of a phase carries its end targets (fraction 1).
-                costs = self._phase_costs(phase, ends and k == phase.knots - 1, self.nu, phase_ends[i],
-                                          starts[i], (k + 1) / phase.knots)
-                running.append(self._running_knot(i, phase, costs))
+                last = k == phase.knots - 1
+                costs = self._phase_costs(phase, ends and last, self.knot_targets(i, (k + 1) / phase.knots))
+                after = plan.phases[i + 1] if last and i + 1 < len(plan.phases) else None
+                running.append(self._running_knot(i, phase, costs, after))
         last = len(plan.phases) - 1
-        terminal = self._terminal_knot(last, plan.phases[last], phase_ends[last], starts[last])
+        terminal = self._terminal_knot(last, plan.phases[last])
         self.problem = crocoddyl.ShootingProblem(np.asarray(plan.x0, dtype=float), running, terminal)
         self.set_weights(weights)
 
@@ -148,8 +149,7 @@ class GaitProblem:
 
     def contact_frame(self, point: str, kind: str) -> int:
         """The frame a contact acts on: a flat foot's sole centre, else the point itself."""
-        side, part = point.split("_")
-        return self.model.getFrameId(f"{side}_sole" if kind == "6D" and part == "heel" else point)
+        return self.model.getFrameId(contact_frame_name(point, kind))
 
     def support_box_m(self, point: str) -> np.ndarray:
         """(length, width) of a 6D contact's support area."""
@@ -171,31 +171,67 @@ class GaitProblem:
             group.addContact(point, contact)
         return group
 
-    def phase_spans(self) -> tuple[list[PhaseStart | None], list[PhaseStart]]:
-        """Where each phase's CoM and swing-foot targets start (None for phase-end targets) and end."""
-        phases = self.plan.phases
-        if self.targets == "phase-end":
-            return [None] * len(phases), [PhaseStart.after(p) for p in phases]
-        data = self.model.createData()
-        q0 = np.asarray(self.plan.x0[: self.model.nq], dtype=float)
-        com0 = pin.centerOfMass(self.model, data, q0).copy()
-        pin.framesForwardKinematics(self.model, data, q0)
-        points = {p: data.oMf[self.model.getFrameId(p)].translation.copy() for p in FOOT_POINTS}
-        starts = [PhaseStart(com0, points)]
-        for phase in phases:
-            starts.append(PhaseStart.after(phase, starts[-1] if self.targets == "pivoting" else None))
-        return starts[:-1], starts[1:]
+    def _target_paths(self) -> None:
+        """The CoM, posture and swinging-foot paths through the plan's phase-end targets (forward.target_paths)."""
+        model, plan = self.model, self.plan
+        data = model.createData()
+        q0, v0 = np.asarray(plan.x0[: model.nq], dtype=float), np.asarray(plan.x0[model.nq:], dtype=float)
+        pin.centerOfMass(model, data, q0, v0)
+        com0, vcom0 = data.com[0].copy(), data.vcom[0].copy()
+        pin.framesForwardKinematics(model, data, q0)
+        start = {p: data.oMf[model.getFrameId(p)].homogeneous.copy() for p in FOOT_POINTS}
+        self.boundaries_s = np.array([0.0] + [end for _, end in plan.phase_times_s()])
+        self._com = hermite_path(self.boundaries_s, [com0] + [p.com_m for p in plan.phases], start_rate=vcom0)
+        self._posture = posture_path(model, self.boundaries_s, [q0] + [p.q_end for p in plan.phases], v0)
+        # One path per swing (consecutive phases with the same swinging foot) for that foot's heel
+        # frame; its toe's targets ride on it, so the tracked point may change from phase to phase.
+        self._swing: list = []
+        i = 0
+        while i < len(plan.phases):
+            side = plan.phases[i].swing_side
+            j = i
+            while j + 1 < len(plan.phases) and plan.phases[j + 1].swing_side == side:
+                j += 1
+            heel = f"{side}_heel"
+            nodes = [start[heel] if i == 0 else plan.phases[i - 1].placements[heel]]
+            nodes += [plan.phases[k].placements[heel] for k in range(i, j + 1)]
+            path = placement_path(self.boundaries_s[i: j + 2], nodes, end_at_rest=plan.phases[j].ends_half_cycle)
+            self._swing += [path] * (j - i + 1)
+            i = j + 1
 
-    def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, nu: int, end: PhaseStart,
-                     start: PhaseStart | None, fraction: float) -> KnotCosts:
-        costs = KnotCosts(self.state, nu)
-        for item in state_items(phase, half_cycle_end, self.ground_m, self.posture_final_factor, end, start,
-                                fraction):
+    def knot_targets(self, i: int, fraction: float) -> KnotTargets:
+        """The targets `fraction` of the way through phase i, on the paths through the phase-end targets."""
+        time_s = self.boundaries_s[i] + fraction * (self.boundaries_s[i + 1] - self.boundaries_s[i])
+        phase = self.plan.phases[i]
+        swing = self._swing[i](time_s)
+        if phase.tracked_point.endswith("_toe"):
+            swing = swing @ self._heel_to_toe(phase.swing_side)
+        return KnotTargets(self._com(time_s), swing, self._posture(time_s))
+
+    def _heel_to_toe(self, side: str) -> np.ndarray:
+        """The toe frame's placement in the heel frame's (the two ride on the same foot)."""
+        heel = self.model.frames[self.model.getFrameId(f"{side}_heel")].placement
+        toe = self.model.frames[self.model.getFrameId(f"{side}_toe")].placement
+        return (heel.inverse() * toe).homogeneous
+
+    def rotation_scale_m(self, side: str) -> float:
+        """The foot's heel-to-toe length: the swing-foot rotation error (rad) is weighted by its square."""
+        heel = self.model.frames[self.model.getFrameId(f"{side}_heel")].placement.translation
+        toe = self.model.frames[self.model.getFrameId(f"{side}_toe")].placement.translation
+        return float(np.linalg.norm(toe - heel))
+
+    def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, targets: KnotTargets) -> KnotCosts:
+        costs = KnotCosts(self.state, self.nu)
+        for item in state_items(phase, half_cycle_end, self.ground_m, self.posture_final_factor, targets,
+                                self.rotation_scale_m(phase.swing_side), self.admissible):
             costs.add(item)
         return costs
 
-    def _running_knot(self, i: int, phase: PhaseSpec, costs: KnotCosts) -> crocoddyl.ActionModelAbstract:
-        for item in control_items(phase):
+    def _running_knot(self, i: int, phase: PhaseSpec, costs: KnotCosts,
+                      after: PhaseSpec | None = None) -> crocoddyl.ActionModelAbstract:
+        """A knot of phase i; the phase's last knot (`after` the next phase) also unloads what that lets go."""
+        items = control_items(phase, self.admissible, self.weight_n) + (release_items(phase, after) if after else [])
+        for item in items:
             costs.add(item, self.contact_cone(item.point, phase.contacts[item.point]) if item.point else None)
         return self._integrated(i, "running", phase, costs, self.plan.dt_s)
 
@@ -207,9 +243,8 @@ class GaitProblem:
             return frame, crocoddyl.WrenchCone(np.eye(3), self.physical.friction_mu, self.support_box_m(point), 4, True)
         return frame, crocoddyl.FrictionCone(np.eye(3), self.physical.friction_mu, 4, True)
 
-    def _terminal_knot(self, i: int, phase: PhaseSpec, end: PhaseStart,
-                       start: PhaseStart | None) -> crocoddyl.ActionModelAbstract:
-        costs = self._phase_costs(phase, phase.ends_half_cycle, self.nu, end, start, 1.0)
+    def _terminal_knot(self, i: int, phase: PhaseSpec) -> crocoddyl.ActionModelAbstract:
+        costs = self._phase_costs(phase, phase.ends_half_cycle, self.knot_targets(i, 1.0))
         return self._integrated(i, "terminal", phase, costs, 0.0)
 
     def _integrated(self, i: int, kind: str, phase: PhaseSpec, costs: KnotCosts,
@@ -226,7 +261,7 @@ class GaitProblem:
             costs.tracking(self.tracking_xs[len(self.knots)], TRACKING_VELOCITY_WEIGHT)
 
     def _impulse_knot(self, i: int, phase: PhaseSpec) -> crocoddyl.ActionModelAbstract:
-        """The heel strike: velocities jump so that the new phase's contact points stop."""
+        """A landing (heel strike, foot flat): velocities jump so that the new phase's contacts stop."""
         impulses = crocoddyl.ImpulseModelMultiple(self.state)
         for point, kind in phase.contacts.items():
             fid = self.contact_frame(point, kind)
@@ -234,7 +269,8 @@ class GaitProblem:
                 self.state, fid, pin.LOCAL_WORLD_ALIGNED)
             impulses.addImpulse(point, model)
         costs = KnotCosts(self.state, 0)
-        for item in impulse_items(self.plan.phases[i - 1]):
+        previous = self.plan.phases[i - 1]
+        for item in impulse_items(previous, self.rotation_scale_m(previous.swing_side), self.admissible):
             costs.add(item)
         self._add_tracking(costs)
         self.knots.append(Knot(i, "impulse", costs))
@@ -256,11 +292,11 @@ def interpolated_guess(model: pin.Model, plan: PhasePlan, problem: crocoddyl.Sho
     A standing guess leaves the CoM half a metre behind its targets and costs FDDP a hundred
     iterations to catch up; this one starts walking. Velocities are the interpolation's.
     """
-    strikes = set(plan.heel_strikes())
+    switches = set(plan.contact_switches())
     qs = []
     q_start = np.asarray(plan.x0[: model.nq])
     for i, phase in enumerate(plan.phases):
-        if i in strikes:
+        if i in switches:
             qs.append(q_start)  # the impulse knot: same configuration, before the jump
         for k in range(phase.knots):
             qs.append(pin.interpolate(model, q_start, phase.q_end, k / phase.knots))

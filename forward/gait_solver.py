@@ -30,41 +30,42 @@ class GaitSolver:
     def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
               callback: crocoddyl.CallbackAbstract | None = None,
               initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
-        """Solve from a previous solution, given (states, controls), or the phase-end-posture guess."""
+        """Solve from a previous solution, given (states, controls), or cold from the phase-end-posture guess.
+
+        A cold solve runs in two stages: first without the contact-cone barriers, then with them
+        from that solution. With the cones from the start FDDP crawls (s06 at the paper's weights:
+        854 iterations, against 86 + 109; s02: 272 against 55 + 23): the tracking terms press
+        the forces against the cones and the barriers' Gauss-Newton model switches rows on and off
+        from step to step. The iterations and time reported are both stages'; the budget is shared.
+        """
         if weights is not None:
             self.problem.set_weights(weights)
-        shooting = self.problem.problem
         if warm is not None:
             initial = warm.trajectory()
         if initial is not None:
-            xs, us = [np.asarray(x) for x in initial[0]], [np.asarray(u) for u in initial[1]]
-        else:
-            xs = interpolated_guess(self.problem.model, self.problem.plan, shooting)
-            us = list(shooting.quasiStatic(xs[:-1]))
-        self.fddp.setCallbacks([callback] if callback else [])
-        start = time.perf_counter()
-        converged = bool(self.fddp.solve(xs, us, self.max_iterations, initial is not None))
-        return self._read(converged, time.perf_counter() - start)
-
-    def solve_cones_last(self, weights: CostWeights | None = None,
-                         callback: crocoddyl.CallbackAbstract | None = None) -> Solution:
-        """From the guess, first without the contact-cone barriers, then with them from that solution.
-
-        The cone barriers are what make FDDP crawl from the guess (on s02 at the paper's weights,
-        20 ms knots: 1000 iterations unconverged at cost 18.83 against 200 + 219 converged at 17.14).
-        The iterations and time reported are both stages'.
-        """
+            return self._run(initial, True, self.max_iterations, callback)
+        shooting = self.problem.problem
+        xs = interpolated_guess(self.problem.model, self.problem.plan, shooting)
+        guess = (xs, list(shooting.quasiStatic(xs[:-1])))
         physical = self.problem.physical
         self.problem.set_physical(replace(physical, friction_cone=0.0))
         try:
-            free = self.solve(weights, callback=callback)
+            free = self._run(guess, False, self.max_iterations, callback)
         finally:
             self.problem.set_physical(physical)
-        final = self.solve(warm=free, callback=callback)
+        final = self._run(free.trajectory(), True, max(self.max_iterations - free.iterations, 1), callback)
         return replace(final, iterations=free.iterations + final.iterations,
                        solve_time_s=free.solve_time_s + final.solve_time_s)
 
-    def _read(self, converged: bool, elapsed: float) -> Solution:
+    def _run(self, initial: tuple[list[np.ndarray], list[np.ndarray]], feasible: bool, max_iterations: int,
+             callback: crocoddyl.CallbackAbstract | None) -> Solution:
+        xs, us = [np.asarray(x) for x in initial[0]], [np.asarray(u) for u in initial[1]]
+        self.fddp.setCallbacks([callback] if callback else [])
+        start = time.perf_counter()
+        converged = bool(self.fddp.solve(xs, us, max_iterations, feasible))
+        return self._read(converged, time.perf_counter() - start, max_iterations)
+
+    def _read(self, converged: bool, elapsed: float, max_iterations: int) -> Solution:
         gp, shooting, fddp = self.problem, self.problem.problem, self.fddp
         shooting.calc(list(fddp.xs), list(fddp.us))
         models = list(shooting.runningModels) + [shooting.terminalModel]
@@ -95,7 +96,7 @@ class GaitSolver:
         gap = max((float(np.max(np.abs(f))) for f in fddp.fs if len(f)), default=0.0)
         if converged:
             reason = ""
-        elif fddp.iter >= self.max_iterations:
+        elif fddp.iter >= max_iterations:
             reason = (f"FDDP stopped on its iteration limit ({self.max_iterations}) with stop "
                       f"{fddp.stop:.3g} > th_stop {fddp.th_stop:.3g}")
         else:

@@ -84,15 +84,23 @@ class PhasePlan:
 
     @property
     def n_action_models(self) -> int:
-        """Knots of the shooting problem: running, one impulse per heel strike, the terminal one."""
-        return self.n_knots + len(self.heel_strikes()) + 1
+        """Knots of the shooting problem: running, one impulse per contact switch, the terminal one."""
+        return self.n_knots + len(self.contact_switches()) + 1
 
-    def heel_strikes(self) -> list[int]:
-        """Indices of the phases that start with a heel landing (a heel contact the previous lacks)."""
+    def contact_switches(self) -> list[int]:
+        """Indices of the phases that start with a landing: a heel strike or a foot flat.
+
+        A contact lands when its foot was free in the previous phase (a heel strike) or when a
+        point contact becomes a 6D one (a foot coming flat on its heel point): either way the
+        moving foot must stop at once, which an impulse knot does. A foot held flat that moves its
+        6D contact from heel to toe (heel off) is at rest already.
+        """
         out = []
         for i in range(1, len(self.phases)):
-            new = set(self.phases[i].contacts) - set(self.phases[i - 1].contacts)
-            if any(p.endswith("_heel") for p in new):
+            before, now = self.phases[i - 1].contacts, self.phases[i].contacts
+            held = {p.split("_")[0] for p, kind in before.items() if kind == "6D"}
+            if any((p not in before and p.split("_")[0] not in held) or (kind == "6D" and before.get(p) == "3D")
+                   for p, kind in now.items()):
                 out.append(i)
         return out
 

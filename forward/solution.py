@@ -8,6 +8,8 @@ import numpy as np
 import pinocchio as pin
 
 from forward.angles import angles_deg
+from forward.contacts import contact_frame_name, with_sole_frames
+from forward.cost_spec import other_point
 from forward.phase_plan import FOOT_POINTS
 
 
@@ -88,8 +90,9 @@ class Solution:
                 normal = min(normal, f[2])
                 cone = max(cone, float(np.hypot(f[0], f[1]) - mu * f[2]))
         paths = self.point_paths_m(model)
+        # A point of a foot held flat by a 6D contact cannot move: it stands where the foot does.
         clearance = min(float(paths[p][k, 2]) for k, c in enumerate(self.contacts) for p in FOOT_POINTS
-                        if p not in c)
+                        if p not in c and c.get(other_point(p)) != "6D")
         mass = float(pin.computeTotalMass(model))
         return {
             "min_normal_force_n": float(normal),
@@ -97,3 +100,27 @@ class Solution:
             "min_swing_clearance_m": clearance,
             "max_abs_torque_nm_per_kg": float(np.nanmax(np.abs(self.us))) / mass,
         }
+
+    def contact_motion(self, model: pin.Model) -> list[dict]:
+        """How far each contact moves within each phase: its point's slide (m), a 6D frame's rotation (rad).
+
+        A contact is held by velocity-damped constraints, so nothing pins it to where it landed;
+        what the integration lets it drift is measured from the phase's first knot.
+        """
+        model = with_sole_frames(model)
+        data = model.createData()
+        out = []
+        for phase in np.unique(self.phase_index):
+            knots = np.flatnonzero((self.phase_index == phase) & self.mask("running", "terminal"))
+            for point, kind in self.contacts[knots[0]].items():
+                fid = model.getFrameId(contact_frame_name(point, kind))
+                placements = []
+                for k in knots:
+                    pin.framesForwardKinematics(model, data, self.xs[k][: self.nq])
+                    placements.append(data.oMf[fid].copy())
+                first = placements[0]
+                slide = max(float(np.linalg.norm(m.translation - first.translation)) for m in placements)
+                turn = max(float(np.linalg.norm(pin.log3(first.rotation.T @ m.rotation))) for m in placements)
+                out.append({"phase": int(phase), "point": point, "kind": kind, "slide_m": slide,
+                            "rotation_rad": turn if kind == "6D" else 0.0})
+        return out

@@ -58,10 +58,13 @@ class CostWeights:
 class PhysicalWeights:
     """Terms outside the paper's six that keep the motion physical, reported apart."""
 
-    joint_limits: float = 1e5  # quadratic barrier on the model's joint ranges (rad)
+    joint_limits: float = 1e5  # quadratic barrier on the joints' ranges (rad)
+    velocity_limits: float = 1e4  # quadratic barrier on the joints' admissible speeds (rad/s)
+    torque_limits: float = 1e1  # quadratic barrier on the joints' admissible torques (N m)
     friction_cone: float = 1e3  # barrier on the linearised cone (N), mu below
+    contact_release: float = 1e-1  # a contact's force (N) and moment (N m) as it lets go
+    contact_force: float = 3e-4  # every contact's force (N) and moment (N m): spreads the load
     floor: float = 1e6  # barrier z >= 0 on every heel/toe point not in contact (m)
-    state_reg: float = 1e-2  # velocities towards zero (rad/s, m/s): damps what no cost sees
     friction_mu: float = 0.8
 
     def __post_init__(self) -> None:

@@ -45,7 +45,7 @@ def kkt_rows(sim: Simulation, forward: Solution) -> list[dict]:
 
 
 def backend_rows(subject_id: str, weights_name: str, dt_s: float = 0.02) -> list[dict]:
-    """FDDP (as is, and with the cones last), then IPOPT soft and hard from the latter, on the same knots."""
+    """FDDP, then IPOPT soft and hard from its solution, on the same knots."""
     from forward.casadi_problem import CasadiGaitProblem
     from ioc.simulate import build_simulation
     from ioc.weights import load_weights
@@ -53,15 +53,14 @@ def backend_rows(subject_id: str, weights_name: str, dt_s: float = 0.02) -> list
     weights = load_weights(weights_name)
     sim = build_simulation(subject_id, "normal", weights, dt_s, max_iterations=1000)
     label = f"{subject_id} {weights_name}, {sim.plan.n_knots} knots of {1000 * dt_s:.0f} ms"
-    rows = _solve_rows(f"{label}: FDDP", sim.solve())
-    fddp = sim.solve(cones_last=True)
-    rows += _solve_rows(f"{label}: FDDP, cones last", fddp)
+    fddp = sim.solve()
+    rows = _solve_rows(f"{label}: FDDP", fddp)
     for mode in ("soft", "hard"):
         start = time.perf_counter()
         nlp = CasadiGaitProblem(sim.problem, mode)
         build_s = time.perf_counter() - start
         result = nlp.solve(weights, warm=fddp)
-        name = f"{label}: IPOPT {mode} from FDDP's (cones last)"
+        name = f"{label}: IPOPT {mode} from FDDP's"
         rows.append({"what": f"{name}, NLP build + expansion", "value": build_s + result.setup_time_s, "unit": "s"})
         rows += _solve_rows(name, result.solution)
         rows.append({"what": f"{name}, constraint violation", "value": result.constraint_violation_max, "unit": ""})

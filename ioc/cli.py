@@ -15,7 +15,7 @@ import os
 import sys
 from collections.abc import Callable, Sequence
 
-from ioc.cli_fit import add_fit, add_targets, add_validate
+from ioc.cli_fit import add_fit, add_validate
 from ioc.errors import IocError
 from ioc.subjects import COHORTS, Subject, cohort, get_subject
 
@@ -158,6 +158,10 @@ def _print_simulation(report: dict) -> None:
         f"{1000 * report['min_swing_clearance_m']:.1f} mm, max torque {report['max_abs_torque_nm_per_kg']:.2f} N·m/kg",
         f"  CoM error at phase ends max {100 * report['com_error_m']['max']:.1f} cm; stride "
         f"{report['stride_length_m']['sim']:.3f} m (reference {report['stride_length_m']['ref']:.3f} m)",
+        f"  contacts slide at most {report['max_contact_slide_mm']:.1f} mm and turn "
+        f"{report['max_contact_rotation_deg']:.2f} deg; largest velocity / limit {report['max_velocity_limit_ratio']:.2f}, "
+        f"torque / limit {report['max_torque_limit_ratio']:.2f}; largest one-knot angle change "
+        f"{report['max_angle_jump_deg']:.1f} deg",
         f"  {'rotation':<22} {'sim':>6} {'ref':>6} {'diff':>6}  (ROM, deg)",
     ]
     for name, rom in report["rom_sim_deg"].items():
@@ -182,15 +186,15 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
 
         sim, solution, extras = simulate_ipopt(args.subject, args.trial, weights, args.dt,
                                                args.max_iterations or 1000, args.constraints,
-                                               use_cache=not args.no_cache, targets=args.targets,
+                                               use_cache=not args.no_cache,
                                                start=args.ipopt_start)
     else:
         sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations or 1000,
-                                 use_cache=not args.no_cache, progress=not args.json, targets=args.targets)
+                                 use_cache=not args.no_cache, progress=not args.json)
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
     report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights,
-              "weights": weights.as_dict(), "dt_s": args.dt, "targets": args.targets,
+              "weights": weights.as_dict(), "dt_s": args.dt,
               **sim.report(solution), **extras}
     if args.out and solution.converged:
         from ioc.simulate_outputs import write_simulation_outputs
@@ -217,9 +221,8 @@ def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--subject", required=True, help="subject id, e.g. s02")
     p.add_argument("--trial", default="normal", choices=("normal", "fast"))
     p.add_argument("--weights", default="paper",
-                   help="paper | paper-e6 | paper-e0 (models/cost_weights.json) or a JSON file")
+                   help="paper | paper-e6 (models/cost_weights.json) or a JSON file")
     p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds (default 0.01)")
-    add_targets(p)
     p.add_argument("--max-iterations", type=int,
                    help="iteration budget (default 1000)")
     p.add_argument("--backend", default="fddp", choices=("fddp", "casadi"),
@@ -227,10 +230,9 @@ def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--constraints", default="soft", choices=("soft", "hard"),
                    help="casadi backend: penalties as FDDP (soft) or cones, limits, floor and "
                         "clearance as inequalities (hard)")
-    p.add_argument("--ipopt-start", default="fddp-cones-last", choices=("fddp-cones-last", "fddp", "guess"),
-                   help="casadi backend: start IPOPT from FDDP's solution with the cone barriers added "
-                        "last (default), from FDDP's solution as the fddp backend gives it, or from "
-                        "FDDP's cold guess (slower, and it can end in a worse local optimum)")
+    p.add_argument("--ipopt-start", default="fddp", choices=("fddp", "guess"),
+                   help="casadi backend: start IPOPT from FDDP's solution (default) or from FDDP's cold "
+                        "guess (slower, and it can end in a worse local optimum)")
     p.add_argument("--out", help="directory for CSV tables and PNG figures")
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--no-cache", action="store_true", help="solve even if a solution is cached")
@@ -240,14 +242,14 @@ def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
 def _cmd_report(args: argparse.Namespace) -> int:
     from pathlib import Path
 
-    from ioc.report import markdown_table, run_cohort, subject_row, table_i, write_report
+    from ioc.report import markdown_table, run_cohort, subject_row, table_i, table_i_metrics, write_report
     from ioc.weights import load_weights
 
     weights = load_weights(args.weights)
     subjects = [get_subject(s).id for s in args.subjects] if args.subjects else [s.id for s in cohort(args.cohort)]
     print(f"simulating {len(subjects)} subjects ({args.trial} trials) with weights "
           f"{args.weights} on {args.workers} processes...", file=sys.stderr)
-    reports = run_cohort(subjects, args.trial, weights, args.dt, args.max_iterations, args.workers, args.targets)
+    reports = run_cohort(subjects, args.trial, weights, args.dt, args.max_iterations, args.workers)
     table = table_i(reports)
     group = " ".join(subjects) if args.subjects else args.cohort
     title = f"Table I, {group} {args.trial} trials, weights {args.weights}"
@@ -258,7 +260,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     summary = {
         "cohort": group, "trial": args.trial, "weights_name": args.weights, "weights": weights.as_dict(),
         "table": table.to_dict(orient="records"),
-        "mean_abs_rom_diff_deg": float(table["abs_diff_mean_deg"].mean()),
+        **table_i_metrics(table),
         "converged": converged,
         "subjects": [subject_row(r) for r in reports],
     }
@@ -266,7 +268,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
         _print_json(summary)
     else:
         print(f"# {title}\n\n" + markdown_table(table))
-        print(f"mean |ROM difference| {summary['mean_abs_rom_diff_deg']:.1f} deg; "
+        print(f"Table I difference (the paper's |mean sim - mean ref|) {summary['table_i_difference_deg']:.1f} deg; "
+              f"mean over subjects of |ROM sim - ROM ref| {summary['mean_abs_rom_diff_deg']:.1f} deg; "
               f"converged {len(converged)}/{len(reports)}")
     return 0 if len(converged) == len(reports) else 3
 
@@ -283,7 +286,6 @@ def _add_report(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--trial", default="normal", choices=("normal", "fast"))
     p.add_argument("--weights", default="paper", help="weight set or JSON file (as for simulate)")
     p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds")
-    add_targets(p)
     p.add_argument("--max-iterations", type=int, default=1000, help="FDDP iteration budget per subject")
     p.add_argument("--workers", type=int, default=2, help="parallel processes (one thread each)")
     p.add_argument("--out", help="directory for table_i.csv/.md, subjects.csv and the figure")

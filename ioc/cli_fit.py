@@ -17,21 +17,11 @@ def _print_json(obj: object) -> None:
     sys.stdout.write("\n")
 
 
-def add_targets(p: argparse.ArgumentParser) -> None:
-    """The --targets option of the commands that build the forward problem."""
-    from forward.cost_spec import TARGET_PATHS
-
-    p.add_argument("--targets", default=TARGET_PATHS[0], choices=TARGET_PATHS,
-                   help="CoM and swing-foot targets within a phase: moving from the phase's start to "
-                        "its end targets (default), the end targets from the first knot, or moving "
-                        "with a rising heel's target kept at the foot's length from its pinned toe")
-
-
 def _options(args: argparse.Namespace):
     from ioc.fit import FitOptions
 
     return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
-                      final_iterations=args.max_iterations, targets=args.targets)
+                      final_iterations=args.max_iterations)
 
 
 def _print_fit(summary: dict) -> None:
@@ -161,7 +151,6 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--inner-iterations", type=int, default=60, help="FDDP iterations per bilevel solve (default 60)")
     p.add_argument("--max-iterations", type=int, default=400,
                    help="FDDP iterations of the final solves with the fitted and the paper's weights")
-    add_targets(p)
     p.add_argument("--workers", type=int, default=2, help="parallel processes for --cohort")
     p.add_argument("--out", help="directory for weights.json, tables and figures")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
@@ -176,7 +165,7 @@ def add_validate(subparsers: argparse._SubParsersAction) -> None:
         "(fixed seed), fit both estimators to that gait, print true vs recovered weights.")
     p.add_argument("--subject", default="s02")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--weights", default="paper", choices=("paper", "paper-e6", "paper-e0"),
+    p.add_argument("--weights", default="paper", choices=("paper", "paper-e6"),
                    help="the weight set the true weights are drawn around (default paper)")
     p.add_argument("--max-solves", type=int, default=60, help="bilevel budget of forward solves (default 60)")
     # No argparse choices: the lists live with the estimator, whose import would slow every command.

@@ -5,12 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from forward.angles import TABLE_I
+from forward.angles import PELVIS_ANGLES, TABLE_I
+from forward.limits import JointLimits
 from forward.phase_plan import PhasePlan
 from forward.solution import Solution
 from ioc.reference import Reference
 
 CYCLE_SAMPLES = 101  # 0, 1, ..., 100 % of the cycle
+TRUNK_ANGLES = ("lumbar_flexion", "lumbar_bending", "thorax_flexion", "thorax_bending", "thorax_rotation")
+# The ROMs reported: Table I's, and the pelvis and trunk that carry them.
+ROM_ANGLES = TABLE_I + PELVIS_ANGLES + TRUNK_ANGLES
 
 
 def cycle_percent(n: int = CYCLE_SAMPLES) -> np.ndarray:
@@ -32,8 +36,31 @@ def reference_angles(reference: Reference) -> dict[str, np.ndarray]:
 
 
 def rom_deg(angles: dict[str, np.ndarray]) -> dict[str, float]:
-    """Range of motion (max - min) of Table I's rotations."""
-    return {n: float(np.ptp(angles[n])) for n in TABLE_I}
+    """Range of motion (max - min) of Table I's rotations, the pelvis's and the trunk's."""
+    return {n: float(np.ptp(angles[n])) for n in ROM_ANGLES}
+
+
+def max_angle_jump_deg(solution: Solution, model: pin.Model) -> float:
+    """The largest change of any Table I angle from one knot to the next (a max-min ROM needs a smooth gait)."""
+    keep = solution.mask("running", "terminal")
+    angles = solution.angles_deg(model)
+    return float(max(np.max(np.abs(np.diff(angles[n][keep]))) for n in TABLE_I))
+
+
+def limit_ratios(solution: Solution, limits: JointLimits) -> dict[str, float]:
+    """The largest |velocity| / limit and |torque| / limit over the knots and joints (the paper's (4b), (4c))."""
+    v = solution.xs[:, solution.nq + 6:]
+    run = solution.mask("running")
+    velocity, torque = limits.ratios(v, solution.us[run])
+    return {"max_velocity_limit_ratio": float(np.max(velocity)), "max_torque_limit_ratio": float(np.max(torque))}
+
+
+def contact_checks(solution: Solution, model: pin.Model) -> dict:
+    """How far the contacts move within their phases: the largest slide (mm) and 6D-frame rotation (deg)."""
+    motion = solution.contact_motion(model)
+    return {"max_contact_slide_mm": 1e3 * max(m["slide_m"] for m in motion),
+            "max_contact_rotation_deg": float(np.degrees(max(m["rotation_rad"] for m in motion))),
+            "contact_motion": motion}
 
 
 def angle_residuals_deg(a: dict[str, np.ndarray], b: dict[str, np.ndarray]) -> np.ndarray:
@@ -70,11 +97,12 @@ def stride_lengths_m(solution: Solution, model: pin.Model, reference: Reference)
 
 
 def evaluate(solution: Solution, reference: Reference, model: pin.Model, plan: PhasePlan,
-             mu: float) -> dict:
+             mu: float, limits: JointLimits) -> dict:
     """Every number `ioc simulate` reports about a solution, as plain JSON-able data."""
     sim, ref = simulated_angles(solution, model), reference_angles(reference)
     rom_sim, rom_ref = rom_deg(sim), rom_deg(ref)
     com = phase_end_com_errors_m(solution, model, plan)
+    carriers = PELVIS_ANGLES + TRUNK_ANGLES
     return {
         "converged": solution.converged,
         "reason": solution.reason,
@@ -84,10 +112,14 @@ def evaluate(solution: Solution, reference: Reference, model: pin.Model, plan: P
         "dynamics_gap_max": solution.dynamics_gap_max,
         "rom_sim_deg": rom_sim,
         "rom_ref_deg": rom_ref,
-        "rom_diff_deg": {n: rom_sim[n] - rom_ref[n] for n in TABLE_I},
+        "rom_diff_deg": {n: rom_sim[n] - rom_ref[n] for n in ROM_ANGLES},
         "mean_abs_rom_diff_deg": float(np.mean([abs(rom_sim[n] - rom_ref[n]) for n in TABLE_I])),
+        "pelvis_trunk_rom_diff_deg": float(max(abs(rom_sim[n] - rom_ref[n]) for n in carriers)),
         "rmse_deg": rmse_deg(sim, ref),
+        "max_angle_jump_deg": max_angle_jump_deg(solution, model),
         **solution.physics(model, mu),
+        **limit_ratios(solution, limits),
+        **contact_checks(solution, model),
         "com_error_m": {"max": max(com), "per_phase": com},
         "stride_length_m": stride_lengths_m(solution, model, reference),
         "cost_terms": solution.cost_terms,

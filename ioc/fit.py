@@ -33,7 +33,7 @@ SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexi
 FIT_VERSION = 4
 PAPER = "paper"
 # Readings of the paper's weights the bilevel search also starts from (models/cost_weights.json).
-EXTRA_STARTS = ("paper", "paper-e0")
+EXTRA_STARTS = ("paper",)
 
 
 @dataclass(frozen=True)
@@ -48,19 +48,14 @@ class FitOptions:
     loss: str = "rmse"
     outer: str = "nelder-mead"  # the bilevel's outer method (ioc.bilevel.OUTERS)
     warm_start: str = "start"  # the bilevel's solves from the start's solution, or the reconstructed MoCap
-    targets: str = "interpolated"  # the forward problem's CoM and swing-foot targets (forward.cost_spec)
 
     def __post_init__(self) -> None:
-        from forward.cost_spec import TARGET_PATHS
-
         if self.method not in FIT_METHODS:
             raise IocError(f"unknown fit method {self.method!r}: use one of {', '.join(FIT_METHODS)}")
         if self.method != "kkt":
             from ioc.bilevel import BilevelIOC
 
             BilevelIOC(loss=self.loss, outer=self.outer, warm_start=self.warm_start).check_options()
-        if self.targets not in TARGET_PATHS:
-            raise IocError(f"unknown targets {self.targets!r}: use one of {', '.join(TARGET_PATHS)}")
 
 
 @dataclass
@@ -149,7 +144,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
                        "one the fit never sees (use the other of normal and fast)")
     started = time.perf_counter()
     sim, paper_solution = simulate(subject_id, trial, load_weights(PAPER), max_iterations=options.final_iterations,
-                                   nthreads=nthreads, targets=options.targets)
+                                   nthreads=nthreads)
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
     kkt_fitted, searched = options.method in ("kkt", "both"), options.method in ("bilevel", "both")
@@ -185,20 +180,18 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     result = SubjectFit(subject_id, trial, options, sim, weights, fitted, paper_solution, kkt, bilevel,
                         reconstruction, final_losses=losses, chosen=chosen)
     if test_trial:
-        result.test = transfer(subject_id, test_trial, weights, options.final_iterations, nthreads, options.targets)
+        result.test = transfer(subject_id, test_trial, weights, options.final_iterations, nthreads)
     result.fit_time_s = time.perf_counter() - started
     return result
 
 
-def transfer(subject_id: str, trial: str, weights: CostWeights, max_iterations: int, nthreads: int,
-             targets: str = "interpolated") -> dict:
+def transfer(subject_id: str, trial: str, weights: CostWeights, max_iterations: int, nthreads: int) -> dict:
     """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
     from ioc.simulate import simulate
     from ioc.weights import load_weights
 
-    sim, paper = simulate(subject_id, trial, load_weights(PAPER), max_iterations=max_iterations, nthreads=nthreads,
-                          targets=targets)
-    _, fitted = simulate(subject_id, trial, weights, max_iterations=max_iterations, nthreads=nthreads, targets=targets)
+    sim, paper = simulate(subject_id, trial, load_weights(PAPER), max_iterations=max_iterations, nthreads=nthreads)
+    _, fitted = simulate(subject_id, trial, weights, max_iterations=max_iterations, nthreads=nthreads)
     return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],
             "rmse_deg_test_paper": sim.report(paper)["rmse_deg"], "test_converged": bool(fitted.converged)}
 

@@ -29,7 +29,7 @@ from ioc.demonstration import Demonstration
 from ioc.errors import IocError
 
 # The physical extras that are barriers: inequality constraints in the KKT sense.
-BARRIERS = ("joint_limits", "friction_cone", "floor")
+BARRIERS = ("joint_limits", "velocity_limits", "torque_limits", "friction_cone", "floor")
 # An unidentifiable weight is held at its start value if that lies within this many standard
 # errors of its estimate (about 95 %), else at the nearest value that does.
 HOLD_WITHIN_SE = 2.0

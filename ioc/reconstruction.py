@@ -58,7 +58,8 @@ def reconstruct(raw: Demonstration, start: Solution, max_iterations: int = 200, 
     weights = CostWeights(**{n: (TORQUE_REGULARISER if n == "a5_torque" else 0.0) for n in COST_NAMES})
     built = simulation.problem
     problem = GaitProblem(built.model, built.plan, weights, built.physical, built.posture_final_factor,
-                          tracking_xs=raw.xs, tracking_weight=TRACKING_WEIGHT, targets=built.targets)
+                          posture=built.posture, limits=built.limits, tracking_xs=raw.xs,
+                          tracking_weight=TRACKING_WEIGHT)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     solution = solver.solve(warm=start)
     xs, us = solution.trajectory()

@@ -13,14 +13,12 @@ from forward.weights import CostWeights
 CURVES = ("hip_r_flexion", "knee_r_flexion", "ankle_r_dorsiflexion")
 
 
-def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int,
-                  targets: str) -> dict:
+def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int) -> dict:
     """One subject's report and its sagittal curves (runs in a worker process, one thread)."""
     from ioc.evaluation import reference_angles, simulated_angles
     from ioc.simulate import simulate
 
-    sim, solution = simulate(subject_id, trial, CostWeights(**weights), dt_s, max_iterations, nthreads=1,
-                             targets=targets)
+    sim, solution = simulate(subject_id, trial, CostWeights(**weights), dt_s, max_iterations, nthreads=1)
     report = sim.report(solution)
     sim_a, ref_a = simulated_angles(solution, sim.model), reference_angles(sim.reference)
     report["curves"] = {n: {"sim": sim_a[n].tolist(), "ref": ref_a[n].tolist()} for n in CURVES}
@@ -29,23 +27,35 @@ def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_i
 
 
 def run_cohort(subject_ids: list[str], trial: str, weights: CostWeights, dt_s: float = 0.01,
-               max_iterations: int = 1000, workers: int = 2, targets: str = "interpolated") -> list[dict]:
+               max_iterations: int = 1000, workers: int = 2) -> list[dict]:
     """Simulate every subject, `workers` processes at a time, in subject order."""
     from ioc.parallel import map_subjects
 
     return map_subjects(_simulate_one, subject_ids, workers, trial=trial, weights=weights.as_dict(), dt_s=dt_s,
-                        max_iterations=max_iterations, targets=targets)
+                        max_iterations=max_iterations)
 
 
 def subject_row(report: dict) -> dict:
     """One subject's line of the cohort: convergence and every physical check, flat and in SI units."""
-    row = {k: report[k] for k in ("subject", "converged", "reason", "iterations", "dynamics_gap_max", "rmse_deg",
-                                  "mean_abs_rom_diff_deg")}
+    row = {k: report[k] for k in ("subject", "converged", "reason", "iterations", "solve_time_s", "dynamics_gap_max",
+                                  "rmse_deg", "mean_abs_rom_diff_deg", "pelvis_trunk_rom_diff_deg")}
     row["com_error_max_m"] = report["com_error_m"]["max"]
     row.update({k: report[k] for k in ("min_normal_force_n", "max_friction_cone_violation_n",
-                                       "min_swing_clearance_m", "max_abs_torque_nm_per_kg")})
+                                       "min_swing_clearance_m", "max_abs_torque_nm_per_kg", "max_contact_slide_mm",
+                                       "max_contact_rotation_deg", "max_velocity_limit_ratio",
+                                       "max_torque_limit_ratio", "max_angle_jump_deg")})
     row["stride_sim_m"], row["stride_ref_m"] = report["stride_length_m"]["sim"], report["stride_length_m"]["ref"]
     return row
+
+
+def table_i_metrics(table: pd.DataFrame) -> dict[str, float]:
+    """Both summaries of Table I: the paper's (|mean sim - mean ref| per rotation) and the per-subject one.
+
+    The paper's "Difference" compares the cohort's mean ROMs, so errors of opposite sign between
+    subjects cancel; the mean over subjects of |sim - ref| never comes out smaller.
+    """
+    return {"table_i_difference_deg": float(np.mean(np.abs(table["diff_mean_deg"]))),
+            "mean_abs_rom_diff_deg": float(table["abs_diff_mean_deg"].mean())}
 
 
 def table_i(reports: list[dict]) -> pd.DataFrame:

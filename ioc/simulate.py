@@ -24,10 +24,9 @@ if TYPE_CHECKING:  # the solver stack is imported only when a simulation is buil
     from forward.phase_plan import PhasePlan
     from ioc.reference import Reference
 
-FORWARD_VERSION = 2
-# Where IPOPT starts: FDDP's solution with the cone barriers added last, FDDP's solution as the
-# fddp backend gives it, or FDDP's cold guess.
-IPOPT_STARTS = ("fddp-cones-last", "fddp", "guess")
+FORWARD_VERSION = 4
+# Where IPOPT starts: FDDP's solution (as the fddp backend gives it), or FDDP's cold guess.
+IPOPT_STARTS = ("fddp", "guess")
 
 
 @dataclass
@@ -42,68 +41,75 @@ class Simulation:
     reference_key: str
 
     def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
-              progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None,
-              cones_last: bool = False) -> Solution:
-        """Solve with these weights (the problem is re-weighted, never rebuilt); `cones_last`: see GaitSolver."""
+              progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
+        """Solve with these weights (the problem is re-weighted, never rebuilt): warm, or cold as GaitSolver does."""
         show = progress and sys.stderr.isatty()  # a \r-updated line is noise in a log file
         callback = progress_callback() if show else None
-        if cones_last:
-            return self.solver.solve_cones_last(weights, callback=callback)
         return self.solver.solve(weights, warm=warm, callback=callback, initial=initial)
 
     def report(self, solution: Solution) -> dict:
         """The evaluation of a solution against this reference."""
         from ioc.evaluation import evaluate
 
-        return evaluate(solution, self.reference, self.model, self.plan, self.problem.physical.friction_mu)
+        return evaluate(solution, self.reference, self.problem.model, self.plan, self.problem.physical.friction_mu,
+                        self.problem.limits)
 
 
 def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
-                     max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None,
-                     targets: str = "interpolated") -> Simulation:
+                     max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None) -> Simulation:
     """Reference (cached, or the one given), scaled model, phase plan and the FDDP problem for one trial."""
-    from forward.gait_problem import GaitProblem
     from forward.gait_solver import GaitSolver
     from ioc.gait_plan import plan_from_reference
     from ioc.reference import ReferenceOptions, build_reference, cache_key
     from ioc.subjects import get_subject
-    from ioc.weights import posture_final_factor
 
     reference = reference or build_reference(subject_id, trial)
     model = reference.model()
     plan = plan_from_reference(reference, dt_s)
-    problem = GaitProblem(model, plan, weights, PhysicalWeights(), posture_final_factor(), targets=targets)
+    problem = gait_problem(model, plan, weights, reference.body_mass_kg)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     key = cache_key(get_subject(subject_id), trial, ReferenceOptions())
     return Simulation(reference, model, plan, problem, solver, key)
 
 
-def solution_key(sim: Simulation, weights: CostWeights, cones_last: bool = False) -> str:
+def gait_problem(model: pin.Model, plan: PhasePlan, weights: CostWeights, mass_kg: float) -> GaitProblem:
+    """The paper's OCP on a plan with the shipped model data: posture profile, admissible sets, physical terms."""
+    from forward.gait_problem import GaitProblem
+    from ioc.weights import joint_limits, posture_final_factor, posture_profile
+
+    return GaitProblem(model, plan, weights, PhysicalWeights(), posture_final_factor(),
+                       posture=posture_profile(model), limits=joint_limits(model, mass_kg))
+
+
+def solution_key(sim: Simulation, weights: CostWeights) -> str:
     """Hash of everything a solution depends on."""
     import crocoddyl
 
-    payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(sim.problem.physical),
-               sim.problem.posture_final_factor, sim.problem.targets, sim.solver.max_iterations, sim.solver.fddp.th_stop,
-               FORWARD_VERSION, crocoddyl.__version__] + (["cones-last"] if cones_last else [])
+    problem = sim.problem
+    payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(problem.physical),
+               problem.posture_final_factor, problem.posture.weights.tolist(),
+               [problem.limits.lower_rad.tolist(), problem.limits.upper_rad.tolist(),
+                problem.limits.velocity_rad_s.tolist(), problem.limits.effort_nm.tolist()],
+               sim.solver.max_iterations, sim.solver.fddp.th_stop,
+               FORWARD_VERSION, crocoddyl.__version__]
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
 def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
              max_iterations: int = 1000, use_cache: bool = True, progress: bool = False,
-             nthreads: int = 2, targets: str = "interpolated") -> tuple[Simulation, Solution]:
+             nthreads: int = 2) -> tuple[Simulation, Solution]:
     """Solve the subject's cycle from the standard guess; a converged solution is cached."""
-    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads, targets=targets)
+    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads)
     return sim, cached_solve(sim, weights, use_cache, progress)
 
 
-def cached_solve(sim: Simulation, weights: CostWeights, use_cache: bool = True, progress: bool = False,
-                 cones_last: bool = False) -> Solution:
+def cached_solve(sim: Simulation, weights: CostWeights, use_cache: bool = True, progress: bool = False) -> Solution:
     """FDDP from the standard guess, or the cached solution of the same inputs; a converged one is cached."""
-    key = solution_key(sim, weights, cones_last)
+    key = solution_key(sim, weights)
     path = cache_dir() / "simulation" / f"{sim.reference.subject}_{sim.reference.trial}_{key[:20]}.npz"
     if use_cache and path.exists():
         return load_solution(path)
-    solution = sim.solve(weights, progress=progress, cones_last=cones_last)
+    solution = sim.solve(weights, progress=progress)
     if solution.converged:
         save_solution(solution, path)
     return solution
@@ -111,12 +117,11 @@ def cached_solve(sim: Simulation, weights: CostWeights, use_cache: bool = True, 
 
 def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
                    max_iterations: int = 1000, constraints: str = "soft", use_cache: bool = True,
-                   targets: str = "interpolated", start: str = "fddp-cones-last") -> tuple[Simulation, Solution, dict]:
+                   start: str = "fddp") -> tuple[Simulation, Solution, dict]:
     """The same OCP by CasADi multiple shooting and IPOPT, from an FDDP solution or from FDDP's guess.
 
     From the guess IPOPT can end in a far worse local optimum than FDDP's (measured on s02), so
-    by default FDDP solves first (or its cached solution is read) and IPOPT refines that; FDDP
-    with the cone barriers added last gives IPOPT a start it converges from in fewer iterations.
+    by default FDDP solves first (or its cached solution is read) and IPOPT refines that.
     Returns the simulation, the solution and IPOPT's extras (status, largest constraint
     violation, active inequalities, start); a converged solution is cached with its extras. An
     NLP larger than the machine's memory is refused before anything is built.
@@ -133,13 +138,13 @@ def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: floa
         raise IocError(f"{subject_id} {trial}: {exc}") from exc
     if start not in IPOPT_STARTS:
         raise IocError(f"unknown IPOPT start {start!r}: use one of {', '.join(IPOPT_STARTS)}")
-    sim = build_simulation(subject_id, trial, weights, dt_s, reference=reference, targets=targets)
+    sim = build_simulation(subject_id, trial, weights, dt_s, reference=reference)
     key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}-{start}"
     path = cache_dir() / "simulation" / f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
     extras_path = path.with_suffix(".json")
     if use_cache and path.exists() and extras_path.exists():
         return sim, load_solution(path), json.loads(extras_path.read_text())
-    warm = None if start == "guess" else cached_solve(sim, weights, use_cache, cones_last=start == "fddp-cones-last")
+    warm = None if start == "guess" else cached_solve(sim, weights, use_cache)
     nlp = CasadiGaitProblem(sim.problem, constraints, max_iterations=max_iterations)
     result = nlp.solve(weights, warm=warm)
     extras = {"backend": "casadi", "constraints": constraints, "ipopt_start": start,

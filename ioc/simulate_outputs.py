@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from forward.angles import TABLE_I, angle_names, joint_angle_map
+from forward.angles import angle_names, joint_angle_map
 from forward.solution import Solution
 from ioc.atomic import write_directory
-from ioc.evaluation import cycle_percent, reference_angles, simulated_angles
+from ioc.evaluation import ROM_ANGLES, cycle_percent, reference_angles, simulated_angles
 from ioc.reference_outputs import FLOAT_FORMAT, SAGITTAL, SIDES, G, shade_spans
 
 SIM_COLOUR, REF_COLOUR = "#1f6fb4", "0.25"
@@ -43,10 +43,10 @@ def simulation_tables(sim, solution: Solution, report: dict) -> dict[str, pd.Dat
     for point, force in solution.forces_n.items():
         for axis, c in zip("xyz", force[run].T):
             grf[f"{point}_f{axis}_n"] = c
-    table = pd.DataFrame({"angle": list(TABLE_I),
-                          "rom_sim_deg": [report["rom_sim_deg"][n] for n in TABLE_I],
-                          "rom_ref_deg": [report["rom_ref_deg"][n] for n in TABLE_I],
-                          "rom_diff_deg": [report["rom_diff_deg"][n] for n in TABLE_I]})
+    table = pd.DataFrame({"angle": list(ROM_ANGLES),
+                          "rom_sim_deg": [report["rom_sim_deg"][n] for n in ROM_ANGLES],
+                          "rom_ref_deg": [report["rom_ref_deg"][n] for n in ROM_ANGLES],
+                          "rom_diff_deg": [report["rom_diff_deg"][n] for n in ROM_ANGLES]})
     return {"trajectory.csv": trajectory, "torques.csv": pd.DataFrame(torques),
             "grf.csv": pd.DataFrame(grf), "table_i.csv": table}
 

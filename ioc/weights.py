@@ -10,6 +10,8 @@ from ioc.errors import IocError
 from ioc.paths import models_dir
 
 WEIGHTS_FILE = "cost_weights.json"
+PROFILE_FILE = "posture_profile.json"
+LIMITS_FILE = "joint_limits.csv"
 
 
 class WeightsError(IocError):
@@ -30,8 +32,28 @@ def posture_final_factor() -> float:
     return float(_weights_file()["posture_final_factor"])
 
 
+def posture_profile(model):
+    """The posture term's per-DoF profile (models/posture_profile.json) for a model."""
+    from forward.posture import PostureProfile, ProfileError
+
+    try:
+        return PostureProfile.from_json(models_dir() / PROFILE_FILE, model)
+    except ProfileError as error:
+        raise WeightsError(str(error)) from None
+
+
+def joint_limits(model, mass_kg: float):
+    """The admissible sets (models/joint_limits.csv) for a model, torques scaled to the body mass."""
+    from forward.limits import JointLimits, LimitsError
+
+    try:
+        return JointLimits.from_csv(models_dir() / LIMITS_FILE, model, mass_kg)
+    except LimitsError as error:
+        raise WeightsError(str(error)) from None
+
+
 def load_weights(name_or_path: str) -> CostWeights:
-    """A named set ('paper', 'paper-e6', 'paper-e0') or a JSON file of the six weights."""
+    """A named set ('paper', 'paper-e6') or a JSON file of the six weights."""
     sets = weight_sets()
     if name_or_path in sets:
         return CostWeights.from_dict(sets[name_or_path], f"weight set {name_or_path!r}")

@@ -19,8 +19,12 @@ from ioc.weights import load_weights
 
 
 def _piece(s02, n_phases: int) -> GaitProblem:
+    import pinocchio as pin
+
+    from ioc.simulate import gait_problem
+
     model, plan = s02
-    return GaitProblem(model, plan.first(n_phases), load_weights("paper-e0"))
+    return gait_problem(model, plan.first(n_phases), load_weights("paper"), pin.computeTotalMass(model))
 
 
 @pytest.fixture(scope="module")
@@ -150,7 +154,7 @@ def test_ipopt_refines_fddps_full_cycle_to_an_optimum_fddp_accepts() -> None:
 
     weights = load_weights("paper")
     sim = build_simulation("s02", "normal", weights, dt_s=0.02, max_iterations=1000)
-    fddp = sim.solve(cones_last=True)
+    fddp = sim.solve()
     assert fddp.converged, fddp.reason
     result = CasadiGaitProblem(sim.problem, "soft").solve(weights, warm=fddp)
     assert result.status == "Solve_Succeeded", result.status

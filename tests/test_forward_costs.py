@@ -2,7 +2,8 @@
 
 One term is weighted at a time (the others at zero), so a wrong residual, activation or weight
 multiplier shows as a mismatch between Crocoddyl's analytical Lx, Lu and the numerical ones.
-The state is pushed 4 cm into the ground with bent joints, so that the barriers are active.
+The state is pushed 25 cm down with bent joints and some joints past their speed limits, so that the
+barriers are active.
 """
 
 from __future__ import annotations
@@ -10,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from forward.cost_spec import other_point
 from forward.gait_problem import GaitProblem
 from forward.weights import COST_NAMES, CostWeights, PhysicalWeights
 
-EXTRAS = ("joint_limits", "friction_cone", "floor", "state_reg")
+EXTRAS = ("joint_limits", "velocity_limits", "torque_limits", "friction_cone", "contact_force", "contact_release",
+          "floor")
 EPS = 1e-6
 
 
@@ -27,8 +28,10 @@ def _problem(s02, term: str) -> GaitProblem:
 
 def _perturbed_state(gp: GaitProblem) -> np.ndarray:
     rng = np.random.default_rng(3)
-    dx = np.concatenate([[0.0, 0.0, -0.04], 0.02 * rng.standard_normal(3), 0.3 * rng.standard_normal(gp.state.nv - 6),
-                         0.5 * rng.standard_normal(gp.state.nv)])
+    dv = 0.5 * rng.standard_normal(gp.state.nv)
+    dv[6:] += 1.2 * gp.limits.velocity_rad_s * np.sign(dv[6:]) * (rng.random(gp.state.nv - 6) < 0.2)
+    dx = np.concatenate([[0.0, 0.0, -0.25], 0.02 * rng.standard_normal(3), 0.3 * rng.standard_normal(gp.state.nv - 6),
+                         dv])
     return gp.state.integrate(gp.plan.x0, dx)
 
 
@@ -53,12 +56,20 @@ def _numerical_gradients(model, data, state, x, u):
 @pytest.mark.parametrize("term", COST_NAMES + EXTRAS)
 def test_term_derivatives_match_finite_differences(s02, term: str) -> None:
     gp = _problem(s02, term)
-    k = next(i for i, knot in enumerate(gp.knots)
-             if knot.kind == "running" and any(item.split(":")[0] == term for item in knot.costs.multipliers))
+    x = _perturbed_state(gp)
+    u = np.random.default_rng(4).normal(0.0, 60.0, gp.nu)
+
+    def cost(k: int) -> float:
+        model = gp.problem.runningModels[k]
+        data = model.createData()
+        model.calc(data, x, u)
+        return data.cost
+
+    # The knot where the term (the only one weighted) costs most at the test state: it is active there.
+    k = max((i for i, knot in enumerate(gp.knots)
+             if knot.kind == "running" and any(item.split(":")[0] == term for item in knot.costs.multipliers)), key=cost)
     model = gp.problem.runningModels[k]
     data = model.createData()
-    x = _perturbed_state(gp)
-    u = np.random.default_rng(4).normal(0.0, 20.0, model.nu)
     model.calc(data, x, u)
     assert data.cost > 1e-8, f"{term} is not active at the test state: the check would be empty"
     model.calcDiff(data, x, u)
@@ -88,66 +99,51 @@ def test_set_weights_rescales_terms_in_place(s02) -> None:
 
 def _targets(gp: GaitProblem, item: str) -> list[tuple[int, np.ndarray]]:
     return [(knot.phase, next(i.target for i in knot.costs.items if i.name == item))
-            for knot in gp.knots if knot.kind != "impulse" and item in knot.costs.multipliers]
+            for knot in gp.knots if knot.kind == "running" and item in knot.costs.multipliers]
 
 
-def test_interpolated_targets_move_from_each_phase_start_to_its_end(s02) -> None:
+def test_targets_pass_through_every_phase_end_target_without_corners(s02) -> None:
+    """The CoM, swing-foot and posture targets end each phase on its end targets, and their rate is continuous."""
     import pinocchio as pin
 
     model, plan = s02
-    plan = plan.first(3)
     gp = GaitProblem(model, plan, CostWeights(*([1.0] * 6)))
     com = _targets(gp, "a1_com")
-    data = gp.model.createData()
-    com0 = pin.centerOfMass(gp.model, data, plan.x0[: gp.model.nq])
-    first = plan.phases[0]
-    np.testing.assert_allclose(com[0][1], com0 + (first.com_m - com0) / first.knots, atol=1e-12)
     for i, phase in enumerate(plan.phases):
-        in_phase = [t for p, t in com if p == i]
-        start = com0 if i == 0 else plan.phases[i - 1].com_m
-        # Equal steps along the segment from the phase's start to its end target, ending on it.
-        steps = np.diff(np.vstack([start] + in_phase[: phase.knots]), axis=0)
-        np.testing.assert_allclose(steps, np.tile((phase.com_m - start) / phase.knots, (phase.knots, 1)), atol=1e-12)
-    swing = _targets(gp, "a2_swing_foot")
-    for i, phase in enumerate(plan.phases):
-        last = [t for p, t in swing if p == i][phase.knots - 1] if phase.tracked_point not in phase.contacts else None
-        if last is not None:
-            np.testing.assert_allclose(last, phase.placements[phase.tracked_point][:3, 3], atol=1e-12)
+        last = [t for p, t in com if p == i][-1]
+        np.testing.assert_allclose(last, phase.com_m, atol=1e-12)
+        end = gp.knot_targets(i, 1.0)
+        np.testing.assert_allclose(end.swing_m, phase.placements[phase.tracked_point], atol=1e-9)
+        np.testing.assert_allclose(pin.difference(gp.model, end.q, phase.q_end), 0.0, atol=1e-9)
+    # A corner shows as a jump of the knot-to-knot step at a phase boundary: straight lines through
+    # the same phase-end targets jump by their velocity change times dt.
+    def largest_step_change(path: np.ndarray) -> float:
+        return float(np.max(np.linalg.norm(np.diff(np.diff(path, axis=0), axis=0), axis=1)))
+
+    times = np.concatenate([[0.0], np.cumsum([p.knots for p in plan.phases])]) * plan.dt_s
+    knots_s = np.arange(1, len(com) + 1) * plan.dt_s
+    nodes = np.vstack([[pin.centerOfMass(gp.model, gp.model.createData(), plan.x0[: gp.model.nq])]]
+                      + [p.com_m for p in plan.phases])
+    straight = np.column_stack([np.interp(knots_s, times, nodes[:, a]) for a in range(3)])
+    assert largest_step_change(np.array([t for _, t in com])) < 0.5 * largest_step_change(straight)
+    rotation = _targets(gp, "a2_swing_foot:rotation")
+    turn = [np.linalg.norm(pin.log3(a.T @ b)) for (i, a), (j, b) in zip(rotation, rotation[1:]) if i == j]
+    assert np.max(turn) < np.radians(6.0)  # the foot turns at most ~9 rad/s, never jumps
 
 
-def test_pivoting_targets_keep_a_rising_heel_within_reach_of_its_pinned_toe(s02) -> None:
+def test_a_pivoting_foot_is_placed_by_its_orientation_alone(s02) -> None:
+    """While the swing foot stands on its other point its tracked point's position is not a target."""
     model, plan = s02
-    plan = plan.first(3)
-    gp = GaitProblem(model, plan, CostWeights(*([1.0] * 6)), targets="pivoting")
-    swing = _targets(gp, "a2_swing_foot")
-    starts, _ = gp.phase_spans()
-    pivoting = 0
-    for i, phase in enumerate(plan.phases):
-        tracked = phase.tracked_point
-        if tracked in phase.contacts:
+    gp = GaitProblem(model, plan.first(4), CostWeights(*([1.0] * 6)))
+    for knot in gp.knots:
+        if knot.kind != "running":
             continue
-        last = [t for p, t in swing if p == i][phase.knots - 1]
-        end = phase.placements[tracked][:3, 3]
-        pivot = other_point(tracked)
-        if pivot not in phase.contacts:
-            np.testing.assert_allclose(last, end, atol=1e-12)
-            continue
-        # The heel keeps the reference's offset from its pinned toe, so the target is at the
-        # foot's own heel-toe distance; s02's reference heel at toe off is out of its reach.
-        pivoting += 1
-        held = starts[i].points_m[pivot]
-        np.testing.assert_allclose(last - held, end - phase.placements[pivot][:3, 3], atol=1e-12)
-        foot_m = np.linalg.norm(end - phase.placements[pivot][:3, 3])
-        assert np.linalg.norm(last - held) == pytest.approx(foot_m, rel=1e-9)
-        assert np.linalg.norm(end - held) > foot_m + 0.005
-    assert pivoting == 1
-
-
-def test_phase_end_targets_hold_the_end_target_at_every_knot(s02) -> None:
-    model, plan = s02
-    plan = plan.first(3)
-    gp = GaitProblem(model, plan, CostWeights(*([1.0] * 6)), targets="phase-end")
-    for phase, target in _targets(gp, "a1_com"):
-        np.testing.assert_array_equal(target, plan.phases[phase].com_m)
-    with pytest.raises(ValueError, match="targets 'linear': expected one of interpolated, phase-end"):
-        GaitProblem(model, plan, CostWeights(*([1.0] * 6)), targets="linear")
+        phase = plan.phases[knot.phase]
+        names = {i.name for i in knot.costs.items}
+        pivot = phase.tracked_point.replace("heel", "X").replace("toe", "heel").replace("X", "toe")
+        if phase.tracked_point in phase.contacts:
+            assert "a2_swing_foot:rotation" not in names
+        elif pivot in phase.contacts:
+            assert "a2_swing_foot:rotation" in names and "a2_swing_foot" not in names
+        else:
+            assert {"a2_swing_foot", "a2_swing_foot:rotation"} <= names

@@ -1,7 +1,7 @@
-"""FDDP on short pieces of s02's gait: the physics of the solutions, warm starts, determinism.
+"""FDDP on short pieces of s02's gait at the paper's weights: the physics of the solutions, warm starts, determinism.
 
-The weights are the 'paper-e0' reading, the one FDDP converges with (see README); a piece of the
-cycle is the plan's first phases, so these tests run in seconds. The full cycle is in the slow set.
+A piece of the cycle is the plan's first phases (with the shipped posture profile and admissible
+sets), so these tests run in seconds. The full cycle is in the slow set.
 """
 
 from __future__ import annotations
@@ -10,17 +10,21 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from forward.gait_problem import GaitProblem
 from forward.gait_solver import GaitSolver
-from ioc.simulate import load_solution, save_solution
+from ioc.simulate import gait_problem, load_solution, save_solution
 from ioc.weights import load_weights
 
 MU = 0.8
 
 
-def _solver(s02, n_phases: int) -> GaitSolver:
+def _solver(s02, n_phases: int, **physical) -> GaitSolver:
+    from dataclasses import replace
+
     model, plan = s02
-    return GaitSolver(GaitProblem(model, plan.first(n_phases), load_weights("paper-e0")))
+    problem = gait_problem(model, plan.first(n_phases), load_weights("paper"), pin.computeTotalMass(model))
+    if physical:
+        problem.set_physical(replace(problem.physical, **physical))
+    return GaitSolver(problem, max_iterations=600)
 
 
 @pytest.fixture(scope="module")
@@ -83,38 +87,59 @@ def test_contact_forces_carry_the_body(s02, two_phases) -> None:
         assert ground[2] > 0.3 * mass * 9.81
 
 
-def test_heel_strike_lands_and_feet_stay_above_ground(s02, with_heel_strike) -> None:
+def test_landings_stop_the_foot_and_contacts_stay_put(s02, with_heel_strike) -> None:
+    """A heel strike and a foot flat: the impulse stops the new contacts, which then hold their place."""
+    from forward.contacts import contact_frame_name, with_sole_frames
+
     model, plan = s02
     _, solution = with_heel_strike
     assert solution.converged, solution.reason
     assert solution.dynamics_gap_max < 1e-6
     _check_physics(model, solution)
-    impulse = solution.kinds.index("impulse")
+    impulses = [k for k, kind in enumerate(solution.kinds) if kind == "impulse"]
+    assert len(impulses) == 2  # the heel strike (landing_toes) and the foot flat (swinging_heel)
     landing = plan.phases[2].tracked_point  # the heel that strikes after landing_heel
-    heel_z = solution.point_paths_m(model)[landing][impulse, 2]
+    heel_z = solution.point_paths_m(model)[landing][impulses[0], 2]
     assert abs(heel_z - plan.phases[2].placements[landing][2, 3]) < 0.01
-    # After the impulse the new contacts do not move: the jump stopped them.
-    data = model.createData()
-    x = solution.xs[impulse + 1]
-    pin.forwardKinematics(model, data, x[: model.nq], x[model.nq :])
-    for point in solution.contacts[impulse]:
-        v = pin.getFrameVelocity(model, data, model.getFrameId(point), pin.LOCAL_WORLD_ALIGNED).linear
-        assert np.linalg.norm(v) < 0.05, (point, v)
+    soles = with_sole_frames(model)
+    data = soles.createData()
+    for k in impulses:
+        # After the impulse the new contacts do not move: the jump stopped them.
+        x = solution.xs[k + 1]
+        pin.forwardKinematics(soles, data, x[: soles.nq], x[soles.nq:])
+        for point, kind in solution.contacts[k].items():
+            velocity = pin.getFrameVelocity(soles, data, soles.getFrameId(contact_frame_name(point, kind)),
+                                            pin.LOCAL_WORLD_ALIGNED)
+            assert np.linalg.norm(velocity.linear) < 1e-6, (point, velocity)
+            if kind == "6D":
+                assert np.linalg.norm(velocity.angular) < 1e-6, (point, velocity)
+    for motion in solution.contact_motion(model):
+        assert motion["slide_m"] < 0.005, motion
+        assert motion["rotation_rad"] < np.radians(2.0), motion
 
 
-def test_cones_last_puts_the_cone_barriers_back_and_ends_physical(s02) -> None:
+def test_admissible_speeds_and_torques_hold_where_the_optimum_would_pass_them(s02, two_phases) -> None:
+    """At toe off the optimum spins the ankle and kicks the hips past their limits unless the barriers hold them."""
+    from ioc.evaluation import limit_ratios
+
+    solver, solution = two_phases
+    assert solution.converged, solution.reason
+    held = limit_ratios(solution, solver.problem.limits)
+    assert held["max_velocity_limit_ratio"] <= 1.0 and held["max_torque_limit_ratio"] <= 1.0, held
+    free_solver = _solver(s02, 2, velocity_limits=0.0, torque_limits=0.0)
+    free = limit_ratios(free_solver.solve(), free_solver.problem.limits)
+    assert max(free.values()) > 1.0, free
+
+
+def test_a_cold_solve_puts_the_cone_barriers_back_after_its_first_stage(s02, two_phases) -> None:
     from forward.cost_spec import term_of
 
-    solver = _solver(s02, 5)
+    solver, solution = two_phases
     physical = solver.problem.physical
-    solution = solver.solve_cones_last()
-    assert solver.problem.physical == physical
     cone_weights = [(knot.costs.sum.costs[item].weight, factor) for knot in solver.problem.knots
                     for item, factor in knot.costs.multipliers.items() if term_of(item) == "friction_cone"]
-    assert cone_weights and all(w == factor * physical.friction_cone for w, factor in cone_weights)
-    assert solution.converged, solution.reason
-    assert solution.dynamics_gap_max < 1e-6
-    _check_physics(s02[0], solution)
+    assert cone_weights and all(w == factor * physical.friction_cone > 0 for w, factor in cone_weights)
+    assert solution.cost_terms["friction_cone"] < 1e-3
 
 
 def test_warm_resolve_after_reweighting_is_faster_and_reuses_the_problem(two_phases) -> None:

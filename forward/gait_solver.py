@@ -53,7 +53,12 @@ class GaitSolver:
             free = self._run(guess, False, self.max_iterations, callback)
         finally:
             self.problem.set_physical(physical)
-        final = self._run(free.trajectory(), True, max(self.max_iterations - free.iterations, 1), callback)
+        left = self.max_iterations - free.iterations
+        if left <= 0:  # the budget is spent: the first stage's gait, judged with the cones back
+            self.fddp.setCandidate([np.asarray(x) for x in free.xs], free.controls(), True)
+            return replace(self._read(False, 0.0, self.max_iterations), iterations=free.iterations,
+                           solve_time_s=free.solve_time_s)
+        final = self._run(free.trajectory(), True, left, callback)
         return replace(final, iterations=free.iterations + final.iterations,
                        solve_time_s=free.solve_time_s + final.solve_time_s)
 

@@ -11,6 +11,22 @@ from forward.angles import TABLE_I
 from forward.weights import CostWeights
 
 CURVES = ("hip_r_flexion", "knee_r_flexion", "ankle_r_dorsiflexion")
+# What makes a simulated gait physical and comparable with its person: check -> (column, test).
+CHECKS = {
+    "dynamics gaps < 1e-6": ("dynamics_gap_max", lambda x: x < 1e-6),
+    "normal forces >= -1 N": ("min_normal_force_n", lambda x: x >= -1.0),
+    "cone violated by < 1 N": ("max_friction_cone_violation_n", lambda x: x < 1.0),
+    "feet >= -5 mm": ("min_swing_clearance_m", lambda x: x >= -0.005),
+    "CoM within 3 cm at phase ends": ("com_error_max_m", lambda x: x <= 0.03),
+    "stride within 10 %": ("stride_error", lambda x: x <= 0.10),
+    "torques < 4 N m/kg": ("max_abs_torque_nm_per_kg", lambda x: x < 4.0),
+    "contacts slide < 5 mm": ("max_contact_slide_mm", lambda x: x < 5.0),
+    "6D contacts turn < 2 deg": ("max_contact_rotation_deg", lambda x: x < 2.0),
+    "velocities within limits": ("max_velocity_limit_ratio", lambda x: x <= 1.0),
+    "torques within limits": ("max_torque_limit_ratio", lambda x: x <= 1.0),
+    "no one-knot jump >= 10 deg": ("max_angle_jump_deg", lambda x: x < 10.0),
+    "pelvis/trunk ROM within 10 deg": ("pelvis_trunk_rom_diff_deg", lambda x: x <= 10.0),
+}
 
 
 def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int) -> dict:
@@ -45,7 +61,14 @@ def subject_row(report: dict) -> dict:
                                        "max_contact_rotation_deg", "max_velocity_limit_ratio",
                                        "max_torque_limit_ratio", "max_angle_jump_deg")})
     row["stride_sim_m"], row["stride_ref_m"] = report["stride_length_m"]["sim"], report["stride_length_m"]["ref"]
+    row["stride_error"] = abs(row["stride_sim_m"] - row["stride_ref_m"]) / row["stride_ref_m"]
+    row["checks_failed"] = "; ".join(failed_checks(row))
     return row
+
+
+def failed_checks(row: dict) -> list[str]:
+    """The CHECKS a subject's row fails (convergence is its own column)."""
+    return [name for name, (column, passes) in CHECKS.items() if not passes(row[column])]
 
 
 def table_i_metrics(table: pd.DataFrame) -> dict[str, float]:

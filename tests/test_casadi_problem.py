@@ -168,3 +168,38 @@ def test_ipopt_refines_fddps_full_cycle_to_an_optimum_fddp_accepts() -> None:
     assert back.converged and back.iterations <= 2, back.reason
     assert back.cost == pytest.approx(result.solution.cost, rel=1e-6)  # IPOPT stops at its tol 1e-6
     assert np.degrees(np.max(np.abs(back.q()[:, 7:] - result.solution.q()[:, 7:]))) < 0.1
+
+
+def test_the_posture_profile_costs_the_same_in_both_backends(fddp) -> None:
+    """The per-DoF posture profile (models/posture_profile.json) is one item, read alike by both backends."""
+    problem, _ = fddp
+    nlp = CasadiGaitProblem(problem, build=False)
+    rng = np.random.default_rng(7)
+    nq, nv = problem.model.nq, problem.model.nv
+    checked = set()
+    for k, knot in enumerate(problem.knots):
+        if knot.kind != "running" or "a6_posture" not in knot.costs.multipliers:
+            continue
+        fn = nlp.knot_functions[k]
+        weights = next(i.weights for i in knot.costs.items if i.name == "a6_posture")
+        key = weights.tobytes()
+        if key in checked:
+            continue
+        checked.add(key)
+        column = [i.name for i in fn.items].index("a6_posture")
+        model, data = problem.problem.runningModels[k], problem.problem.runningDatas[k]
+        for _ in range(3):
+            x = problem.state.integrate(problem.plan.x0, 0.2 * rng.standard_normal(2 * nv))
+            u = rng.normal(0.0, 10.0, problem.nu)
+            model.calc(data, x, u)
+            expected = problem.plan.dt_s * data.differential.costs.costs["a6_posture"].cost
+            f = np.zeros(sum(fn.sizes))
+            got = float(fn.terms(x[:nq], np.zeros(nv), x[nq:], np.zeros(nv), u, f, nlp.targets[k])[column])
+            assert got == pytest.approx(expected, rel=1e-10, abs=1e-14)
+    # The pelvis orientation and the spine are held far more strongly than the legs, and rest is
+    # asked of every joint's velocity.
+    profile = problem.posture
+    dof = {name: i for i, name in enumerate(profile.dofs)}
+    assert profile.position[dof["pelvis_rx"]] > 100 * profile.position[dof["left_knee_Z"]]
+    assert profile.position[dof["middle_lumbar_X"]] > 100 * profile.position[dof["left_knee_Z"]]
+    assert profile.position[dof["pelvis_tx"]] == 0.0 and np.all(profile.velocity[6:] > 0)

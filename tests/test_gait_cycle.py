@@ -1,29 +1,24 @@
-"""A whole gait cycle of s02 (8 phases, 2 heel strikes) with FDDP: it walks, physically.
-
-Convergence to FDDP's tolerance and the 3 cm CoM bar are not asserted: neither holds yet for
-every weight reading (README, "Status").
-"""
+"""s02's whole gait cycle (8 phases, 4 landings) at the paper's weights: it converges and walks, physically."""
 
 from __future__ import annotations
 
 import pytest
 
+from ioc.report import failed_checks, subject_row
 from ioc.simulate import build_simulation
 from ioc.weights import load_weights
 
 
 @pytest.mark.slow
-def test_full_cycle_walks_physically() -> None:
-    sim = build_simulation("s02", "normal", load_weights("paper-e0"), max_iterations=200)
+def test_full_cycle_converges_and_passes_every_physical_check() -> None:
+    sim = build_simulation("s02", "normal", load_weights("paper"))
     solution = sim.solve()
+    assert solution.converged, solution.reason
     report = sim.report(solution)
-    assert solution.dynamics_gap_max < 1e-6
-    assert report["min_normal_force_n"] >= -1.0
-    assert report["max_friction_cone_violation_n"] < 1.0
-    assert report["min_swing_clearance_m"] >= -0.005
-    assert report["max_abs_torque_nm_per_kg"] < 4.0
-    stride = report["stride_length_m"]
-    assert abs(stride["sim"] - stride["ref"]) < 0.15 * stride["ref"]
+    row = subject_row({**report, "subject": "s02"})
+    assert failed_checks(row) == [], row
     # It moves on: the pelvis travels forward over the cycle as the subject's does.
     travel = solution.xs[-1][0] - solution.xs[0][0]
-    assert travel > 0.8 * stride["ref"]
+    assert travel > 0.8 * report["stride_length_m"]["ref"]
+    # A Table I ROM in the paper's range of agreement with the person (its mean difference is 4.8 deg).
+    assert report["mean_abs_rom_diff_deg"] < 12.0

@@ -43,7 +43,7 @@ def test_table_i_is_the_paired_comparison_of_roms() -> None:
 def test_report_command_on_three_subjects(tmp_path) -> None:
     out = tmp_path / "t1"
     res = subprocess.run([sys.executable, "-m", "ioc.cli", "report", "--subjects", "s02", "s05", "s07",
-                          "--weights", "paper-e0", "--max-iterations", "3", "--json", "--out", str(out)],
+                          "--weights", "paper", "--max-iterations", "3", "--json", "--out", str(out)],
                          capture_output=True, text=True, timeout=600, check=False)
     assert res.returncode == 3, res.stderr  # 3 iterations do not converge, and the exit says so
     summary = json.loads(res.stdout)

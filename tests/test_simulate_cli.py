@@ -26,11 +26,10 @@ def _simulation_cache() -> Path:
     return Path(os.environ["IOC_CACHE_DIR"]) / "simulation"
 
 
-def test_named_sets_are_the_three_readings_of_the_paper() -> None:
+def test_named_sets_are_the_two_readings_of_the_paper() -> None:
     assert load_weights("paper").as_dict() == PAPER
-    assert load_weights("paper-e6").a1_com == 1.7e6
-    assert load_weights("paper-e0").as_dict() == {**PAPER, "a1_com": 1.7, "a2_swing_foot": 1.0,
-                                                  "a3_clearance": 50.0, "a4_toe_velocity": 1.0}
+    assert load_weights("paper-e6").as_dict() == {**PAPER, "a1_com": 1.7e6, "a2_swing_foot": 1e6,
+                                                  "a3_clearance": 5e6, "a4_toe_velocity": 1e6}
 
 
 def test_a_weights_file_round_trips(tmp_path) -> None:
@@ -59,7 +58,7 @@ def test_bad_weights_files_are_refused_by_name(tmp_path, content, message) -> No
 def test_unknown_weight_set_and_subject(tmp_path) -> None:
     res = _ioc("simulate", "--subject", "s02", "--weights", "hand-tuned")
     assert res.returncode == 2
-    assert "unknown weight set 'hand-tuned': use one of paper, paper-e6, paper-e0" in res.stderr
+    assert "unknown weight set 'hand-tuned': use one of paper, paper-e6 or the path" in res.stderr
     res = _ioc("simulate", "--subject", "s99", "--weights", "paper")
     assert res.returncode == 2 and "s99" in res.stderr
     assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())
@@ -74,7 +73,7 @@ def test_invalid_json_names_the_file(tmp_path) -> None:
 
 def test_a_solve_stopped_by_its_budget_says_so_and_caches_nothing(tmp_path) -> None:
     out = tmp_path / "out"
-    res = _ioc("simulate", "--subject", "s02", "--weights", "paper-e0", "--max-iterations", "3",
+    res = _ioc("simulate", "--subject", "s02", "--weights", "paper", "--max-iterations", "3",
                "--json", "--out", str(out))
     assert res.returncode == 3, res.stderr
     report = json.loads(res.stdout)
@@ -82,7 +81,9 @@ def test_a_solve_stopped_by_its_budget_says_so_and_caches_nothing(tmp_path) -> N
     assert "iteration limit (3)" in report["reason"]
     for key in ("rom_sim_deg", "rom_ref_deg", "rom_diff_deg", "rmse_deg", "min_normal_force_n",
                 "min_swing_clearance_m", "max_abs_torque_nm_per_kg", "com_error_m", "stride_length_m",
-                "cost_terms", "dynamics_gap_max", "stop", "solve_time_s"):
+                "cost_terms", "dynamics_gap_max", "stop", "solve_time_s", "max_contact_slide_mm",
+                "max_contact_rotation_deg", "max_velocity_limit_ratio", "max_torque_limit_ratio",
+                "max_angle_jump_deg", "pelvis_trunk_rom_diff_deg"):
         assert key in report
     assert not out.exists()
     assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())
@@ -90,7 +91,7 @@ def test_a_solve_stopped_by_its_budget_says_so_and_caches_nothing(tmp_path) -> N
 
 def test_ipopt_stopped_by_its_budget_says_so_with_its_status_and_caches_nothing(tmp_path) -> None:
     out = tmp_path / "out"
-    res = _ioc("simulate", "--subject", "s02", "--backend", "casadi", "--dt", "0.05", "--weights", "paper-e0",
+    res = _ioc("simulate", "--subject", "s02", "--backend", "casadi", "--dt", "0.05", "--weights", "paper",
                "--max-iterations", "2", "--json", "--out", str(out))
     assert res.returncode == 3, res.stderr
     report = json.loads(res.stdout)  # nothing but the report on stdout (no IPOPT banner)
@@ -99,7 +100,7 @@ def test_ipopt_stopped_by_its_budget_says_so_with_its_status_and_caches_nothing(
     assert report["constraint_violation_max"] > 0 and report["constraints"] == "soft"
     assert "Maximum_Iterations_Exceeded" in report["reason"]
     # IPOPT started from FDDP's solution, which may be cached; IPOPT's own is not.
-    assert report["ipopt_start"] == "fddp-cones-last" and report["start_cost"] > 0
+    assert report["ipopt_start"] == "fddp" and report["start_cost"] > 0
     assert not out.exists()
     assert not list(_simulation_cache().glob("*_ipopt_*"))
 

@@ -34,11 +34,21 @@ def contact_frame_name(point: str, kind: str) -> str:
     return f"{side}_sole" if kind == "6D" and part == "heel" else point
 
 
-def at_rest(model: pin.Model, x: np.ndarray, contacts: dict[str, str]) -> np.ndarray:
-    """The state with its velocity changed least (in the mass metric) so that the contacts do not move.
+# How much the pelvis's velocity may change, against a joint's admissible speed, when a MoCap state
+# is brought to rest on its contacts: linear (m/s) and angular (rad/s).
+PELVIS_SPEED_SCALE = (0.3, 1.0)
+
+
+def at_rest(model: pin.Model, x: np.ndarray, contacts: dict[str, str], joint_speed_rad_s: np.ndarray) -> np.ndarray:
+    """The state whose velocity changes least, each DoF against its admissible speed, so that the contacts do not move.
 
     A MoCap state at a phase's start has its stance foot moving by a few cm/s; the contact
-    dynamics would carry that velocity on and the foot would slide through its contact.
+    dynamics would carry that velocity on and the foot would slide through its contact. The
+    change is measured per DoF against its speed scale (`joint_speed_rad_s` for the joints,
+    PELVIS_SPEED_SCALE for the pelvis): the least change of the bare velocity vector stopped the
+    body instead of the foot (s02 then never converged), the least change of the joints alone
+    sent a straight knee's ankle to 3.4 times its limit (s03), and the least change in the mass
+    metric, an impulse, put it into the light foot (s01 fast: 2.3 times the ankle's limit).
     """
     model = with_sole_frames(model)
     data = model.createData()
@@ -50,12 +60,11 @@ def at_rest(model: pin.Model, x: np.ndarray, contacts: dict[str, str]) -> np.nda
     if not rows:
         return np.asarray(x, dtype=float).copy()
     J = np.vstack(rows)
-    M = pin.crba(model, data, q)
-    M = np.triu(M) + np.triu(M, 1).T
-    # The impulse that stops the contacts: v+ = v - M^-1 J^T (J M^-1 J^T)^-1 J v.
-    Minv_Jt = np.linalg.solve(M, J.T)
-    v_rest = v - Minv_Jt @ np.linalg.lstsq(J @ Minv_Jt, J @ v, rcond=None)[0]
-    return np.concatenate([q, v_rest])
+    linear, angular = PELVIS_SPEED_SCALE
+    scale2 = np.concatenate([[linear] * 3, [angular] * 3, np.asarray(joint_speed_rad_s, dtype=float)]) ** 2
+    # min sum((dv_i / scale_i)^2) subject to J (v + dv) = 0.
+    dv = -(scale2[:, None] * J.T) @ np.linalg.solve((J * scale2) @ J.T, J @ v)
+    return np.concatenate([q, v + dv])
 
 
 def flatten_foot(model: pin.Model, q: np.ndarray, side: str, rotation: np.ndarray, iterations: int = 20) -> np.ndarray:

@@ -44,8 +44,9 @@ FOREFOOT_BOX = (0.3, 0.4)
 # Tracking weighs velocities (rad/s) well below positions (rad): MoCap velocities are the noisier.
 TRACKING_VELOCITY_WEIGHT = 0.01
 # The velocity and torque barriers start short of each joint's admissible speed and torque, so
-# that the little a quadratic barrier lets through stays within them.
-LIMIT_MARGIN = 0.95
+# that the little a quadratic barrier lets through stays within them; at 0.95 the knee's 18.6 rad/s
+# still let it turn 10.1 deg in one 10 ms knot.
+LIMIT_MARGIN = 0.9
 
 
 @dataclass

@@ -102,10 +102,12 @@ class Solution:
         }
 
     def contact_motion(self, model: pin.Model) -> list[dict]:
-        """How far each contact moves within each phase: its point's slide (m), a 6D frame's rotation (rad).
+        """How far each contact moves within each phase: its slide (m; in all, along the floor), a 6D frame's turn (rad).
 
         A contact is held by velocity-damped constraints, so nothing pins it to where it landed;
-        what the integration lets it drift is measured from the phase's first knot.
+        what the integration lets it drift is measured from the phase's first knot. Most of it is
+        vertical (the Euler step's second-order term sinks a loaded contact), hence the
+        along-the-floor part apart.
         """
         model = with_sole_frames(model)
         data = model.createData()
@@ -120,7 +122,9 @@ class Solution:
                     placements.append(data.oMf[fid].copy())
                 first = placements[0]
                 slide = max(float(np.linalg.norm(m.translation - first.translation)) for m in placements)
+                along_floor = max(float(np.linalg.norm((m.translation - first.translation)[:2])) for m in placements)
                 turn = max(float(np.linalg.norm(pin.log3(first.rotation.T @ m.rotation))) for m in placements)
                 out.append({"phase": int(phase), "point": point, "kind": kind, "slide_m": slide,
+                            "floor_slide_m": along_floor,
                             "rotation_rad": turn if kind == "6D" else 0.0})
         return out

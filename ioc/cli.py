@@ -158,7 +158,8 @@ def _print_simulation(report: dict) -> None:
         f"{1000 * report['min_swing_clearance_m']:.1f} mm, max torque {report['max_abs_torque_nm_per_kg']:.2f} N·m/kg",
         f"  CoM error at phase ends max {100 * report['com_error_m']['max']:.1f} cm; stride "
         f"{report['stride_length_m']['sim']:.3f} m (reference {report['stride_length_m']['ref']:.3f} m)",
-        f"  contacts slide at most {report['max_contact_slide_mm']:.1f} mm and turn "
+        f"  contacts slide at most {report['max_contact_slide_mm']:.1f} mm "
+        f"({report['max_contact_floor_slide_mm']:.1f} mm along the floor) and turn "
         f"{report['max_contact_rotation_deg']:.2f} deg; largest velocity / limit {report['max_velocity_limit_ratio']:.2f}, "
         f"torque / limit {report['max_torque_limit_ratio']:.2f}; largest one-knot angle change "
         f"{report['max_angle_jump_deg']:.1f} deg",

@@ -56,9 +56,10 @@ def limit_ratios(solution: Solution, limits: JointLimits) -> dict[str, float]:
 
 
 def contact_checks(solution: Solution, model: pin.Model) -> dict:
-    """How far the contacts move within their phases: the largest slide (mm) and 6D-frame rotation (deg)."""
+    """How far the contacts move within their phases: the largest slide (mm; in all, along the floor) and 6D-frame rotation (deg)."""
     motion = solution.contact_motion(model)
     return {"max_contact_slide_mm": 1e3 * max(m["slide_m"] for m in motion),
+            "max_contact_floor_slide_mm": 1e3 * max(m["floor_slide_m"] for m in motion),
             "max_contact_rotation_deg": float(np.degrees(max(m["rotation_rad"] for m in motion))),
             "contact_motion": motion}
 

@@ -8,6 +8,7 @@ import pinocchio as pin
 from forward.contacts import at_rest, flatten_foot
 from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec, knots_for
 from ioc.reference import Reference
+from ioc.weights import joint_limits
 
 DEFAULT_DT_S = 0.01
 
@@ -35,7 +36,8 @@ def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S) -> Pha
     x0 = initial_state(reference)
     for side in _flat_sides(phases[0]):
         x0[: model.nq] = flatten_foot(model, x0[: model.nq], side, flat[side])
-    return PhasePlan(x0=at_rest(model, x0, phases[0].contacts), dt_s=dt_s, phases=tuple(phases))
+    speeds = joint_limits(model, reference.body_mass_kg).velocity_rad_s
+    return PhasePlan(x0=at_rest(model, x0, phases[0].contacts, speeds), dt_s=dt_s, phases=tuple(phases))
 
 
 def initial_state(reference: Reference) -> np.ndarray:

@@ -58,7 +58,7 @@ def subject_row(report: dict) -> dict:
     row["com_error_max_m"] = report["com_error_m"]["max"]
     row.update({k: report[k] for k in ("min_normal_force_n", "max_friction_cone_violation_n",
                                        "min_swing_clearance_m", "max_abs_torque_nm_per_kg", "max_contact_slide_mm",
-                                       "max_contact_rotation_deg", "max_velocity_limit_ratio",
+                                       "max_contact_floor_slide_mm", "max_contact_rotation_deg", "max_velocity_limit_ratio",
                                        "max_torque_limit_ratio", "max_angle_jump_deg")})
     row["stride_sim_m"], row["stride_ref_m"] = report["stride_length_m"]["sim"], report["stride_length_m"]["ref"]
     row["stride_error"] = abs(row["stride_sim_m"] - row["stride_ref_m"]) / row["stride_ref_m"]

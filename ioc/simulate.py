@@ -24,7 +24,7 @@ if TYPE_CHECKING:  # the solver stack is imported only when a simulation is buil
     from forward.phase_plan import PhasePlan
     from ioc.reference import Reference
 
-FORWARD_VERSION = 4
+FORWARD_VERSION = 6
 # Where IPOPT starts: FDDP's solution (as the fddp backend gives it), or FDDP's cold guess.
 IPOPT_STARTS = ("fddp", "guess")
 
@@ -90,7 +90,8 @@ def solution_key(sim: Simulation, weights: CostWeights) -> str:
                problem.posture_final_factor, problem.posture.weights.tolist(),
                [problem.limits.lower_rad.tolist(), problem.limits.upper_rad.tolist(),
                 problem.limits.velocity_rad_s.tolist(), problem.limits.effort_nm.tolist()],
-               sim.solver.max_iterations, sim.solver.fddp.th_stop,
+               problem.admissible.v_bounds.tolist(), problem.admissible.tau_bounds.tolist(),
+               np.asarray(sim.plan.x0).tolist(), sim.solver.max_iterations, sim.solver.fddp.th_stop,
                FORWARD_VERSION, crocoddyl.__version__]
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 

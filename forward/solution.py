@@ -121,10 +121,10 @@ class Solution:
                     pin.framesForwardKinematics(model, data, self.xs[k][: self.nq])
                     placements.append(data.oMf[fid].copy())
                 first = placements[0]
-                slide = max(float(np.linalg.norm(m.translation - first.translation)) for m in placements)
-                along_floor = max(float(np.linalg.norm((m.translation - first.translation)[:2])) for m in placements)
+                moved = np.array([m.translation - first.translation for m in placements])
                 turn = max(float(np.linalg.norm(pin.log3(first.rotation.T @ m.rotation))) for m in placements)
-                out.append({"phase": int(phase), "point": point, "kind": kind, "slide_m": slide,
-                            "floor_slide_m": along_floor,
+                out.append({"phase": int(phase), "point": point, "kind": kind,
+                            "slide_m": float(np.max(np.linalg.norm(moved, axis=1))),
+                            "floor_slide_m": float(np.max(np.linalg.norm(moved[:, :2], axis=1))),
                             "rotation_rad": turn if kind == "6D" else 0.0})
         return out

@@ -6,6 +6,7 @@ import numpy as np
 import pinocchio as pin
 
 from forward.contacts import at_rest, flatten_foot
+from forward.limits import JointLimits
 from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec, knots_for
 from ioc.reference import Reference
 from ioc.weights import joint_limits
@@ -13,8 +14,12 @@ from ioc.weights import joint_limits
 DEFAULT_DT_S = 0.01
 
 
-def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S) -> PhasePlan:
-    """The 8 phases of the reference's cycle on a knot grid of dt_s, starting from its first state.
+def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S,
+                        limits: JointLimits | None = None) -> PhasePlan:
+    """The 8 phases of the reference's cycle on a knot grid of dt_s, starting from its first state at rest.
+
+    `limits` (default: the shipped admissible sets) scale how the first state's velocity is
+    brought to rest (forward.contacts.at_rest).
 
     At a foot flat the foot is laid flat: the phases detect a foot flat when the toe comes within
     2 cm of its stance level, when the reference's foot is still up to ~8 deg toe-up, and the 6D
@@ -36,8 +41,9 @@ def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S) -> Pha
     x0 = initial_state(reference)
     for side in _flat_sides(phases[0]):
         x0[: model.nq] = flatten_foot(model, x0[: model.nq], side, flat[side])
-    speeds = joint_limits(model, reference.body_mass_kg).velocity_rad_s
-    return PhasePlan(x0=at_rest(model, x0, phases[0].contacts, speeds), dt_s=dt_s, phases=tuple(phases))
+    limits = limits or joint_limits(model, reference.body_mass_kg)
+    return PhasePlan(x0=at_rest(model, x0, phases[0].contacts, limits.velocity_rad_s), dt_s=dt_s,
+                     phases=tuple(phases))
 
 
 def initial_state(reference: Reference) -> np.ndarray:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sys
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -21,6 +21,7 @@ if TYPE_CHECKING:  # the solver stack is imported only when a simulation is buil
 
     from forward.gait_problem import GaitProblem
     from forward.gait_solver import GaitSolver
+    from forward.limits import JointLimits
     from forward.phase_plan import PhasePlan
     from ioc.reference import Reference
 
@@ -63,22 +64,26 @@ def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: fl
     from ioc.reference import ReferenceOptions, build_reference, cache_key
     from ioc.subjects import get_subject
 
+    from ioc.weights import joint_limits
+
     reference = reference or build_reference(subject_id, trial)
     model = reference.model()
-    plan = plan_from_reference(reference, dt_s)
-    problem = gait_problem(model, plan, weights, reference.body_mass_kg)
+    limits = joint_limits(model, reference.body_mass_kg)
+    plan = plan_from_reference(reference, dt_s, limits)
+    problem = gait_problem(model, plan, weights, reference.body_mass_kg, limits)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     key = cache_key(get_subject(subject_id), trial, ReferenceOptions())
     return Simulation(reference, model, plan, problem, solver, key)
 
 
-def gait_problem(model: pin.Model, plan: PhasePlan, weights: CostWeights, mass_kg: float) -> GaitProblem:
-    """The paper's OCP on a plan with the shipped model data: posture profile, admissible sets, physical terms."""
+def gait_problem(model: pin.Model, plan: PhasePlan, weights: CostWeights, mass_kg: float,
+                 limits: JointLimits | None = None) -> GaitProblem:
+    """The paper's OCP on a plan with the shipped model data: posture profile, admissible sets (read here unless given), physical terms."""
     from forward.gait_problem import GaitProblem
     from ioc.weights import joint_limits, posture_final_factor, posture_profile
 
     return GaitProblem(model, plan, weights, PhysicalWeights(), posture_final_factor(),
-                       posture=posture_profile(model), limits=joint_limits(model, mass_kg))
+                       posture=posture_profile(model), limits=limits or joint_limits(model, mass_kg))
 
 
 def solution_key(sim: Simulation, weights: CostWeights) -> str:
@@ -86,12 +91,10 @@ def solution_key(sim: Simulation, weights: CostWeights) -> str:
     import crocoddyl
 
     problem = sim.problem
+    # The admissible sets as the OCP reads them: bounds where the barriers start, the posture profile.
+    admissible = [np.asarray(getattr(problem.admissible, f.name)).tolist() for f in fields(problem.admissible)]
     payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(problem.physical),
-               problem.posture_final_factor, problem.posture.weights.tolist(),
-               [problem.limits.lower_rad.tolist(), problem.limits.upper_rad.tolist(),
-                problem.limits.velocity_rad_s.tolist(), problem.limits.effort_nm.tolist()],
-               problem.admissible.v_bounds.tolist(), problem.admissible.tau_bounds.tolist(),
-               np.asarray(sim.plan.x0).tolist(), sim.solver.max_iterations, sim.solver.fddp.th_stop,
+               problem.posture_final_factor, admissible, sim.solver.max_iterations, sim.solver.fddp.th_stop,
                FORWARD_VERSION, crocoddyl.__version__]
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 

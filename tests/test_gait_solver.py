@@ -46,6 +46,21 @@ def _check_physics(model, solution) -> None:
     assert physics["min_swing_clearance_m"] >= -0.005, physics
 
 
+def _assert_contacts_at_rest(model, x: np.ndarray, contacts: dict[str, str], tol: float) -> None:
+    """Every contact of the state moves slower than tol (m/s; a 6D one turns slower than tol rad/s)."""
+    from forward.contacts import contact_frame_name, with_sole_frames
+
+    soles = with_sole_frames(model)
+    data = soles.createData()
+    pin.forwardKinematics(soles, data, x[: soles.nq], x[soles.nq:])
+    for point, kind in contacts.items():
+        velocity = pin.getFrameVelocity(soles, data, soles.getFrameId(contact_frame_name(point, kind)),
+                                        pin.LOCAL_WORLD_ALIGNED)
+        assert np.linalg.norm(velocity.linear) < tol, (point, velocity)
+        if kind == "6D":
+            assert np.linalg.norm(velocity.angular) < tol, (point, velocity)
+
+
 def test_two_phases_converge_with_vanishing_gaps_and_pushing_contacts(s02, two_phases) -> None:
     _, solution = two_phases
     assert solution.converged, solution.reason
@@ -89,8 +104,6 @@ def test_contact_forces_carry_the_body(s02, two_phases) -> None:
 
 def test_landings_stop_the_foot_and_contacts_stay_put(s02, with_heel_strike) -> None:
     """A heel strike and a foot flat: the impulse stops the new contacts, which then hold their place."""
-    from forward.contacts import contact_frame_name, with_sole_frames
-
     model, plan = s02
     _, solution = with_heel_strike
     assert solution.converged, solution.reason
@@ -101,18 +114,9 @@ def test_landings_stop_the_foot_and_contacts_stay_put(s02, with_heel_strike) -> 
     landing = plan.phases[2].tracked_point  # the heel that strikes after landing_heel
     heel_z = solution.point_paths_m(model)[landing][impulses[0], 2]
     assert abs(heel_z - plan.phases[2].placements[landing][2, 3]) < 0.01
-    soles = with_sole_frames(model)
-    data = soles.createData()
     for k in impulses:
         # After the impulse the new contacts do not move: the jump stopped them.
-        x = solution.xs[k + 1]
-        pin.forwardKinematics(soles, data, x[: soles.nq], x[soles.nq:])
-        for point, kind in solution.contacts[k].items():
-            velocity = pin.getFrameVelocity(soles, data, soles.getFrameId(contact_frame_name(point, kind)),
-                                            pin.LOCAL_WORLD_ALIGNED)
-            assert np.linalg.norm(velocity.linear) < 1e-6, (point, velocity)
-            if kind == "6D":
-                assert np.linalg.norm(velocity.angular) < 1e-6, (point, velocity)
+        _assert_contacts_at_rest(model, solution.xs[k + 1], solution.contacts[k], 1e-6)
     for motion in solution.contact_motion(model):
         assert motion["floor_slide_m"] < 0.002, motion
         # Short of the issue's 5 mm: the Euler step's second-order term sinks a loaded contact
@@ -128,7 +132,6 @@ def test_the_initial_state_rests_on_its_contacts_within_the_admissible_speeds(su
     s03's straight stance knee and s01's fast trial are where other projections failed (the
     joints alone: an ankle at 3.4 times its limit; the mass metric: 2.3 times).
     """
-    from forward.contacts import contact_frame_name, with_sole_frames
     from ioc.gait_plan import initial_state, plan_from_reference
     from ioc.reference import build_reference
     from ioc.weights import joint_limits
@@ -136,16 +139,8 @@ def test_the_initial_state_rests_on_its_contacts_within_the_admissible_speeds(su
     reference = build_reference(subject, trial)
     model = reference.model()
     plan = plan_from_reference(reference)
-    soles = with_sole_frames(model)
-    data = soles.createData()
-    q, v = plan.x0[: model.nq], plan.x0[model.nq:]
-    pin.forwardKinematics(soles, data, q, v)
-    for point, kind in plan.phases[0].contacts.items():
-        velocity = pin.getFrameVelocity(soles, data, soles.getFrameId(contact_frame_name(point, kind)),
-                                        pin.LOCAL_WORLD_ALIGNED)
-        assert np.linalg.norm(velocity.linear) < 1e-9, (point, velocity)
-        if kind == "6D":
-            assert np.linalg.norm(velocity.angular) < 1e-9, (point, velocity)
+    _assert_contacts_at_rest(model, plan.x0, plan.phases[0].contacts, 1e-9)
+    v = plan.x0[model.nq:]
     assert np.max(np.abs(v[6:]) / joint_limits(model, reference.body_mass_kg).velocity_rad_s) <= 1.0
     # The pelvis keeps its walking speed: the body is not stopped to stop the foot.
     moving = initial_state(reference)[model.nq:]

@@ -20,9 +20,18 @@ class GaitSolver:
     """FDDP on a built GaitProblem; re-weighting and re-solving reuse the same problem."""
 
     def __init__(self, problem: GaitProblem, max_iterations: int = 400, th_stop: float = 1e-5,
-                 nthreads: int = 2) -> None:
+                 warm_th_stop: float = 1e-3, nthreads: int = 2) -> None:
         self.problem = problem
         self.max_iterations = max_iterations
+        # FDDP's stop test (the squared norm of the control gradient) of a cold solve, and of a
+        # solve from a given trajectory. A warm start after a weight change is already near the new
+        # optimum, and the last two decades of the test are a crawl of 1/512 steps while the
+        # barriers' Gauss-Newton rows switch on and off. Measured on s02 at 10 ms knots, four draws
+        # of weights x U[0.8, 1.25]: stopped at 1e-3 the cost is within 0.083 % of the 1e-5 optimum,
+        # no joint angle differs by more than 0.71 deg, mean |ROM difference| by 0.015 deg, in
+        # 19-45 iterations against 60-110.
+        self.th_stop = th_stop
+        self.warm_th_stop = warm_th_stop
         problem.problem.nthreads = nthreads
         self.fddp = crocoddyl.SolverFDDP(problem.problem)
         self.fddp.th_stop = th_stop
@@ -43,14 +52,14 @@ class GaitSolver:
         if warm is not None:
             initial = warm.trajectory()
         if initial is not None:
-            return self._run(initial, True, self.max_iterations, callback)
+            return self._run(initial, True, self.max_iterations, callback, self.warm_th_stop)
         shooting = self.problem.problem
         xs = interpolated_guess(self.problem.model, self.problem.plan, shooting)
         guess = (xs, list(shooting.quasiStatic(xs[:-1])))
         physical = self.problem.physical
         self.problem.set_physical(replace(physical, friction_cone=0.0))
         try:
-            free = self._run(guess, False, self.max_iterations, callback)
+            free = self._run(guess, False, self.max_iterations, callback, self.th_stop)
         finally:
             self.problem.set_physical(physical)
         left = self.max_iterations - free.iterations
@@ -58,13 +67,14 @@ class GaitSolver:
             self.fddp.setCandidate([np.asarray(x) for x in free.xs], free.controls(), True)
             return replace(self._read(False, 0.0, self.max_iterations), iterations=free.iterations,
                            solve_time_s=free.solve_time_s)
-        final = self._run(free.trajectory(), True, left, callback)
+        final = self._run(free.trajectory(), True, left, callback, self.th_stop)
         return replace(final, iterations=free.iterations + final.iterations,
                        solve_time_s=free.solve_time_s + final.solve_time_s)
 
     def _run(self, initial: tuple[list[np.ndarray], list[np.ndarray]], feasible: bool, max_iterations: int,
-             callback: crocoddyl.CallbackAbstract | None) -> Solution:
+             callback: crocoddyl.CallbackAbstract | None, th_stop: float) -> Solution:
         xs, us = [np.asarray(x) for x in initial[0]], [np.asarray(u) for u in initial[1]]
+        self.fddp.th_stop = th_stop
         self.fddp.setCallbacks([callback] if callback else [])
         start = time.perf_counter()
         converged = bool(self.fddp.solve(xs, us, max_iterations, feasible))

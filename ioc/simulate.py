@@ -94,7 +94,7 @@ def solution_key(sim: Simulation, weights: CostWeights) -> str:
     # The admissible sets as the OCP reads them: bounds where the barriers start, the posture profile.
     admissible = [np.asarray(getattr(problem.admissible, f.name)).tolist() for f in fields(problem.admissible)]
     payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(problem.physical),
-               problem.posture_final_factor, admissible, sim.solver.max_iterations, sim.solver.fddp.th_stop,
+               problem.posture_final_factor, admissible, sim.solver.max_iterations, sim.solver.th_stop,
                FORWARD_VERSION, crocoddyl.__version__]
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 

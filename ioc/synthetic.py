@@ -52,7 +52,8 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
     bilevel = BilevelIOC(start=start, max_solves=max_solves, outer=outer, warm_start=warm_start, progress=progress)
     bilevel.check_options()  # before minutes of forward solves
     sim = build_simulation(subject_id, "normal", truth, max_iterations=max_iterations)
-    sim.solver.fddp.th_stop = 1e-9  # the KKT conditions hold only as well as the solve converged
+    # The KKT conditions hold only as well as the solves converged: cold and warm alike.
+    sim.solver.th_stop = sim.solver.warm_th_stop = 1e-9
     solution = sim.solve()
     polished = {}
     if polish:

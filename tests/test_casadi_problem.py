@@ -31,7 +31,7 @@ def _piece(s02, n_phases: int) -> GaitProblem:
 def fddp(s02):
     problem = _piece(s02, 2)
     # A tight stop: the default 1e-5 leaves this piece's cost 10 % above its optimum.
-    solver = GaitSolver(problem, max_iterations=500, th_stop=1e-12)
+    solver = GaitSolver(problem, max_iterations=500, th_stop=1e-12, warm_th_stop=1e-12)
     return problem, solver.solve()
 
 
@@ -62,7 +62,7 @@ def test_ipopt_from_the_guess_finds_fddps_optimum(fddp, soft) -> None:
     # IPOPT's tolerance stops it in the optimum's flat valley (1.2 % above it); FDDP started
     # there reaches FDDP's own optimum: one basin, one optimum.
     assert result.solution.cost == pytest.approx(solution.cost, rel=0.02)
-    back = GaitSolver(problem, max_iterations=500, th_stop=1e-12).solve(warm=result.solution)
+    back = GaitSolver(problem, max_iterations=500, th_stop=1e-12, warm_th_stop=1e-12).solve(warm=result.solution)
     assert back.converged and back.cost == pytest.approx(solution.cost, rel=1e-6)
 
 
@@ -166,6 +166,7 @@ def test_ipopt_refines_fddps_full_cycle_to_an_optimum_fddp_accepts() -> None:
     # The trailing heel leaves its 6D-held stance below the floor: the contacts' drift (see
     # tests/test_gait_cycle.py), larger at 20 ms knots than at 10.
     assert physics["min_swing_clearance_m"] > -0.012
+    sim.solver.warm_th_stop = sim.solver.th_stop  # the cold solve's test, not a re-weighting's
     back = sim.solve(warm=result.solution)
     assert back.converged and back.iterations <= 2, back.reason
     assert back.cost == pytest.approx(result.solution.cost, rel=1e-6)  # IPOPT stops at its tol 1e-6

@@ -185,6 +185,22 @@ def test_warm_resolve_after_reweighting_is_faster_and_reuses_the_problem(two_pha
     assert warm.cost < 1.005 * cold.cost
 
 
+def test_a_warm_resolve_stops_on_its_looser_test_next_to_the_tight_optimum(two_phases) -> None:
+    solver, solution = two_phases
+    factors = np.random.default_rng(2019).uniform(0.8, 1.25, 6)
+    weights = solver.problem.weights.scaled(dict(zip(solver.problem.weights.as_dict(), factors)))
+    loose = solver.solve(weights, warm=solution)
+    saved, solver.warm_th_stop = solver.warm_th_stop, solver.th_stop
+    try:
+        tight = solver.solve(weights, warm=solution)
+    finally:
+        solver.warm_th_stop = saved
+    assert loose.converged and tight.converged
+    assert loose.stop < solver.warm_th_stop and tight.stop < solver.th_stop
+    assert loose.iterations <= tight.iterations
+    assert loose.cost == pytest.approx(tight.cost, rel=1e-3)
+
+
 def test_same_inputs_same_numbers(s02) -> None:
     a, b = _solver(s02, 2).solve(), _solver(s02, 2).solve()
     assert a.iterations == b.iterations

@@ -31,7 +31,7 @@ def piece() -> Simulation:
     full = build_simulation("s02", "normal", TRUE)
     plan = full.plan.first(2)
     problem = gait_problem(full.model, plan, TRUE, full.reference.body_mass_kg)
-    solver = GaitSolver(problem, max_iterations=400, th_stop=1e-9)
+    solver = GaitSolver(problem, max_iterations=400, th_stop=1e-9, warm_th_stop=1e-9)
     return Simulation(full.reference, full.model, plan, problem, solver, full.reference_key)
 
 

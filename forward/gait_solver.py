@@ -16,6 +16,10 @@ from forward.solution import Solution
 from forward.weights import CostWeights
 
 
+# The contact cones' weight in the stages of a cold solve, as fractions of its full value.
+CONE_STAGES = (0.0, 0.01, 0.1, 1.0)
+
+
 class GaitSolver:
     """FDDP on a built GaitProblem; re-weighting and re-solving reuse the same problem."""
 
@@ -41,11 +45,15 @@ class GaitSolver:
               initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
         """Solve from a previous solution, given (states, controls), or cold from the phase-end-posture guess.
 
-        A cold solve runs in two stages: first without the contact-cone barriers, then with them
-        from that solution. With the cones from the start FDDP crawls (s06 at the paper's weights:
-        854 iterations, against 86 + 109; s02: 272 against 55 + 23): the tracking terms press
-        the forces against the cones and the barriers' Gauss-Newton model switches rows on and off
-        from step to step. The iterations and time reported are both stages'; the budget is shared.
+        A cold solve raises the contact-cone barriers' weight in stages (CONE_STAGES), each from
+        the last one's solution. With the cones from the start FDDP crawls (s06 at the paper's
+        weights: 854 iterations, against 86 + 109 in two stages; s02: 272 against 55 + 23): the
+        tracking terms press the forces against the cones and the barriers' Gauss-Newton model
+        switches rows on and off from step to step. Straight from none to the full weight, s10's
+        fast trial still crawled (104 + 896 iterations, stop 0.015, cost 125.41); through 1 % and
+        10 % it converges in 104 + 49 + 7 + 9 (cost 124.92), and s02 in 52 + 43 + 3 + 3 (cost
+        107.656, against 96 iterations and 107.771). The iterations and time reported are all
+        stages'; the budget is shared.
         """
         if weights is not None:
             self.problem.set_weights(weights)
@@ -55,21 +63,25 @@ class GaitSolver:
             return self._run(initial, True, self.max_iterations, callback, self.warm_th_stop)
         shooting = self.problem.problem
         xs = interpolated_guess(self.problem.model, self.problem.plan, shooting)
-        guess = (xs, list(shooting.quasiStatic(xs[:-1])))
+        trajectory, feasible = (xs, list(shooting.quasiStatic(xs[:-1]))), False
         physical = self.problem.physical
-        self.problem.set_physical(replace(physical, friction_cone=0.0))
+        iterations, elapsed, stages_run = 0, 0.0, []
         try:
-            free = self._run(guess, False, self.max_iterations, callback, self.th_stop)
+            for fraction in CONE_STAGES:
+                if iterations >= self.max_iterations:
+                    break
+                self.problem.set_physical(replace(physical, friction_cone=fraction * physical.friction_cone))
+                stage = self._run(trajectory, feasible, self.max_iterations - iterations, callback, self.th_stop)
+                trajectory, feasible = stage.trajectory(), True
+                iterations, elapsed = iterations + stage.iterations, elapsed + stage.solve_time_s
+                stages_run.append(fraction)
         finally:
             self.problem.set_physical(physical)
-        left = self.max_iterations - free.iterations
-        if left <= 0:  # the budget is spent: the first stage's gait, judged with the cones back
-            self.fddp.setCandidate([np.asarray(x) for x in free.xs], free.controls(), True)
-            return replace(self._read(False, 0.0, self.max_iterations), iterations=free.iterations,
-                           solve_time_s=free.solve_time_s)
-        final = self._run(free.trajectory(), True, left, callback, self.th_stop)
-        return replace(final, iterations=free.iterations + final.iterations,
-                       solve_time_s=free.solve_time_s + final.solve_time_s)
+        if len(stages_run) < len(CONE_STAGES):
+            # The budget ran out before the full cones: that stage's gait, judged with them back.
+            self.fddp.setCandidate([np.asarray(x) for x in trajectory[0]], list(trajectory[1]), True)
+            stage = self._read(False, 0.0, stage.iterations)
+        return replace(stage, iterations=iterations, solve_time_s=elapsed)
 
     def _run(self, initial: tuple[list[np.ndarray], list[np.ndarray]], feasible: bool, max_iterations: int,
              callback: crocoddyl.CallbackAbstract | None, th_stop: float) -> Solution:

@@ -25,7 +25,7 @@ if TYPE_CHECKING:  # the solver stack is imported only when a simulation is buil
     from forward.phase_plan import PhasePlan
     from ioc.reference import Reference
 
-FORWARD_VERSION = 6
+FORWARD_VERSION = 7
 # Where IPOPT starts: FDDP's solution (as the fddp backend gives it), or FDDP's cold guess.
 IPOPT_STARTS = ("fddp", "guess")
 

@@ -28,3 +28,14 @@ def test_full_cycle_converges_and_passes_the_physical_checks() -> None:
     travel = solution.xs[-1][0] - solution.xs[0][0]
     assert travel > 0.8 * report["stride_length_m"]["ref"]
     assert report["mean_abs_rom_diff_deg"] < 12.0
+
+
+@pytest.mark.slow
+def test_a_fast_trial_that_crawled_straight_into_the_cones_converges_through_their_stages() -> None:
+    # s10's fast trial took 104 + 896 iterations, unconverged, from no cones to all of them.
+    sim = build_simulation("s10", "fast", load_weights("paper"))
+    solution = sim.solve()
+    assert solution.converged, solution.reason
+    assert solution.iterations < 400
+    row = subject_row({**sim.report(solution), "subject": "s10"})
+    assert set(failed_checks(row)) <= set(DRIFT), row

@@ -106,7 +106,9 @@ def test_ipopt_stopped_by_its_budget_says_so_with_its_status_and_caches_nothing(
 
 
 def test_an_nlp_too_large_for_the_machine_is_refused_with_its_estimate() -> None:
+    cached = set(_simulation_cache().iterdir()) if _simulation_cache().exists() else set()
     res = _ioc("simulate", "--subject", "s02", "--backend", "casadi", "--dt", "0.0005")
     assert res.returncode == 2
     assert "needs about" in res.stderr and "GB are available" in res.stderr and "--dt" in res.stderr
-    assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())
+    # Refused before any solve: the session's cache holds what the other tests left, nothing more.
+    assert (set(_simulation_cache().iterdir()) if _simulation_cache().exists() else set()) == cached

@@ -82,7 +82,8 @@ class GaitProblem:
     """The shooting problem of a phase plan on a model, with re-weightable cost terms.
 
     `limits` are the admissible sets (4a)-(4c): joint ranges, speeds and torques enter as quadratic
-    barriers (speeds and torques from LIMIT_MARGIN of their limits); by default the model's own. `posture` is the posture term's per-DoF profile.
+    barriers (speeds and torques from LIMIT_MARGIN of their limits); by default the model's own.
+    `posture` is the posture term's per-DoF profile.
     """
 
     def __init__(self, model: pin.Model, plan: PhasePlan, weights: CostWeights,

@@ -37,8 +37,7 @@ class GaitSolver:
         self.th_stop = th_stop
         self.warm_th_stop = warm_th_stop
         problem.problem.nthreads = nthreads
-        self.fddp = crocoddyl.SolverFDDP(problem.problem)
-        self.fddp.th_stop = th_stop
+        self.fddp = crocoddyl.SolverFDDP(problem.problem)  # its th_stop is set by each run
 
     def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
               callback: crocoddyl.CallbackAbstract | None = None,
@@ -65,7 +64,7 @@ class GaitSolver:
         xs = interpolated_guess(self.problem.model, self.problem.plan, shooting)
         trajectory, feasible = (xs, list(shooting.quasiStatic(xs[:-1]))), False
         physical = self.problem.physical
-        iterations, elapsed, stages_run = 0, 0.0, []
+        iterations, elapsed, stages_run = 0, 0.0, 0
         try:
             for fraction in CONE_STAGES:
                 if iterations >= self.max_iterations:
@@ -74,10 +73,10 @@ class GaitSolver:
                 stage = self._run(trajectory, feasible, self.max_iterations - iterations, callback, self.th_stop)
                 trajectory, feasible = stage.trajectory(), True
                 iterations, elapsed = iterations + stage.iterations, elapsed + stage.solve_time_s
-                stages_run.append(fraction)
+                stages_run += 1
         finally:
             self.problem.set_physical(physical)
-        if len(stages_run) < len(CONE_STAGES):
+        if stages_run < len(CONE_STAGES):
             # The budget ran out before the full cones: that stage's gait, judged with them back.
             self.fddp.setCandidate([np.asarray(x) for x in trajectory[0]], list(trajectory[1]), True)
             stage = self._read(False, 0.0, stage.iterations)

@@ -60,8 +60,8 @@ def reconstruct(raw: Demonstration, start: Solution, max_iterations: int = 200, 
     problem = GaitProblem(built.model, built.plan, weights, built.physical, built.posture_final_factor,
                           posture=built.posture, limits=built.limits, tracking_xs=raw.xs,
                           tracking_weight=TRACKING_WEIGHT)
-    # A new problem started from a solution, not a re-weighting: the cold stop test holds.
-    solver = GaitSolver(problem, max_iterations=max_iterations, warm_th_stop=1e-5, nthreads=nthreads)
+    solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
+    solver.warm_th_stop = solver.th_stop  # a new problem started from a solution, not a re-weighting
     solution = solver.solve(warm=start)
     xs, us = solution.trajectory()
     label = f"{raw.label}, reconstructed on the model's dynamics"

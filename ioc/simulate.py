@@ -63,7 +63,6 @@ def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: fl
     from ioc.gait_plan import plan_from_reference
     from ioc.reference import ReferenceOptions, build_reference, cache_key
     from ioc.subjects import get_subject
-
     from ioc.weights import joint_limits
 
     reference = reference or build_reference(subject_id, trial)

@@ -26,6 +26,10 @@ def _simulation_cache() -> Path:
     return Path(os.environ["IOC_CACHE_DIR"]) / "simulation"
 
 
+def _cached_files() -> set[Path]:
+    return set(_simulation_cache().iterdir()) if _simulation_cache().exists() else set()
+
+
 def test_named_sets_are_the_two_readings_of_the_paper() -> None:
     assert load_weights("paper").as_dict() == PAPER
     assert load_weights("paper-e6").as_dict() == {**PAPER, "a1_com": 1.7e6, "a2_swing_foot": 1e6,
@@ -106,9 +110,9 @@ def test_ipopt_stopped_by_its_budget_says_so_with_its_status_and_caches_nothing(
 
 
 def test_an_nlp_too_large_for_the_machine_is_refused_with_its_estimate() -> None:
-    cached = set(_simulation_cache().iterdir()) if _simulation_cache().exists() else set()
+    cached = _cached_files()
     res = _ioc("simulate", "--subject", "s02", "--backend", "casadi", "--dt", "0.0005")
     assert res.returncode == 2
     assert "needs about" in res.stderr and "GB are available" in res.stderr and "--dt" in res.stderr
     # Refused before any solve: the session's cache holds what the other tests left, nothing more.
-    assert (set(_simulation_cache().iterdir()) if _simulation_cache().exists() else set()) == cached
+    assert _cached_files() == cached

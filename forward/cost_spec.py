@@ -1,18 +1,19 @@
 """The gait OCP's cost items as plain data: which term, what it measures, where, towards what.
 
 Both backends read these items (Crocoddyl in `forward.gait_problem`, CasADi in
-`forward.casadi_problem`), so a cost, its target or its weight multiplier is declared once. An
+`forward.casadi.problem`), so a cost, its target or its weight multiplier is declared once. An
 item's weight is its term's weight (a1..a6 or a physical extra) times its multiplier; running
 knots integrate it over dt, impulse and terminal knots take it once.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from forward.phase_plan import PhaseSpec
+from forward.weights import CostWeights, PhysicalWeights
 
 # What an item measures, with its activation:
 #   com_position          0.5 ||c(q) - target||^2
@@ -56,6 +57,16 @@ class CostItem:
 def term_of(item: str) -> str:
     """The criterion an item name belongs to."""
     return item.split(":", 1)[0]
+
+
+def term_weights(weights: CostWeights, physical: PhysicalWeights, tracking: float = 0.0) -> dict[str, float]:
+    """Every term's weight by name: a1..a6, the physical extras and the tracking pull."""
+    return {**asdict(physical), **weights.as_dict(), "tracking": tracking}
+
+
+def item_weight(item: str, multiplier: float, terms: dict[str, float]) -> float:
+    """An item's weight: its term's weight times its multiplier (the one rule of both backends)."""
+    return multiplier * terms[term_of(item)]
 
 
 @dataclass(frozen=True)

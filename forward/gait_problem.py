@@ -8,7 +8,7 @@ built models, so `set_weights` re-weights in place and the problem is never rebu
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import crocoddyl
@@ -20,9 +20,10 @@ from forward.cost_spec import (
     KnotTargets,
     control_items,
     impulse_items,
+    item_weight,
     release_items,
     state_items,
-    term_of,
+    term_weights,
 )
 from forward.contacts import contact_frame_name, with_sole_frames
 from forward.costs import KnotCosts
@@ -132,16 +133,21 @@ class GaitProblem:
 
     @property
     def weights(self) -> CostWeights:
-        """The weights currently in the models."""
+        """The six weights the problem is weighted with."""
         return self._weights
+
+    def item_weights(self) -> list[dict[str, float]]:
+        """Per knot, every cost item's weight under the current weights (`forward.cost_spec.item_weight`)."""
+        terms = term_weights(self._weights, self.physical, self.tracking_weight)
+        return [{item: item_weight(item, factor, terms) for item, factor in knot.costs.multipliers.items()}
+                for knot in self.knots]
 
     def set_weights(self, weights: CostWeights) -> None:
         """Re-weight every cost item in place (a1..a6 times each item's knot multiplier)."""
-        values = {**asdict(self.physical), **weights.as_dict(), "tracking": self.tracking_weight}
-        for knot in self.knots:
-            for item, factor in knot.costs.multipliers.items():
-                knot.costs.sum.costs[item].weight = factor * values[term_of(item)]
         self._weights = weights
+        for knot, item_weights in zip(self.knots, self.item_weights()):
+            for item, weight in item_weights.items():
+                knot.costs.sum.costs[item].weight = weight
 
     def set_physical(self, physical: PhysicalWeights) -> None:
         """Re-weight the physical terms in place (the six weights stay as they are)."""

@@ -18,13 +18,16 @@ from forward.weights import CostWeights
 
 # The contact cones' weight in the stages of a cold solve, as fractions of its full value.
 CONE_STAGES = (0.0, 0.01, 0.1, 1.0)
+# FDDP's stop tests (the squared norm of the control gradient) of a cold solve and of a warm one.
+TH_STOP = 1e-5
+WARM_TH_STOP = 1e-3
 
 
 class GaitSolver:
     """FDDP on a built GaitProblem; re-weighting and re-solving reuse the same problem."""
 
-    def __init__(self, problem: GaitProblem, max_iterations: int = 400, th_stop: float = 1e-5,
-                 warm_th_stop: float = 1e-3, nthreads: int = 2) -> None:
+    def __init__(self, problem: GaitProblem, max_iterations: int = 400, th_stop: float = TH_STOP,
+                 warm_th_stop: float = WARM_TH_STOP, nthreads: int = 2) -> None:
         self.problem = problem
         self.max_iterations = max_iterations
         # FDDP's stop test (the squared norm of the control gradient) of a cold solve, and of a
@@ -103,6 +106,7 @@ class GaitSolver:
         contacts = [dict(gp.plan.phases[knot.phase].contacts) for knot in gp.knots]
         time_s = np.zeros(n)
         t = 0.0
+        item_weights = gp.item_weights()
         for k, (knot, model, data) in enumerate(zip(gp.knots, models, datas)):
             time_s[k] = t
             if knot.kind == "running":
@@ -117,8 +121,8 @@ class GaitSolver:
                     f[k] = np.nan
                 cost_datas = data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs
                 dt = 1.0
-            for item in knot.costs.multipliers:
-                terms[term_of(item)] += dt * knot.costs.sum.costs[item].weight * cost_datas[item].cost
+            for item, weight in item_weights[k].items():
+                terms[term_of(item)] += dt * weight * cost_datas[item].cost
         gap = max((float(np.max(np.abs(f))) for f in fddp.fs if len(f)), default=0.0)
         if converged:
             reason = ""

@@ -1,4 +1,4 @@
-"""Atomic outputs: a directory of results or a cache file appears whole or not at all."""
+"""Atomic outputs: a directory of results or a cache file appears whole or not at all; JSON-safe values."""
 
 from __future__ import annotations
 
@@ -55,3 +55,20 @@ def write_npz(path: Path, header: dict, arrays: dict) -> None:
             np.savez_compressed(fh, header=np.array(json.dumps(header)), **arrays)
 
     write_file(path, fill)
+
+
+def json_safe(obj: object) -> object:
+    """JSON-safe copy: numpy scalars to floats, NaN and inf kept as strings JSON can carry."""
+    import numpy as np
+
+    if isinstance(obj, dict):
+        return {k: json_safe(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_safe(v) for v in obj]
+    if isinstance(obj, (np.floating, float)):
+        return float(obj) if np.isfinite(obj) else str(float(obj))
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.bool_):
+        return bool(obj)
+    return obj

@@ -1,18 +1,26 @@
-"""Where the toolkit finds its data and models and where it caches results."""
+"""Where the toolkit finds its data and models, where it caches results, where its docs live."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
 
-# The repository root: data/ and models/ live next to the ioc package (editable install).
-_REPO_ROOT = Path(__file__).resolve().parents[1]
+_PACKAGE = Path(__file__).resolve().parent
+_SOURCE_ROOT = _PACKAGE.parent
+
+
+def _shipped(name: str) -> Path:
+    """A folder shipped with the toolkit: at the top of a source checkout, inside the package once installed."""
+    if (_SOURCE_ROOT / "pyproject.toml").is_file() and (_SOURCE_ROOT / name).is_dir():
+        return _SOURCE_ROOT / name
+    # A wheel carries data/ and models/ as the package data ioc/_data and ioc/_models.
+    return _PACKAGE / f"_{name}"
 
 
 def data_dir() -> Path:
-    """Return the data directory ($IOC_DATA_DIR, else the repository's data/)."""
+    """Return the data directory ($IOC_DATA_DIR, else the shipped data/)."""
     override = os.environ.get("IOC_DATA_DIR")
-    return Path(override).expanduser() if override else _REPO_ROOT / "data"
+    return Path(override).expanduser() if override else _shipped("data")
 
 
 def cache_dir() -> Path:
@@ -24,5 +32,10 @@ def cache_dir() -> Path:
 
 
 def models_dir() -> Path:
-    """Return the repository's models/ directory."""
-    return _REPO_ROOT / "models"
+    """Return the shipped models/ directory (weight sets, joint limits, posture profile, marker set)."""
+    return _shipped("models")
+
+
+def results_page() -> Path:
+    """The results page of the documentation (written by `ioc dev results`)."""
+    return _PACKAGE / "docs" / "results.md"

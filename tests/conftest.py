@@ -22,8 +22,8 @@ def _isolated_cache_dir(tmp_path_factory: pytest.TempPathFactory):
 @pytest.fixture(scope="session")
 def s02():
     """s02's scaled model and the phase plan of its normal trial (10 ms knots)."""
-    from ioc.gait_plan import plan_from_reference
-    from ioc.reference import build_reference
+    from ioc.simulation.gait_plan import plan_from_reference
+    from ioc.mocap.pipeline import build_reference
 
     reference = build_reference("s02", "normal")
     return reference.model(), plan_from_reference(reference)

@@ -21,9 +21,9 @@ from forward.angles import (
     joint_angle_map,
 )
 from forward.human_model import SEGMENT_JOINT
-from ioc.mocap import read_trial
-from ioc.scaling import calibrate
-from ioc.subjects import get_subject
+from ioc.mocap.c3d import read_trial
+from ioc.mocap.scaling import calibrate
+from ioc.mocap.subjects import get_subject
 
 ANGLE_RAD = 0.3
 ANGLE_DEG = np.degrees(ANGLE_RAD)  # 17.1887...

@@ -1,4 +1,4 @@
-"""forward.casadi_dynamics against Pinocchio on two subject-scaled models and random states."""
+"""forward.casadi.dynamics against Pinocchio on two subject-scaled models and random states."""
 
 from __future__ import annotations
 
@@ -7,8 +7,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from forward.casadi_dynamics import SymbolicModel
-from ioc.reference import build_reference
+from forward.casadi.dynamics import SymbolicModel
+from ioc.mocap.pipeline import build_reference
 
 TOL = 1e-9
 SEEDS = (0, 1, 2, 3)

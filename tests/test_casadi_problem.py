@@ -10,18 +10,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from forward.casadi_derivatives import knot_derivatives
-from forward.casadi_problem import CasadiGaitProblem
+from forward.casadi.derivatives import knot_derivatives
+from forward.casadi.problem import CasadiGaitProblem
 from forward.gait_problem import GaitProblem
 from forward.gait_solver import GaitSolver
-from ioc.kkt import KKTResidualIOC, _crocoddyl_derivatives, stationarity
-from ioc.weights import load_weights
+from ioc.estimators.kkt import KKTResidualIOC, _crocoddyl_derivatives, stationarity
+from ioc.assets import load_weights
 
 
 def _piece(s02, n_phases: int) -> GaitProblem:
     import pinocchio as pin
 
-    from ioc.simulate import gait_problem
+    from ioc.simulation.simulate import gait_problem
 
     model, plan = s02
     return gait_problem(model, plan.first(n_phases), load_weights("paper"), pin.computeTotalMass(model))
@@ -128,7 +128,7 @@ def test_casadi_derivatives_are_crocoddyls(unfinished) -> None:
 
 def test_kkt_fits_agree_across_derivative_backends(unfinished) -> None:
     problem, xs, us, _ = unfinished
-    fits = [KKTResidualIOC().fit_stationarity(stationarity(problem, xs, us, backend)) for backend in ("crocoddyl", "casadi")]
+    fits = [KKTResidualIOC(start=load_weights("paper")).fit_stationarity(stationarity(problem, xs, us, backend)) for backend in ("crocoddyl", "casadi")]
     a, b = (f.weights_.as_dict() for f in fits)
     for name in a:
         assert b[name] == pytest.approx(a[name], rel=1e-6), name
@@ -136,7 +136,7 @@ def test_kkt_fits_agree_across_derivative_backends(unfinished) -> None:
 
 
 def test_an_nlp_larger_than_the_memory_is_refused_up_front(fddp, monkeypatch) -> None:
-    import forward.casadi_problem as cp
+    import forward.casadi.problem as cp
 
     monkeypatch.setattr(cp, "available_memory_gb", lambda: 1.0)
     with pytest.raises(cp.NlpTooLarge, match=r"needs about \d+\.\d GB .* 1\.0 GB are available"):
@@ -150,7 +150,7 @@ def test_ipopt_refines_fddps_full_cycle_to_an_optimum_fddp_accepts() -> None:
     FDDP's converged gait must be within 1 % of the optimum IPOPT, with the exact Hessian, finds
     from it with its constraints met, and FDDP started there must find nothing to improve.
     """
-    from ioc.simulate import build_simulation
+    from ioc.simulation.simulate import build_simulation
 
     weights = load_weights("paper")
     sim = build_simulation("s02", "normal", weights, dt_s=0.02, max_iterations=1000)

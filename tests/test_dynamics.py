@@ -1,4 +1,4 @@
-"""Tests of ioc.dynamics: synthetic motions with known ground wrenches, and s02's real trial."""
+"""Tests of ioc.mocap.inverse_dynamics: synthetic motions with known ground wrenches, and s02's real trial."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from forward.human_model import (
     build_human_model,
     default_contact_points,
 )
-from ioc.dynamics import (
+from ioc.mocap.inverse_dynamics import (
     FEET,
     FootLoad,
     assign_plates,
@@ -22,8 +22,8 @@ from ioc.dynamics import (
     torque_nm_per_kg,
     total_mass,
 )
-from ioc.mocap import ForcePlate, read_trial
-from ioc.subjects import get_subject
+from ioc.mocap.c3d import ForcePlate, read_trial
+from ioc.mocap.subjects import get_subject
 
 DT = 0.01
 N_FRAMES = 30
@@ -294,8 +294,8 @@ def _contact_from_events(trial, side: str) -> np.ndarray:
 @pytest.fixture(scope="module")
 def s02_walk():
     """s02's calibrated model, the IK of its (6 Hz low-passed) normal trial and its stance phases."""
-    from ioc.ik import MarkerIK
-    from ioc.scaling import LOCKED_JOINTS, calibrate
+    from ioc.mocap.ik import MarkerIK
+    from ioc.mocap.scaling import LOCKED_JOINTS, calibrate
 
     subject = get_subject("s02")
     static = read_trial(subject.trial_path("static"), require_events=False)
@@ -360,7 +360,7 @@ def test_s02_residual_is_small_where_measured(s02_walk) -> None:
 
 def test_s02_plate_delay_is_found_and_follows_a_known_shift(s02_walk) -> None:
     """s02's plates lag its markers by ~12 ms; reading them 10 ms earlier adds 10 ms to the estimate."""
-    from ioc.filtering import configuration_derivatives, filter_plate
+    from ioc.mocap.filtering import configuration_derivatives, filter_plate
 
     model, trial, q, contact = s02_walk
     v, a = configuration_derivatives(model, q, trial.rate_hz)

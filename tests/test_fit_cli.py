@@ -14,7 +14,7 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def _ioc(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "ioc.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "ioc", *args], capture_output=True, text=True,
                           timeout=timeout, check=False)
 
 
@@ -40,7 +40,7 @@ def test_bad_input_is_refused_with_a_message(args, message) -> None:
     (("--max-solves", "1"), "max_solves=1 leaves no room"),
 ])
 def test_validate_synthetic_refuses_bad_options_before_solving(args, message) -> None:
-    res = _ioc("validate-synthetic", *args, timeout=60)
+    res = _ioc("dev", "validate-synthetic", *args, timeout=60)
     assert res.returncode == 2 and message in res.stderr, res.stderr
 
 
@@ -59,6 +59,26 @@ def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     assert summary["bilevel_loss"] <= summary["bilevel_start_loss"]
     assert not out.exists() and "not writing" in res.stderr
     assert not _fit_cache().exists() or not any(_fit_cache().iterdir())
+
+
+def test_the_fit_files_hold_what_the_summary_says(tmp_path) -> None:
+    """What `ioc fit --out` writes, from a real (if short) fit: every file, the history's RMSEs, the weights."""
+    import pandas as pd
+
+    from ioc.outputs.fit import write_fit_outputs
+    from ioc.study.fit import FitOptions, fit_subject
+
+    options = FitOptions(max_solves=4, inner_iterations=3, final_iterations=3, reconstruction_iterations=3)
+    fit = fit_subject("s02", options=options)
+    summary = fit.summary()
+    written = write_fit_outputs(fit, summary, tmp_path / "fit")
+    assert sorted(p.name for p in written) == ["angles.csv", "angles_reference_paper_fitted.png", "bilevel_history.csv",
+                                               "fit.json", "table_i.csv", "weights.json", "weights.png"]
+    weights = json.loads((tmp_path / "fit" / "weights.json").read_text())
+    assert weights["weights"] == summary["weights"] and weights["subject"] == "s02"
+    history = pd.read_csv(tmp_path / "fit" / "bilevel_history.csv")
+    assert list(history["rmse_deg"]) == pytest.approx([e["loss"] for e in summary["bilevel_history"]])
+    assert json.loads((tmp_path / "fit" / "fit.json").read_text())["rmse_deg_fitted"] == summary["rmse_deg_fitted"]
 
 
 def test_the_notebook_runs_end_to_end() -> None:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-from ioc.report import failed_checks, subject_row
-from ioc.simulate import build_simulation
-from ioc.weights import load_weights
+from ioc.study.table_i import failed_checks, subject_row
+from ioc.simulation.simulate import build_simulation
+from ioc.assets import load_weights
 
 # Not met yet on s02 (README, "Status"): the contacts drift by the Euler step's second-order
 # term, so a flat foot sinks a few mm over its stance and the trailing heel starts its last

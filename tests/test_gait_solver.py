@@ -11,8 +11,8 @@ import pinocchio as pin
 import pytest
 
 from forward.gait_solver import GaitSolver
-from ioc.simulate import gait_problem, load_solution, save_solution
-from ioc.weights import load_weights
+from ioc.simulation.simulate import gait_problem, load_solution, save_solution
+from ioc.assets import load_weights
 
 MU = 0.8
 
@@ -132,9 +132,9 @@ def test_the_initial_state_rests_on_its_contacts_within_the_admissible_speeds(su
     s03's straight stance knee and s01's fast trial are where other projections failed (the
     joints alone: an ankle at 3.4 times its limit; the mass metric: 2.3 times).
     """
-    from ioc.gait_plan import initial_state, plan_from_reference
-    from ioc.reference import build_reference
-    from ioc.weights import joint_limits
+    from ioc.simulation.gait_plan import initial_state, plan_from_reference
+    from ioc.mocap.pipeline import build_reference
+    from ioc.assets import joint_limits
 
     reference = build_reference(subject, trial)
     model = reference.model()
@@ -149,7 +149,7 @@ def test_the_initial_state_rests_on_its_contacts_within_the_admissible_speeds(su
 
 def test_admissible_speeds_and_torques_hold_where_the_optimum_would_pass_them(s02, two_phases) -> None:
     """At toe off the optimum spins the ankle and kicks the hips past their limits unless the barriers hold them."""
-    from ioc.evaluation import limit_ratios
+    from ioc.simulation.evaluation import limit_ratios
 
     solver, solution = two_phases
     assert solution.converged, solution.reason

@@ -1,4 +1,4 @@
-"""Tests of ioc.ik: recovery of a known walking-like motion on s02's calibrated model.
+"""Tests of ioc.mocap.ik: recovery of a known walking-like motion on s02's calibrated model.
 
 The model markers of a synthetic motion (pelvis travelling along x at 1.3 m/s, legs and arms
 swinging within their joint limits, cervical joints at 0) are computed from the calibrated
@@ -18,12 +18,12 @@ import pinocchio as pin
 import pytest
 
 from forward.angles import TABLE_I, joint_angle_map
-from ioc.filtering import butter_zero_lag, filter_configurations
-from ioc.ik import IkResult, MarkerIK, PointTargets, rigidity_outliers
-from ioc.mocap import PELVIS_MARKERS, read_trial
-from ioc.reference import ReferenceOptions
-from ioc.scaling import LOCKED_JOINTS, SubjectModel, calibrate
-from ioc.subjects import get_subject
+from ioc.mocap.filtering import butter_zero_lag, filter_configurations
+from ioc.mocap.ik import IkResult, MarkerIK, PointTargets, rigidity_outliers
+from ioc.mocap.c3d import PELVIS_MARKERS, read_trial
+from ioc.mocap.reference import ReferenceOptions
+from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel, calibrate
+from ioc.mocap.subjects import get_subject
 
 N_FRAMES = 50
 RATE_HZ = 50.0

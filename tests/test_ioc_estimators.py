@@ -14,11 +14,11 @@ import pytest
 
 from forward.gait_solver import GaitSolver
 from forward.weights import CostWeights
-from ioc.bilevel import BilevelIOC, gait_loss
-from ioc.demonstration import Demonstration, DemonstrationError, from_reference, from_solution
-from ioc.kkt import FitError, KKTResidualIOC, stationarity
-from ioc.simulate import Simulation, build_simulation, gait_problem
-from ioc.weights import load_weights
+from ioc.estimators.bilevel import BilevelIOC, gait_loss
+from ioc.estimators.demonstration import Demonstration, DemonstrationError, from_reference, from_solution
+from ioc.estimators.kkt import FitError, KKTResidualIOC, stationarity
+from ioc.simulation.simulate import Simulation, build_simulation, gait_problem
+from ioc.assets import load_weights
 
 # Known weights, two decades below the paper's tracking weights: the fits start from the paper's.
 TRUE = CostWeights(a1_com=1.7e3, a2_swing_foot=1e3, a3_clearance=5e3, a4_toe_velocity=1e3, a5_torque=1e-3,
@@ -46,7 +46,7 @@ def test_stationarity_vanishes_at_the_true_weights(exact) -> None:
     """The assembled conditions are the solver's: at the true weights the costates zero them."""
     from scipy.sparse.linalg import splu
 
-    st = stationarity(exact.simulation.problem, exact.xs, exact.us)
+    st = stationarity(exact.problem, exact.xs, exact.us)
     w = np.array(list(TRUE.as_dict().values()))
     rows = st.G @ w + st.e
     lam = splu((st.B.T @ st.B).tocsc()).solve(np.asarray(st.B.T @ -rows))
@@ -75,7 +75,7 @@ def test_kkt_flags_a_weight_without_a_knot_and_holds_it(exact) -> None:
 
 def test_kkt_holds_an_unidentifiable_weight_where_the_data_allow(exact) -> None:
     """Noisy conditions leave weights undetermined but bounded: not sent back to a start 100 times too large."""
-    st = stationarity(exact.simulation.problem, exact.xs, exact.us)
+    st = stationarity(exact.problem, exact.xs, exact.us)
     w = np.array(list(TRUE.as_dict().values()))
     noise = np.random.default_rng(0).standard_normal(len(st.e)) * 0.3 * np.abs(st.G @ w)
     start = load_weights("paper")
@@ -91,16 +91,16 @@ def test_kkt_holds_an_unidentifiable_weight_where_the_data_allow(exact) -> None:
 
 
 def test_kkt_does_not_depend_on_a_common_scale_of_the_conditions(exact) -> None:
-    st = stationarity(exact.simulation.problem, exact.xs, exact.us)
-    a = KKTResidualIOC().fit_stationarity(st).weights_.as_dict()
-    b = KKTResidualIOC().fit_stationarity(st.scaled(1e3)).weights_.as_dict()
+    st = stationarity(exact.problem, exact.xs, exact.us)
+    a = KKTResidualIOC(start=load_weights("paper")).fit_stationarity(st).weights_.as_dict()
+    b = KKTResidualIOC(start=load_weights("paper")).fit_stationarity(st.scaled(1e3)).weights_.as_dict()
     for name in a:
         assert b[name] == pytest.approx(a[name], rel=1e-6), name
 
 
 def test_kkt_on_mocap_reports_the_gap_it_ignores(piece) -> None:
     """IK states and inverse-dynamics torques do not follow the model's dynamics: the gap is large."""
-    kkt = KKTResidualIOC().fit(from_reference(piece))
+    kkt = KKTResidualIOC(start=load_weights("paper")).fit(from_reference(piece))
     assert kkt.dynamics_gap_ > 1.0
     assert np.isfinite(kkt.residual_)
     assert all(w >= 0.0 for w in kkt.weights_.as_dict().values())
@@ -108,7 +108,7 @@ def test_kkt_on_mocap_reports_the_gap_it_ignores(piece) -> None:
 
 def test_the_reconstruction_closes_the_mocap_gaps_and_stays_near_it(piece) -> None:
     """The KKT fit's input follows the model's dynamics and still looks like the person."""
-    from ioc.reconstruction import reconstruct
+    from ioc.estimators.reconstruction import reconstruct
 
     raw = from_reference(piece)
     paper = piece.solve(load_weights("paper"))
@@ -127,20 +127,23 @@ def test_the_reconstruction_closes_the_mocap_gaps_and_stays_near_it(piece) -> No
 
 def test_bilevel_decreases_its_loss_within_its_budget(piece, exact) -> None:
     start = TRUE.scaled({"a6_posture": 10.0, "a1_com": 0.2})
-    bilevel = BilevelIOC(start=start, max_solves=8, max_iterations=60, assess_identifiability=False,
-                         progress=False).fit(exact)
+    given = (exact.problem.weights, exact.problem.item_weights())
+    bilevel = BilevelIOC(start=start, max_solves=8, max_iterations=60, th_stop=1e-9, warm_th_stop=1e-9,
+                         assess_identifiability=False, progress=False).fit(exact)
     assert bilevel.n_solves_ <= 8 and len(bilevel.history_) == bilevel.n_solves_
     # Better than the start solved the same way (from its own solve, the search's first call).
     assert bilevel.history_[1].weights == pytest.approx(start.as_dict())
     assert bilevel.loss_ < min(bilevel.history_[1].loss, bilevel.start_loss_)
     assert bilevel.loss_ == min(e.loss for e in bilevel.history_)
-    assert piece.solver.max_iterations == 400  # the inner budget is restored
+    # The search solved with its own solver and gave the demonstration's problem back as it was.
+    assert (exact.problem.weights, exact.problem.item_weights()) == given
+    assert piece.solver.max_iterations == 400
 
 
 def test_a_bilevel_loss_depends_on_the_weights_not_on_when_they_were_tried(piece, exact) -> None:
     start = TRUE.scaled({"a6_posture": 10.0, "a1_com": 0.2})
-    bilevel = BilevelIOC(start=start, max_solves=6, max_iterations=5, assess_identifiability=False,
-                         progress=False).fit(exact)
+    bilevel = BilevelIOC(start=start, max_solves=6, max_iterations=5, th_stop=1e-9, warm_th_stop=1e-9,
+                         assess_identifiability=False, progress=False).fit(exact)
     first_search = bilevel.history_[2]  # after the start, and the start again from its own solve
     piece.solver.max_iterations = 5
     try:
@@ -148,23 +151,24 @@ def test_a_bilevel_loss_depends_on_the_weights_not_on_when_they_were_tried(piece
     finally:
         piece.solver.max_iterations = 400
     assert not again.converged  # the inner solves stop on their budget, where order could matter
-    assert gait_loss(again, exact)[0] == pytest.approx(first_search.loss, rel=1e-9)
+    assert gait_loss(again, exact) == pytest.approx(first_search.loss, rel=1e-9)
 
 
 @pytest.mark.parametrize("kwargs, message", [
     ({"free": ("a9_bogus",)}, "subset of"),
     ({"free": ("a1_com",), "normalise": "a5_torque"}, "normalise='a5_torque'"),
+    ({"start": None}, "give the six weights to start from"),
 ])
 def test_kkt_bad_options(exact, kwargs, message) -> None:
     with pytest.raises(FitError, match=message):
-        KKTResidualIOC(**kwargs).fit(exact)
+        KKTResidualIOC(**{"start": load_weights("paper"), **kwargs}).fit(exact)
 
 
 def test_least_squares_bilevel_from_the_demonstration_recovers_the_weights(exact) -> None:
     """Solves from an optimum stay there at its weights and move away at others: the loss's zero."""
     start = TRUE.scaled({"a1_com": 2.0, "a2_swing_foot": 0.6, "a3_clearance": 1.5, "a6_posture": 0.5})
-    bilevel = BilevelIOC(start=start, max_solves=40, max_iterations=60, outer="least-squares",
-                         warm_start="demonstration", progress=False).fit(exact)
+    bilevel = BilevelIOC(start=start, max_solves=40, max_iterations=60, th_stop=1e-9, warm_th_stop=1e-9,
+                         outer="least-squares", warm_start="demonstration", progress=False).fit(exact)
     assert bilevel.n_solves_ <= 40 + 2 * len(bilevel.free)  # the budget, then the sensitivity solves
     assert bilevel.loss_ < 0.01 * bilevel.start_loss_
     fitted, true = bilevel.weights_.as_dict(), TRUE.as_dict()
@@ -178,17 +182,16 @@ def test_least_squares_bilevel_from_the_demonstration_recovers_the_weights(exact
 
 @pytest.mark.parametrize("kwargs, message", [
     ({"max_solves": 1}, "max_solves=1"),
-    ({"loss": "huber"}, "unknown loss"),
     ({"free": ()}, "subset of"),
     ({"outer": "newton"}, "unknown outer method"),
     ({"warm_start": "best"}, "unknown warm_start"),
-    ({"outer": "least-squares", "loss": "rmse+com"}, "needs outer='nelder-mead'"),
+    ({"start": "paper"}, "must be CostWeights"),
 ])
 def test_bilevel_bad_options(exact, kwargs, message) -> None:
     with pytest.raises(FitError, match=message):
-        BilevelIOC(**kwargs).fit(exact)
+        BilevelIOC(**{"start": TRUE, **kwargs}).fit(exact)
 
 
 def test_a_trajectory_from_another_plan_is_refused(exact) -> None:
     with pytest.raises(DemonstrationError, match="same phase plan"):
-        Demonstration(exact.simulation, exact.xs[:-3], exact.us[:-3], exact.angles_deg, "short")
+        Demonstration(exact.problem, exact.xs[:-3], exact.us[:-3], exact.angles_deg, "short")

@@ -1,4 +1,4 @@
-"""Tests of ioc.mocap on the real Schreiber & Moissenet (2019) c3d files of the repository."""
+"""Tests of ioc.mocap.c3d on the real Schreiber & Moissenet (2019) c3d files of the repository."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ import pytest
 from scipy.spatial import ConvexHull
 
 from ioc.errors import DataFileError
-from ioc.mocap import PELVIS_MARKERS, ForcePlate, Trial, read_trial
+from ioc.mocap.c3d import PELVIS_MARKERS, ForcePlate, Trial, read_trial
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "schreiber2019"
 C3D = DATA / "c3d"

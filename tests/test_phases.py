@@ -1,4 +1,4 @@
-"""Tests of ioc.phases on the 36 walking trials of the repository (real c3d data, no mocks)."""
+"""Tests of ioc.mocap.phases on the 36 walking trials of the repository (real c3d data, no mocks)."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from ioc.errors import IocError
-from ioc.mocap import GaitEvent, Trial, read_trial
-from ioc.phases import GaitCycle, PhaseDetectionError, detect_cycle
-from ioc.subjects import get_subject, load_subjects
+from ioc.mocap.c3d import GaitEvent, Trial, read_trial
+from ioc.mocap.phases import GaitCycle, PhaseDetectionError, detect_cycle
+from ioc.mocap.subjects import get_subject, load_subjects
 
 WALKS = [(subject.id, trial) for subject in load_subjects() for trial in ("normal", "fast")]
 SIDE = {"r": "right", "l": "left"}

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 from forward.angles import TABLE_I
-from ioc.mocap import read_trial
-from ioc.reference import ReferenceOptions, build_reference, cache_key
-from ioc.scaling import SparseMarkerSetError, calibrate
-from ioc.subjects import get_subject
+from ioc.mocap.c3d import read_trial
+from ioc.mocap.pipeline import build_reference
+from ioc.mocap.reference import ReferenceOptions, cache_key
+from ioc.mocap.scaling import SparseMarkerSetError, calibrate
+from ioc.mocap.subjects import get_subject
 
 DATA = Path(__file__).resolve().parents[1] / "data"
 
@@ -88,7 +89,7 @@ def test_sparse_static_marker_set_names_marker_and_segment():
 
 
 def _ioc(*args: str, env: dict | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "ioc.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "ioc", *args], capture_output=True, text=True,
                           env={**os.environ, **(env or {})}, timeout=300)
 
 
@@ -141,7 +142,7 @@ def test_cli_json_summary(s02, tmp_path):
 @pytest.mark.slow
 def test_every_trial_gives_a_reference():
     """All 36 walking trials: phases, marker errors, stance and (normal trials) residuals within the bars."""
-    from ioc.subjects import load_subjects
+    from ioc.mocap.subjects import load_subjects
 
     medians = []
     for subject in load_subjects():

@@ -1,4 +1,4 @@
-"""Tests of ioc.reference_outputs on s02's normal trial: the CSV tables, the figures, atomic writes."""
+"""Tests of ioc.outputs.reference on s02's normal trial: the CSV tables, the figures, atomic writes."""
 
 from __future__ import annotations
 
@@ -11,8 +11,9 @@ import pandas as pd
 import pytest
 
 from forward.angles import angle_names
-from ioc.reference import Reference, build_reference, lower_limb_columns
-from ioc.reference_outputs import write_reference_outputs
+from ioc.mocap.pipeline import build_reference
+from ioc.mocap.reference import Reference, lower_limb_columns
+from ioc.outputs.reference import write_reference_outputs
 
 CSVS = ("angles.csv", "markers_error.csv", "phases.csv", "torques.csv", "grf.csv")
 PNGS = ("gait_angles.png", "grf.png", "marker_error.png", "torques.png")

@@ -12,7 +12,8 @@ import pytest
 from scipy import stats
 
 from forward.angles import TABLE_I
-from ioc.report import markdown_table, table_i
+from ioc.outputs.table_i import markdown_table
+from ioc.study.table_i import table_i
 
 
 def _fake_reports(n: int = 9) -> list[dict]:
@@ -42,7 +43,7 @@ def test_table_i_is_the_paired_comparison_of_roms() -> None:
 
 def test_report_command_on_three_subjects(tmp_path) -> None:
     out = tmp_path / "t1"
-    res = subprocess.run([sys.executable, "-m", "ioc.cli", "report", "--subjects", "s02", "s05", "s07",
+    res = subprocess.run([sys.executable, "-m", "ioc", "report", "--subjects", "s02", "s05", "s07",
                           "--weights", "paper", "--max-iterations", "3", "--json", "--out", str(out)],
                          capture_output=True, text=True, timeout=600, check=False)
     assert res.returncode == 3, res.stderr  # 3 iterations do not converge, and the exit says so
@@ -51,10 +52,32 @@ def test_report_command_on_three_subjects(tmp_path) -> None:
     assert summary["converged"] == [] and len(summary["subjects"]) == 3
     assert summary["mean_abs_rom_diff_deg"] == pytest.approx(
         np.mean([row["abs_diff_mean_deg"] for row in summary["table"]]))
-    assert sorted(p.name for p in out.iterdir()) == ["mean_sd_curves.png", "subjects.csv", "table_i.csv", "table_i.md"]
+    assert sorted(p.name for p in out.iterdir()) == ["mean_sd_curves.png", "report.json", "subjects.csv", "table_i.csv",
+                                                     "table_i.md"]
+    # The written summary is the printed one (what `ioc dev results` reads back).
+    assert json.loads((out / "report.json").read_text())["table"] == summary["table"]
     rows = pd.read_csv(out / "subjects.csv")
     assert list(rows["subject"]) == ["s02", "s05", "s07"] and not rows["converged"].any()
     # Every physical check of a subject is a column, as in the JSON.
     assert list(rows.columns) == list(summary["subjects"][0])
     for column in ("dynamics_gap_max", "min_swing_clearance_m", "max_friction_cone_violation_n", "stride_sim_m"):
         assert rows[column].notna().all(), column
+
+    # The results page is rendered from these files alone, numbers as the report wrote them.
+    page = tmp_path / "results.md"
+    res = subprocess.run([sys.executable, "-m", "ioc", "dev", "results", "--report", str(out), "--out", str(page)],
+                         capture_output=True, text=True, timeout=120, check=False)
+    assert res.returncode == 0, res.stderr
+    text = page.read_text()
+    assert f"## {summary['title']}" in text and "0/3 converged" in text
+    assert f"**{summary['table_i_difference_deg']:.1f}°**" in text
+    assert "ioc report --subjects s02 s05 s07 --trial normal --weights paper" in text
+    for row in summary["table"]:
+        assert f"| {row['rotation']} | {row['sim_mean_deg']:.1f} ± {row['sim_sd_deg']:.1f} |" in text
+
+
+def test_the_results_page_refuses_a_directory_no_run_wrote(tmp_path) -> None:
+    res = subprocess.run([sys.executable, "-m", "ioc", "dev", "results", "--report", str(tmp_path),
+                          "--out", str(tmp_path / "results.md")], capture_output=True, text=True, timeout=60)
+    assert res.returncode == 2 and "report.json does not exist" in res.stderr and "ioc report --out" in res.stderr
+    assert not (tmp_path / "results.md").exists()

@@ -11,14 +11,14 @@ from pathlib import Path
 import pytest
 
 from forward.weights import CostWeights
-from ioc.weights import WeightsError, load_weights
+from ioc.assets import WeightsError, load_weights
 
 PAPER = {"a1_com": 1.7e5, "a2_swing_foot": 1e5, "a3_clearance": 5e5, "a4_toe_velocity": 1e5,
          "a5_torque": 1e-3, "a6_posture": 0.1}
 
 
 def _ioc(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "ioc.cli", *args], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "ioc", *args], capture_output=True, text=True,
                           timeout=120, check=False)
 
 

@@ -10,14 +10,14 @@ import pytest
 
 from ioc import paths
 from ioc.errors import DataFileError, IocError, UnknownSubjectError, UnknownTrialError
-from ioc.subjects import TRIALS, cohort, get_subject, load_subjects
+from ioc.mocap.subjects import TRIALS, cohort, get_subject, load_subjects
 
 EXPECTED_IDS = [f"s{i:02d}" for i in range(1, 19)]
 
 
 def _run_cli(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "ioc.cli", *args], capture_output=True, text=True, timeout=60
+        [sys.executable, "-m", "ioc", *args], capture_output=True, text=True, timeout=60
     )
 
 

@@ -1,0 +1,129 @@
+"""The data commands: `ioc subjects` and `ioc reference`."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import sys
+
+from ioc.cli.common import add_command, print_json
+from ioc.errors import IocError
+from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, Subject, cohort, get_subject
+
+
+def _format_table(subjects: list[Subject]) -> str:
+    header = ("id", "sex", "age", "height m", "mass kg", "cohort", "normal trial", "fast trial")
+    rows = [
+        (
+            s.id,
+            s.sex,
+            str(s.age_y),
+            f"{s.height_m:.2f}",
+            f"{s.mass_kg:.1f}",
+            s.cohort,
+            s.normal_trial,
+            s.fast_trial,
+        )
+        for s in subjects
+    ]
+    widths = [max(len(row[i]) for row in (header, *rows)) for i in range(len(header))]
+    # Numbers are right-aligned so that the decimals line up.
+    numeric = {2, 3, 4}
+    lines = [
+        "  ".join(
+            cell.rjust(w) if i in numeric else cell.ljust(w)
+            for i, (cell, w) in enumerate(zip(row, widths))
+        ).rstrip()
+        for row in (header, *rows)
+    ]
+    return "\n".join(lines)
+
+
+def _cmd_subjects(args: argparse.Namespace) -> int:
+    if args.subjects and args.cohort:
+        raise IocError("give subject ids or --cohort, not both")
+    if args.subjects:
+        subjects = [get_subject(subject_id) for subject_id in args.subjects]
+    else:
+        subjects = cohort(args.cohort or "all")
+    if args.json:
+        print_json([dataclasses.asdict(s) for s in subjects])
+    else:
+        print(_format_table(subjects))
+    return 0
+
+
+def add_subjects(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc subjects`."""
+    p = add_command(
+        subparsers, "subjects", "list the subjects of the dataset",
+        "List the subjects (Schreiber & Moissenet 2019) with their trial files.",
+        ("ioc subjects --cohort paper9", "ioc subjects s07 s12 --json"),
+    )
+    p.add_argument("subjects", nargs="*", metavar="SUBJECT", help="subject ids (default: all)")
+    p.add_argument(
+        "--cohort", choices=COHORTS, help="list one cohort (paper9: s01..s09, extra: s10..s18)"
+    )
+    p.add_argument("--json", action="store_true", help="print a JSON list to stdout")
+    p.set_defaults(func=_cmd_subjects)
+
+
+def _print_reference_summary(summary: dict) -> None:
+    """Human-readable digest of a reference summary."""
+    lines = [
+        f"{summary['subject']} {summary['trial']} ({summary['source']}): {summary['frames']} frames, "
+        f"cycle of {summary['cycle_frames']} frames starting on the {summary['first_side']} foot",
+        f"  marker RMS median {summary['marker_rms_mm']['median']:.1f} mm, max {summary['marker_rms_mm']['max']:.1f} mm;"
+        f" largest marker error {summary['marker_max_mm']:.1f} mm ({summary['worst_marker']});"
+        f" IK {summary['ik_ms_per_frame']:.1f} ms/frame",
+        f"  stance fraction r {summary['stance_fraction']['r']:.3f} l {summary['stance_fraction']['l']:.3f}"
+        f" (events: r {summary['events_stance_fraction']['r']:.3f} l {summary['events_stance_fraction']['l']:.3f})",
+        f"  pelvis residual force RMS {summary['residual_force_rms_n']:.1f} N"
+        f" ({100 * summary['residual_force_rms_n'] / summary['body_weight_n']:.1f} % of body weight),"
+        f" moment RMS {summary['residual_moment_rms_nm']:.1f} N·m;"
+        f" peak lower-limb torque {summary['peak_lower_limb_torque_nm_per_kg']:.2f} N·m/kg",
+        "  phases:",
+    ]
+    for p in summary["phases"]:
+        contacts = ", ".join(f"{k} {v}" for k, v in p["contacts"].items())
+        lines.append(f"    {p['name']:<18} {p['start_s']:6.3f} -> {p['end_s']:6.3f} s  {contacts}")
+    lines.append("  range of motion over the cycle (deg):")
+    for name, rom in summary["rom_deg"].items():
+        lines.append(f"    {name:<22} {rom:6.1f}")
+    print("\n".join(lines))
+
+
+def _cmd_reference(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ioc.mocap.pipeline import build_reference
+
+    print(f"building the reference of {args.subject} ({args.trial} trial)...", file=sys.stderr)
+    ref = build_reference(args.subject, args.trial, use_cache=not args.no_cache)
+    summary = ref.summary()
+    if args.out:
+        from ioc.outputs.reference import write_reference_outputs
+
+        written = write_reference_outputs(ref, Path(args.out))
+        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+    if args.json:
+        print_json(summary)
+    else:
+        _print_reference_summary(summary)
+    return 0
+
+
+def add_reference(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc reference`."""
+    p = add_command(
+        subparsers, "reference", "reconstruct a subject's walking trial on its scaled model",
+        "Scale the model on the static trial, run the IK, detect the 8 contact phases of one gait "
+        "cycle and the inverse dynamics (cached).",
+        ("ioc reference --subject s07 --out results/s07-reference",),
+    )
+    p.add_argument("--subject", required=True, help="subject id, e.g. s07")
+    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
+    p.add_argument("--out", help="directory for CSV tables and PNG figures")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    p.add_argument("--no-cache", action="store_true", help="recompute even if cached")
+    p.set_defaults(func=_cmd_reference)

@@ -1,0 +1,151 @@
+"""`ioc dev`: the research commands (benchmarks, the synthetic check, solver switches, the results page)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from ioc.cli.common import add_command, print_json
+from ioc.cli.simulate import add_simulate_arguments, cmd_simulate
+from ioc.mocap.subjects import get_subject
+
+
+def add_dev(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc dev` and its commands."""
+    p = add_command(
+        subparsers, "dev", "research commands: benchmarks, the synthetic check, solver switches, results page",
+        "Commands for developing and measuring the toolkit rather than using it.",
+        ("ioc dev bench", "ioc dev results --report results/paper9 --fit results/s07-fit"),
+    )
+    dev = p.add_subparsers(dest="dev_command", metavar="<command>", required=True)
+    for add in (_add_bench, _add_validate, _add_simulate, _add_results):
+        add(dev)
+
+
+def _add_simulate(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc dev simulate`: `ioc simulate` with the solver's research switches."""
+    p = add_command(
+        subparsers, "simulate", "`ioc simulate` with research switches (where IPOPT starts)",
+        "The same command as `ioc simulate`, with switches that serve experiments: IPOPT from FDDP's "
+        "cold guess instead of FDDP's solution (slower, and it can end in a worse local optimum).",
+        ("ioc dev simulate --subject s02 --backend casadi --dt 0.02 --ipopt-start guess",),
+    )
+    add_simulate_arguments(p)
+    p.add_argument("--ipopt-start", default="fddp", choices=("fddp", "guess"),
+                   help="casadi backend: start IPOPT from FDDP's solution or from FDDP's cold guess")
+    p.set_defaults(func=cmd_simulate)
+
+
+def _cmd_results(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    from ioc.outputs.results_page import write_results_page
+
+    path = write_results_page([Path(d) for d in args.report], [Path(d) for d in args.fit],
+                              Path(args.bench) if args.bench else None, Path(args.out))
+    print(f"wrote {path}", file=sys.stderr)
+    return 0
+
+
+def _add_results(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc dev results`."""
+    from ioc.paths import results_page
+
+    p = add_command(
+        subparsers, "results", "write the results page from measured runs",
+        "Render the results page from what `ioc report --out`, `ioc fit --out` and `ioc dev bench "
+        "--json` wrote, with the version and commit that produced them, so that the page's numbers "
+        "cannot drift from the code.",
+        ("ioc report --cohort paper9 --out runs/paper9 && ioc fit --subject s07 --out runs/s07 && "
+         "ioc dev results --report runs/paper9 --fit runs/s07",),
+    )
+    p.add_argument("--report", nargs="+", default=[], metavar="DIR", help="directories written by `ioc report --out`")
+    p.add_argument("--fit", nargs="+", default=[], metavar="DIR", help="directories written by `ioc fit --out`")
+    p.add_argument("--bench", metavar="FILE", help="the JSON that `ioc dev bench --json` printed")
+    p.add_argument("--out", default=str(results_page()), help="the page to write")
+    p.set_defaults(func=_cmd_results)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from ioc.study.bench import run_bench
+
+    rows = run_bench(args.subject, args.weights, solver=not args.no_solver, fit_subject_id=args.fit,
+                     casadi=args.casadi)
+    if args.json:
+        print_json(rows)
+    else:
+        width = max(len(r["what"]) for r in rows)
+        print(f"{'what':<{width}}  {'value':>10}  unit")
+        for r in rows:
+            # Small values (violations, gaps) would print as 0.000.
+            value = f"{r['value']:>10.3f}" if r["value"] == 0 or abs(r["value"]) >= 0.01 else f"{r['value']:>10.2e}"
+            print(f"{r['what']:<{width}}  {value}  {r['unit']}")
+    return 0
+
+
+def _add_bench(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc dev bench`."""
+    p = add_command(
+        subparsers, "bench", "time the pipeline's steps and print a table",
+        "Time the reference pipeline, a cold and a warm FDDP solve and the KKT assembly on one "
+        "subject, next to an anchor measured in the same run (Crocoddyl's Talos biped cycle), so that "
+        "ratios compare across machines. Time nothing else on the machine meanwhile.",
+        ("ioc dev bench", "ioc dev bench --casadi --json > bench.json"),
+    )
+    p.add_argument("--subject", default="s02", help="subject whose normal trial is timed")
+    p.add_argument("--weights", default="paper", help="weight set of the timed FDDP solves")
+    p.add_argument("--no-solver", action="store_true", help="time the reference pipeline only")
+    p.add_argument("--casadi", action="store_true",
+                   help="also time IPOPT next to FDDP on the same knots (dt 20 ms, several minutes)")
+    p.add_argument("--fit", metavar="SUBJECT", help="also time `ioc fit --subject SUBJECT` (about ten minutes)")
+    p.add_argument("--json", action="store_true", help="print the rows as JSON")
+    p.set_defaults(func=_cmd_bench)
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from ioc.study.synthetic import validate_synthetic
+
+    report = validate_synthetic(get_subject(args.subject).id, seed=args.seed, base=args.weights,
+                                max_solves=args.max_solves, progress=not args.json, polish=not args.no_polish,
+                                outer=args.outer, warm_start=args.warm_start)
+    if args.json:
+        print_json(report)
+    else:
+        status = "converged" if report["converged"] else f"NOT converged: {report['reason']}"
+        polish = report["polish"]
+        how = (f"FDDP then IPOPT ({polish['ipopt_status']}, {polish['iterations']} iterations, cost "
+               f"{polish['cost_fddp']:.6g} -> {polish['cost']:.6g})" if polish else "FDDP")
+        print(f"{report['subject']}: synthetic gait with known weights ({report['base']} x factors, seed "
+              f"{report['seed']}; solved by {how}: {status})")
+        print(f"  {'weight':<16} {'true':>10} {'KKT':>10} {'err %':>7} {'bilevel':>10} {'err %':>7}  identifiable")
+        for name, row in report["weights"].items():
+            print(f"  {name:<16} {row['true']:10.4g} {row['kkt']:10.4g} {100 * row['kkt_relative_error']:7.1f} "
+                  f"{row['bilevel']:10.4g} {100 * row['bilevel_relative_error']:7.1f}  "
+                  f"KKT {'yes' if row['kkt_identifiable'] else 'no'}, "
+                  f"bilevel {'yes' if row['bilevel_identifiable'] else 'no'}")
+    return 0 if report["converged"] else 3
+
+
+def _add_validate(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc dev validate-synthetic`."""
+    p = add_command(
+        subparsers, "validate-synthetic", "recover known weights from a simulated gait (both estimators)",
+        "Simulate with the paper's weights each multiplied by a random factor in [0.3, 3] (fixed "
+        "seed), fit both estimators to that gait, print true vs recovered weights.",
+        ("ioc dev validate-synthetic --subject s02 --seed 0",),
+    )
+    p.add_argument("--subject", default="s02", help="subject whose problem generates the gait")
+    p.add_argument("--seed", type=int, default=0, help="seed of the weights' random factors")
+    p.add_argument("--weights", default="paper", choices=("paper", "paper-e6"),
+                   help="the weight set the true weights are drawn around")
+    p.add_argument("--max-solves", type=int, default=60, help="bilevel budget of forward solves")
+    # No argparse choices: the lists live with the estimator, whose import would slow every command.
+    p.add_argument("--outer", default="least-squares",
+                   help="the bilevel's outer method, least-squares or nelder-mead (`ioc fit`'s)")
+    p.add_argument("--warm-start", default="demonstration",
+                   help="what the bilevel's solves start from: the demonstration or the start's cold "
+                        "solution (start, `ioc fit`'s)")
+    p.add_argument("--no-polish", action="store_true",
+                   help="fit FDDP's gait as it is, without IPOPT's polish to a stationary point")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_validate)

@@ -1,0 +1,135 @@
+"""`ioc fit`: a subject's (or a cohort's) cost weights from its MoCap."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+from forward.weights import COST_NAMES
+from ioc.cli.common import add_command, print_json
+from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, cohort, get_subject
+
+
+def _options(args: argparse.Namespace):
+    from ioc.study.fit import FitOptions
+
+    return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
+                      final_iterations=args.max_iterations)
+
+
+def _print_fit(summary: dict) -> None:
+    """Human-readable digest of one subject's fit."""
+    status = "converged" if summary["converged"] else f"NOT converged ({summary['reason']})"
+    kkt = (summary.get("identifiability") or {}).get("weights", {})
+    bilevel = summary.get("bilevel_identifiability") or {}
+    kkt_weights = summary.get("kkt_weights") or {}
+    lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}: final solve {status}",
+             f"  {'weight':<16} {'paper':>10} {'KKT':>10} {'fitted':>10}  identifiable (KKT, bilevel)"]
+    for name in COST_NAMES:
+        flags = [("yes" if d[name]["identifiable"] else "no") if name in d else "-" for d in (kkt, bilevel)]
+        k = f"{kkt_weights[name]:10.3g}" if name in kkt_weights else f"{'-':>10}"
+        lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {k} {summary['weights'][name]:10.3g}"
+                     f"  {', '.join(flags)}")
+    if summary.get("chosen") and summary["chosen"] != "fitted":
+        lines.append(f"  after the full solves the search's {summary['chosen']} weights did best: they are the result")
+    lines.append(f"  RMSE of the 12 Table I rotations: fitted {summary['rmse_deg_fitted']:.1f} deg, "
+                 f"paper {summary['rmse_deg_paper']:.1f} deg")
+    lines.append(f"  mean |ROM difference|: fitted {summary['mean_abs_rom_diff_fitted_deg']:.1f} deg, "
+                 f"paper {summary['mean_abs_rom_diff_paper_deg']:.1f} deg")
+    if summary.get("kkt_residual") is not None:
+        lines.append(f"  KKT relative residual {summary['kkt_residual']:.3g}; weights at their bound: "
+                     f"{', '.join(summary['kkt_at_bound']) or 'none'}")
+    if "test_trial" in summary:
+        lines.append(f"  {summary['test_trial']} trial (never seen by the fit): RMSE fitted "
+                     f"{summary['rmse_deg_test_fitted']:.1f} deg, paper {summary['rmse_deg_test_paper']:.1f} deg")
+    lines.append(f"  {'rotation':<22} {'ref':>6} {'paper':>6} {'fitted':>6}  (ROM, deg)")
+    for row in summary["table_i"]:
+        lines.append(f"  {row['rotation']:<22} {row['rom_ref_deg']:6.1f} {row['rom_paper_deg']:6.1f} "
+                     f"{row['rom_fitted_deg']:6.1f}")
+    lines.append(f"  {summary['n_solves']} forward solves, {summary['fit_time_s']:.0f} s")
+    print("\n".join(lines))
+
+
+def _fit_one(subject_id: str, trial: str, options: dict, test_trial: str | None) -> dict:
+    """One subject's fit summary (worker process, one thread; cached)."""
+    from ioc.study.fit import FitOptions, cached_fit_summary
+
+    return cached_fit_summary(subject_id, trial, FitOptions(**options), test_trial, nthreads=1)
+
+
+def _cmd_fit(args: argparse.Namespace) -> int:
+    from dataclasses import asdict
+    from pathlib import Path
+
+    options = _options(args)
+    if args.subject:
+        from ioc.study.fit import fit_subject
+
+        subject = get_subject(args.subject).id
+        print(f"fitting {subject} ({args.trial} trial), method {args.method}...", file=sys.stderr)
+        fit = fit_subject(subject, args.trial, options, args.test_trial, progress=not args.json)
+        summary = fit.summary()
+        if args.out and summary["converged"]:
+            from ioc.outputs.fit import write_fit_outputs
+
+            written = write_fit_outputs(fit, summary, Path(args.out))
+            print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+        elif args.out:
+            print(f"not writing {args.out}: the fitted weights' solve did not converge", file=sys.stderr)
+        print_json(summary) if args.json else _print_fit(summary)
+        return 0 if summary["converged"] else 3
+    from ioc.outputs.cohort import write_cohort
+    from ioc.study.cohort_fit import cohort_table
+    from ioc.study.parallel import map_subjects
+
+    subjects = [s.id for s in cohort(args.cohort)]
+    print(f"fitting {len(subjects)} subjects ({args.trial} trials) on {args.workers} processes...", file=sys.stderr)
+    summaries = map_subjects(_fit_one, subjects, args.workers, trial=args.trial, options=asdict(options),
+                             test_trial=args.test_trial)
+    table, stats = cohort_table(summaries)
+    unconverged = [s["subject"] for s in summaries if not s["converged"]]
+    if args.out and not unconverged:
+        written = write_cohort(summaries, table, stats, Path(args.out))
+        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+    elif args.out:
+        print(f"not writing {args.out}: the final solve did not converge for {', '.join(unconverged)}",
+              file=sys.stderr)
+    if args.json:
+        print_json({"cohort": args.cohort, "trial": args.trial, "method": args.method, **stats,
+                     "subjects": table.to_dict(orient="records"), "fits": summaries})
+    else:
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+        print(json.dumps(stats, indent=2, default=float))
+    return 0 if not unconverged else 3
+
+
+def add_fit(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc fit`."""
+    p = add_command(
+        subparsers, "fit", "fit the six cost weights to a subject's MoCap (KKT, bilevel or both)",
+        "Find the weights a1..a6 that best explain a subject's gait: the KKT-residual QP on the "
+        "reference reconstructed on the model's dynamics, then a bilevel search around FDDP; compare "
+        "the fitted and the paper's weights against the reference. Exit status 3 if the fitted "
+        "weights' forward solve does not converge (then --out writes nothing).",
+        ("ioc fit --subject s07 --out results/s07-fit",
+         "ioc fit --subject s07 --test-trial fast",
+         "ioc fit --cohort paper9 --workers 2 --out results/paper9-fit"),
+    )
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--subject", help="subject id, e.g. s07")
+    who.add_argument("--cohort", choices=COHORTS, help="fit every subject of a cohort, in parallel")
+    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="the walking trial fitted")
+    p.add_argument("--method", default="both", choices=("kkt", "bilevel", "both"),
+                   help="KKT-residual QP, bilevel search, or the search started from the KKT weights")
+    p.add_argument("--test-trial", choices=WALKING_TRIALS, help="predict this trial with the fitted weights")
+    p.add_argument("--max-solves", type=int, default=20, help="bilevel budget of forward solves")
+    p.add_argument("--inner-iterations", type=int, default=60, help="FDDP iterations per bilevel solve")
+    p.add_argument("--max-iterations", type=int, default=400,
+                   help="FDDP iterations of the final solves with the fitted and the paper's weights")
+    p.add_argument("--workers", type=int, default=2, help="parallel processes for --cohort")
+    p.add_argument("--out", help="directory for weights.json, tables and figures")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_fit)
+
+

@@ -1,0 +1,85 @@
+"""The `ioc` command line: the parser of every command group and the exit statuses.
+
+Heavy libraries (numpy, pinocchio, crocoddyl, ...) are imported inside the command functions, so
+that `ioc --help` and `ioc subjects` start at once. A command group is a module of this package
+with `add_<command>(subparsers)` functions. Machine output goes to stdout, human text to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from collections.abc import Sequence
+
+from ioc.cli.common import HelpFormatter
+from ioc.cli.data import add_reference, add_subjects
+from ioc.cli.dev import add_dev
+from ioc.cli.fit import add_fit
+from ioc.cli.simulate import add_report, add_simulate
+from ioc.errors import IocError
+
+EPILOG = """\
+exit status:
+  0    done
+  2    bad input: an unknown subject or weight set, an unreadable c3d or weights file, an
+       invalid option (the message says which and what to do); nothing is written
+  3    a solve did not converge: it is reported, but neither cached nor written to --out
+  130  interrupted (Ctrl-C)
+
+environment:
+  IOC_DATA_DIR   the MoCap data root (participants.csv and the c3d folders);
+                 default: the data shipped with the package
+  IOC_CACHE_DIR  cached references, solutions and fits, keyed by their inputs;
+                 default: ~/.cache/gait-ioc
+
+examples:
+  ioc fit --subject s07                  fit the six weights to s07's normal walking
+  ioc simulate --subject s02 --out r/    the paper's gait for s02, tables and figures
+  ioc report --cohort paper9             Table I over the paper's nine subjects
+"""
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("gait-ioc")
+    except PackageNotFoundError:  # run from a source tree that was never installed
+        return "unknown (not installed)"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of `ioc` and all its commands."""
+    parser = argparse.ArgumentParser(
+        prog="ioc", formatter_class=HelpFormatter, epilog=EPILOG,
+        description="Whole-body gait optimal control (Crocoddyl, CasADi) and inverse optimal control: "
+        "which weighted costs explain a person's walking.",
+    )
+    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    subparsers = parser.add_subparsers(dest="command", metavar="<command>", required=True)
+    for add in (add_subjects, add_reference, add_simulate, add_report, add_fit, add_dev):
+        add(subparsers)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the `ioc` command line and return its exit status."""
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except IocError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        # Output piped into e.g. `head`: silence the flush at interpreter exit, as the
+        # Python docs recommend for SIGPIPE.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The inverse problems: a demonstration to explain, its reconstruction, the KKT-residual and bilevel fits."""

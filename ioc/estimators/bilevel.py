@@ -1,0 +1,225 @@
+"""Bilevel inverse optimal control: search the weights whose forward gait best matches a demonstration.
+
+The outer loop works on log10 of the free weights, by default with Nelder-Mead (scipy):
+derivative-free, because the loss (an angle RMSE of the FDDP solution) is only piecewise smooth
+in the weights when the solves start far from their optimum (FDDP can land in another local
+optimum when a weight moves), and finite-difference gradients over 5 weights cost 6 solves per
+step against Nelder-Mead's 1-2. From an optimum the residuals are smooth, and Gauss-Newton
+(`outer="least-squares"`) converges where Nelder-Mead's budget would not. Every inner solve
+re-weights the one built problem. Every solve starts from one fixed trajectory, never from the best
+so far: the inner solves stop on their budget before FDDP converges, so a chain of warm starts
+would keep improving the gait whatever the weights, and the search would follow the order of its
+evaluations (it did: 6 of the 9 paper9 fits returned the same weights). That trajectory is either
+the best start's solution (`warm_start="start"`: the starts solved from the same cold guess) or the
+demonstration itself (`"demonstration"`): when the demonstration is an optimum of the problem, a
+solve from it at the right weights stays there and at wrong ones moves away, so the truncated solve
+measures what a converged one would, where a cold one measures mostly how far 60 iterations get.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from forward.gait_solver import TH_STOP, WARM_TH_STOP, GaitSolver
+from forward.solution import Solution
+from forward.weights import COST_NAMES, CostWeights
+from ioc.estimators.demonstration import Demonstration
+from ioc.estimators.kkt import FitError, check_free_weights
+
+WARM_STARTS = ("start", "demonstration")
+OUTERS = ("nelder-mead", "least-squares")
+
+
+@dataclass
+class Evaluation:
+    """One inner solve of the outer loop."""
+
+    weights: dict[str, float]
+    loss: float  # the angle RMSE (deg) against the demonstration
+    converged: bool
+    iterations: int
+    solve_time_s: float
+
+
+def angle_residuals(solution: Solution, demonstration: Demonstration) -> np.ndarray:
+    """Simulated minus demonstrated Table I angles (degrees) over the cycle, scaled so their norm is the RMSE."""
+    from ioc.simulation.evaluation import angle_residuals_deg, simulated_angles
+
+    return angle_residuals_deg(simulated_angles(solution, demonstration.problem.model), demonstration.angles_deg)
+
+
+def gait_loss(solution: Solution, demonstration: Demonstration) -> float:
+    """The bilevel loss of a forward solution: its Table I angle RMSE (deg) against the demonstration."""
+    return float(np.linalg.norm(angle_residuals(solution, demonstration)))
+
+
+def check_search_options(outer: str, warm_start: str) -> None:
+    """Raise FitError on an outer method or a warm start the search does not know."""
+    if warm_start not in WARM_STARTS:
+        raise FitError(f"unknown warm_start {warm_start!r}: use one of {', '.join(WARM_STARTS)}")
+    if outer not in OUTERS:
+        raise FitError(f"unknown outer method {outer!r}: use one of {', '.join(OUTERS)}")
+
+
+class BilevelIOC:
+    """Weights whose forward FDDP gait minimises its angle RMSE against the demonstration.
+
+    start: the first weights (e.g. the KKT fit's); extra_starts are evaluated too and the search
+    begins from the best of all. free: the weights searched (the others stay at their start value;
+    the torque weight is held by default, the scale the loss cannot fix). max_solves: the budget of
+    inner forward solves; max_iterations: FDDP iterations per solve; th_stop, warm_th_stop: FDDP's
+    stop tests of the cold solves (the starts) and of the solves from the search's trajectory.
+    warm_start: what every solve starts from, "start" (the best start's cold solution) or
+    "demonstration" (its states and controls). outer: "nelder-mead" on the loss, or
+    "least-squares" (trust-region Gauss-Newton on the angle residuals whose norm is the loss,
+    Jacobian by forward differences of fd_step_decades in log10 weight: one solve per free weight).
+    With assess_identifiability, each free weight is then halved and doubled (2 more solves per
+    weight, outside the budget): a weight is identifiable when that moves the loss by more than
+    min_loss_change of its value. The search builds its own solver on the demonstration's problem
+    and gives the problem back with the weights it had.
+    """
+
+    def __init__(self, start: CostWeights, free: tuple[str, ...] = tuple(n for n in COST_NAMES if n != "a5_torque"),
+                 extra_starts: tuple[CostWeights, ...] = (), max_solves: int = 20, max_iterations: int = 60,
+                 th_stop: float = TH_STOP, warm_th_stop: float = WARM_TH_STOP, step_decades: float = 0.5,
+                 warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
+                 assess_identifiability: bool = True, min_loss_change: float = 0.01, nthreads: int = 2,
+                 progress: bool = True) -> None:
+        self.start = start
+        self.free = tuple(free)
+        self.extra_starts = tuple(extra_starts)
+        self.max_solves = max_solves
+        self.max_iterations = max_iterations
+        self.th_stop = th_stop
+        self.warm_th_stop = warm_th_stop
+        self.step_decades = step_decades
+        self.warm_start = warm_start
+        self.outer = outer
+        self.fd_step_decades = fd_step_decades
+        self.assess_identifiability = assess_identifiability
+        self.min_loss_change = min_loss_change
+        self.nthreads = nthreads
+        self.progress = progress
+
+    def check_options(self) -> None:
+        """Raise FitError on an option the search cannot run with (fit calls it first)."""
+        check_free_weights(self.free)
+        if not all(isinstance(w, CostWeights) for w in (self.start, *self.extra_starts)):
+            raise FitError("start and extra_starts must be CostWeights, e.g. ioc.load_weights('paper')")
+        check_search_options(self.outer, self.warm_start)
+        if self.max_solves < len(self.extra_starts) + 2:
+            raise FitError(f"max_solves={self.max_solves} leaves no room to search: it needs at least "
+                           f"{len(self.extra_starts) + 2}")
+
+    def fit(self, demonstration: Demonstration) -> BilevelIOC:
+        """Search the weights; results in weights_, loss_, history_, n_solves_, solution_."""
+        from scipy.optimize import minimize
+
+        self.check_options()
+        started = time.perf_counter()
+        problem = demonstration.problem
+        given_weights = problem.weights
+        self._solver = GaitSolver(problem, max_iterations=self.max_iterations, th_stop=self.th_stop,
+                                  warm_th_stop=self.warm_th_stop, nthreads=self.nthreads)
+        self.history_: list[Evaluation] = []
+        self._best: tuple[float, Solution | None, CostWeights | None] = (np.inf, None, None)
+        self.demonstration_ = demonstration
+        self._initial = (demonstration.xs, demonstration.us) if self.warm_start == "demonstration" else None
+        try:
+            starts = (self.start, *self.extra_starts)
+            for candidate in starts:
+                self._evaluate(candidate)
+            # Where the search starts: the best of the starts, whose solution every later solve
+            # is warm-started from unless the demonstration is.
+            self.start_loss_, self.start_solution_, self.start_weights_ = self._best
+            if self.warm_start == "start":
+                self._initial = self.start_solution_.trajectory()
+            base = self._best[2].as_dict()
+            # A weight at zero (a KKT bound) starts eight decades under the largest start value,
+            # from where the search can still raise it.
+            largest = {n: max(w.as_dict()[n] for w in starts) for n in COST_NAMES}
+            x0 = np.log10([base[n] if base[n] > 0 else 1e-8 * (largest[n] or 1.0) for n in self.free])
+
+            def weights_at(x: np.ndarray) -> CostWeights:
+                values = dict(base)
+                values.update({n: float(10.0**v) for n, v in zip(self.free, x)})
+                return CostWeights(**values)
+
+            # The start too is solved again from the search's fixed trajectory, so that every
+            # point of the search has had the same iterations.
+            try:
+                if self.outer == "nelder-mead":
+                    simplex = np.vstack([x0] + [x0 + self.step_decades * e for e in np.eye(len(x0))])
+                    minimize(lambda x: self._evaluate(weights_at(x))[0], x0, method="Nelder-Mead",
+                             options={"initial_simplex": simplex, "maxfev": self.max_solves, "xatol": 0.02,
+                                      "fatol": 0.01})
+                else:
+                    self._least_squares(x0, weights_at)
+            except _BudgetSpent:
+                pass
+            self.identifiability_ = self._sensitivity() if self.assess_identifiability else {}
+        finally:
+            problem.set_weights(given_weights)
+            del self._solver
+            if self.progress and sys.stderr.isatty():
+                sys.stderr.write("\n")
+        self.loss_, self.solution_, self.weights_ = self._best
+        self.n_solves_ = len(self.history_)
+        self.fit_time_s_ = time.perf_counter() - started
+        return self
+
+    def _least_squares(self, x0: np.ndarray, weights_at: Callable[[np.ndarray], CostWeights]) -> None:
+        """Trust-region Gauss-Newton (scipy) on the angle residuals over log10 of the free weights."""
+        from scipy.optimize import least_squares
+
+        last: dict[str, np.ndarray] = {}
+
+        def residuals(x: np.ndarray) -> np.ndarray:
+            last["x"], last["r"] = x.copy(), self._evaluate(weights_at(x))[1]
+            return last["r"]
+
+        def jacobian(x: np.ndarray) -> np.ndarray:
+            r0 = last["r"] if np.array_equal(last.get("x"), x) else residuals(x)
+            h = self.fd_step_decades
+            return np.column_stack([(residuals(x + h * e) - r0) / h for e in np.eye(len(x))])
+
+        # xtol 1e-3 of |x| (log10 weights of order 1-5): steps under about 1 % of a weight.
+        least_squares(residuals, x0, jac=jacobian, method="trf", xtol=1e-3, ftol=1e-4)
+
+    def _sensitivity(self) -> dict:
+        """Per free weight: the loss change when it is halved and doubled around the best weights."""
+        best_loss, _, best = self._best
+        out = {}
+        for name in self.free:
+            changes = [self._evaluate(best.scaled({name: f}), spend=False)[0] - best_loss
+                       for f in (0.5, 2.0)]
+            change = max(abs(c) for c in changes)
+            out[name] = {"identifiable": bool(change > self.min_loss_change * best_loss),
+                         "loss_change_half": changes[0], "loss_change_double": changes[1]}
+        return out
+
+    def _evaluate(self, weights: CostWeights, spend: bool = True) -> tuple[float, np.ndarray]:
+        """One inner solve from the search's fixed trajectory (the standard guess before it is set): loss, residuals."""
+        if spend and len(self.history_) >= self.max_solves:
+            raise _BudgetSpent
+        solution = self._solver.solve(weights, initial=self._initial)
+        residuals = angle_residuals(solution, self.demonstration_)
+        loss = float(np.linalg.norm(residuals))
+        self.history_.append(Evaluation(weights.as_dict(), loss, solution.converged, solution.iterations,
+                                        solution.solve_time_s))
+        if loss < self._best[0]:
+            self._best = (loss, solution, weights)
+        if self.progress and sys.stderr.isatty():
+            sys.stderr.write(f"\r  bilevel solve {len(self.history_):3d}/{self.max_solves}  loss {loss:8.3f}  "
+                             f"best {self._best[0]:8.3f}")
+            sys.stderr.flush()
+        return loss, residuals
+
+
+class _BudgetSpent(Exception):
+    """Raised inside the objective to stop scipy when the solve budget is used up."""

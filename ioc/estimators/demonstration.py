@@ -1,0 +1,102 @@
+"""A gait to explain with the forward problem's costs: states and torques on the problem's knots.
+
+The inverse problems never see a c3d: they see a `Demonstration`, the built forward problem of a
+subject's trial together with a trajectory on its knots (the MoCap reference resampled there, or
+a forward solution for the synthetic check) and the angles the bilevel loss compares with. It
+holds no solver: each estimator builds its own on the problem.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+import pinocchio as pin
+
+from ioc.errors import IocError
+
+if TYPE_CHECKING:
+    from forward.gait_problem import GaitProblem
+    from forward.solution import Solution
+    from ioc.mocap.reference import Reference
+    from ioc.simulation.simulate import Simulation
+
+
+class DemonstrationError(IocError):
+    """A trajectory that does not fit the forward problem it is meant to explain."""
+
+
+@dataclass
+class Demonstration:
+    """States (and torques) on every knot of a built forward problem, plus the angles to match."""
+
+    problem: GaitProblem
+    xs: list[np.ndarray]  # one per knot, terminal included; xs[0] is the problem's initial state
+    us: list[np.ndarray]  # one per non-terminal knot (empty for impulse knots)
+    angles_deg: dict[str, np.ndarray]  # on the 0..100 % cycle axis of ioc.simulation.evaluation
+    label: str
+
+    def __post_init__(self) -> None:
+        shooting = self.problem.problem
+        if len(self.xs) != shooting.T + 1 or len(self.us) != shooting.T:
+            raise DemonstrationError(
+                f"{self.label}: {len(self.xs)} states and {len(self.us)} controls for a problem of "
+                f"{shooting.T} knots; the trajectory must come from the same phase plan")
+        for k, (u, model) in enumerate(zip(self.us, shooting.runningModels)):
+            if len(u) != model.nu:
+                raise DemonstrationError(f"{self.label}: knot {k} has {len(u)} controls, its model {model.nu}")
+
+
+def knot_times_s(simulation: Simulation) -> np.ndarray:
+    """The reference time of every knot: each phase's knots spread evenly over its MoCap duration.
+
+    Phase durations are rounded to whole knots, so the knot grid and the reference clock agree
+    at every phase boundary rather than drifting apart over the cycle.
+    """
+    phases, plan = simulation.reference.phases, simulation.plan
+    times = np.empty(len(simulation.problem.knots))
+    seen: dict[int, int] = {}
+    for i, knot in enumerate(simulation.problem.knots):
+        start, end = phases[knot.phase]["start_s"], phases[knot.phase]["end_s"]
+        if knot.kind == "running":
+            j = seen[knot.phase] = seen.get(knot.phase, -1) + 1
+            times[i] = start + (end - start) * j / plan.phases[knot.phase].knots
+        else:  # an impulse opens its phase; the terminal knot closes the last one
+            times[i] = start if knot.kind == "impulse" else end
+    return times
+
+
+def _state_at(model: pin.Model, reference: Reference, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """The reference state (q, v) and joint torques at a time between frames (interpolated)."""
+    f = (t_s - reference.time_s[0]) * reference.rate_hz
+    i = int(np.clip(np.floor(f), 0, len(reference.time_s) - 2))
+    alpha = float(np.clip(f - i, 0.0, 1.0))
+    q = pin.interpolate(model, reference.q[i], reference.q[i + 1], alpha)
+    v = (1 - alpha) * reference.v[i] + alpha * reference.v[i + 1]
+    tau = (1 - alpha) * reference.tau[i, 6:] + alpha * reference.tau[i + 1, 6:]
+    return np.concatenate([q, v]), tau
+
+
+def from_reference(simulation: Simulation) -> Demonstration:
+    """The subject's MoCap reference (IK states, inverse-dynamics torques) on the problem's knots."""
+    from ioc.simulation.evaluation import reference_angles
+
+    reference, model = simulation.reference, simulation.model
+    xs, us = [], []
+    for knot, t in zip(simulation.problem.knots, knot_times_s(simulation)):
+        x, tau = _state_at(model, reference, t)
+        xs.append(x)
+        if knot.kind != "terminal":
+            us.append(tau if knot.kind == "running" else np.zeros(0))
+    xs[0] = np.asarray(simulation.plan.x0, dtype=float)
+    label = f"{reference.subject} {reference.trial} MoCap reference"
+    return Demonstration(simulation.problem, xs, us, reference_angles(reference), label)
+
+
+def from_solution(simulation: Simulation, solution: Solution, label: str) -> Demonstration:
+    """A forward solution of the same problem as the gait to explain (the synthetic check)."""
+    from ioc.simulation.evaluation import simulated_angles
+
+    xs, us = solution.trajectory()
+    return Demonstration(simulation.problem, xs, us, simulated_angles(solution, simulation.model), label)

@@ -1,0 +1,346 @@
+"""KKT-residual inverse optimal control: the weights that make a gait closest to optimal.
+
+If a demonstrated trajectory (x_k, u_k) solves the forward OCP min sum_k l_k(x, u; w) subject to
+x_{k+1} = f_k(x_k, u_k), there are costates lambda_1..lambda_N with
+
+    u_k:  Lu_k(w) + Fu_k' lambda_{k+1}            = 0
+    x_k:  Lx_k(w) + Fx_k' lambda_{k+1} - lambda_k = 0   (k >= 1; lambda_{N+1} = 0)
+
+Both lines are linear in the weights and the costates, with the per-cost gradients and the
+dynamics Jacobians taken from the very action models FDDP solves. The costates are free, so they
+are eliminated exactly (a sparse least-squares projection); the active barriers get multipliers
+>= 0; what is left is a small convex QP, solved with cvxpy. Dynamics gaps of the demonstration
+enter only primal feasibility, which the fit does not use: they are reported (`dynamics_gap_`),
+and a MoCap reference is first reconstructed on the model's dynamics (ioc.estimators.reconstruction).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.linalg import splu
+
+from forward.cost_spec import term_of
+from forward.gait_problem import GaitProblem, ItemGradients, KnotDerivatives
+from forward.weights import COST_NAMES, CostWeights
+from ioc.estimators.demonstration import Demonstration
+from ioc.errors import IocError
+
+# The physical extras that are barriers: inequality constraints in the KKT sense.
+BARRIERS = ("joint_limits", "velocity_limits", "torque_limits", "friction_cone", "floor")
+# An unidentifiable weight is held at its start value if that lies within this many standard
+# errors of its estimate (about 95 %), else at the nearest value that does.
+HOLD_WITHIN_SE = 2.0
+
+
+class FitError(IocError):
+    """An inverse problem that cannot be solved as posed (bad options, failed QP)."""
+
+
+def check_free_weights(free: tuple[str, ...]) -> None:
+    """A FitError unless `free` is a non-empty subset of the six weights."""
+    if not free or any(n not in COST_NAMES for n in free):
+        raise FitError(f"free weights must be a non-empty subset of {', '.join(COST_NAMES)}; got {free}")
+
+
+def dynamics_gap(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray] | None = None) -> float:
+    """Largest |x_{k+1} - f(x_k, u_k)| over the knots (after problem.calc at xs, us if given)."""
+    shooting = problem.problem
+    if us is not None:
+        shooting.calc(xs, us)
+    return max(float(np.max(np.abs(m.state.diff(np.asarray(d.xnext), xs[k + 1]))))
+               for k, (m, d) in enumerate(zip(shooting.runningModels, shooting.runningDatas)))
+
+
+@dataclass
+class Stationarity:
+    """The first-order conditions at a trajectory: rows = G w + e + B lambda."""
+
+    G: np.ndarray  # (rows, 6): d(row)/d(weight) of each of the six costs
+    e: np.ndarray  # (rows,): the physical extras' part, whose weights are fixed
+    B: sp.csr_matrix  # (rows, N * ndx): d(row)/d(costates)
+    component: np.ndarray  # (rows,): 0..ndx-1 for state rows, ndx + j for the j-th control
+    # (rows, n_active): gradient of each barrier item that is active at its knot; with
+    # barriers="multipliers" each gets its own multiplier >= 0 instead of its weight, whose part
+    # of e is C @ barrier_weights.
+    C: sp.csc_matrix
+    barrier_weights: np.ndarray  # (n_active,)
+    dynamics_gap: float  # largest |x_{k+1} - f(x_k, u_k)| over the knots
+    n_knots: int  # costate blocks (one per non-terminal knot)
+
+    def scaled(self, factor: float) -> Stationarity:
+        """The same conditions multiplied by a constant (they have the same solutions)."""
+        return Stationarity(factor * self.G, factor * self.e, factor * self.B, self.component, factor * self.C,
+                            self.barrier_weights, self.dynamics_gap, self.n_knots)
+
+
+def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray],
+                 backend: str = "crocoddyl") -> Stationarity:
+    """Assemble the stationarity conditions of `problem` at (xs, us), per cost term.
+
+    backend: where the derivatives come from, Crocoddyl's calcDiff or the CasADi functions of
+    the same OCP (forward.casadi.derivatives); both must give the same conditions.
+    """
+    if backend == "crocoddyl":
+        knots = _crocoddyl_derivatives(problem, xs, us)
+    elif backend == "casadi":
+        from forward.casadi.derivatives import knot_derivatives
+        from forward.casadi.problem import CasadiGaitProblem
+
+        knots = knot_derivatives(CasadiGaitProblem(problem, build=False), xs, us)
+    else:
+        raise FitError(f"backend={backend!r}: use 'crocoddyl' or 'casadi'")
+    return _assemble(problem, knots, xs)
+
+
+def _crocoddyl_derivatives(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray]) -> list:
+    """Per knot, each item's unweighted gradients (times dt on running knots) and Fx, Fu."""
+    shooting = problem.problem
+    shooting.calc(xs, us)
+    shooting.calcDiff(xs, us)
+    datas = list(shooting.runningDatas) + [shooting.terminalData]
+    out = []
+    for knot, data in zip(problem.knots, datas):
+        if knot.kind == "running":
+            cost_datas, dt = data.differential.costs.costs, problem.plan.dt_s
+        else:  # impulse and terminal knots carry their costs unscaled
+            cost_datas = data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs
+            dt = 1.0
+        items = [ItemGradients(item, factor, dt * np.asarray(cost_datas[item].Lx),
+                               dt * np.asarray(cost_datas[item].Lu) if knot.kind == "running" else np.zeros(0))
+                 for item, factor in knot.costs.multipliers.items()]
+        dynamics = knot.kind != "terminal"
+        out.append(KnotDerivatives(knot.kind, items, np.asarray(data.Fx) if dynamics else None,
+                                   np.asarray(data.Fu) if knot.kind == "running" else None))
+    return out
+
+
+def _assemble(problem: GaitProblem, knots: list, xs: list[np.ndarray]) -> Stationarity:
+    ndx, n = problem.state.ndx, len(knots) - 1
+    item_weights = problem.item_weights()
+    column = {name: i for i, name in enumerate(COST_NAMES)}
+    G_rows, e_rows, components, blocks = [], [], [], []
+    barrier_cols: dict[tuple[int, str], list[tuple[int, np.ndarray]]] = {}
+    row = 0
+    for k, (knot, derivs) in enumerate(zip(problem.knots, knots)):
+        weight = item_weights[k]
+        # x_0 is given, so it has no condition; the terminal knot has no control.
+        grads = [("Lx", ndx)] if k > 0 else []
+        if derivs.Fu is not None:
+            grads.append(("Lu", derivs.Fu.shape[1]))
+        for attr, size in grads:
+            per_cost = np.zeros((size, len(COST_NAMES)))
+            rest = np.zeros(size)
+            for entry in derivs.items:
+                term, grad = term_of(entry.name), getattr(entry, attr)
+                if term in column:
+                    per_cost[:, column[term]] += entry.multiplier * grad
+                else:
+                    rest += weight[entry.name] * grad
+                    if term in BARRIERS and np.any(grad):
+                        barrier_cols.setdefault((k, entry.name), []).append((row, grad))
+            G_rows.append(per_cost)
+            e_rows.append(rest)
+            components.append(np.arange(size) + (0 if attr == "Lx" else ndx))
+            # The costate blocks of these rows: (first row, costate block, matrix).
+            if attr == "Lu":
+                blocks.append((row, k, derivs.Fu.T))
+            else:
+                if k < n:
+                    blocks.append((row, k, derivs.Fx.T))
+                blocks.append((row, k - 1, -np.eye(ndx)))
+            row += size
+    B = sp.lil_matrix((row, n * ndx))
+    for r0, c, block in blocks:
+        B[r0:r0 + block.shape[0], c * ndx:(c + 1) * ndx] = block
+    C = sp.lil_matrix((row, len(barrier_cols)))
+    for j, parts in enumerate(barrier_cols.values()):
+        for r0, grad in parts:
+            C[r0:r0 + len(grad), j] = grad[:, None]
+    weights = np.array([item_weights[k][item] for k, item in barrier_cols])
+    return Stationarity(np.vstack(G_rows), np.concatenate(e_rows), B.tocsr(), np.concatenate(components),
+                        C.tocsc(), weights, dynamics_gap(problem, xs), n)
+
+
+def _row_scale(G: np.ndarray, component: np.ndarray) -> np.ndarray:
+    """Per row, 1 / RMS size of its component's cost gradients, so that no unit dominates.
+
+    Components that almost no cost reaches (most velocity rows) are floored at 1 % of the median
+    component: scaling them up to unit size would amplify what is left of the solver's tolerance.
+    """
+    size = np.linalg.norm(G, axis=1)
+    rms = np.zeros(component.max() + 1)
+    for c in np.unique(component):
+        rms[c] = np.sqrt(np.mean(size[component == c] ** 2))
+    floor = 1e-2 * np.median(rms[rms > 0]) if np.any(rms > 0) else 1.0
+    return 1.0 / np.maximum(rms, floor)[component]
+
+
+@dataclass
+class _Reduced:
+    """The fit after the costates are eliminated: residual = M z + Cm mu + m, z = weights / scale."""
+
+    M: np.ndarray  # (rows, 6) the weights' columns
+    Cm: np.ndarray  # (rows, n_active) the barrier multipliers' columns (unit norm), or (rows, 0)
+    m: np.ndarray
+    scale: np.ndarray
+    gradients: np.ndarray  # row-scaled per-cost gradients before the projection (for relative sizes)
+    costates: object  # (z, mu) -> the least-squares costates (N, ndx)
+    dynamics_gap: float
+
+
+def _reduce(st: Stationarity, start: np.ndarray, multipliers: bool) -> _Reduced:
+    scale = np.where(start > 0, start, 1.0)  # fit z = w / scale: the weights span eight decades
+    Gz = st.G * scale
+    S = _row_scale(Gz, st.component)
+    fixed = st.e - st.C @ st.barrier_weights if multipliers else st.e
+    Gs, es, Bs = S[:, None] * Gz, S * fixed, sp.diags(S) @ st.B
+    Cs = (sp.diags(S) @ st.C).toarray() if multipliers else np.zeros((len(S), 0))
+    Cs = Cs / np.maximum(np.linalg.norm(Cs, axis=0), 1e-300)
+    factor = splu((Bs.T @ Bs).tocsc())
+    columns = np.column_stack([Gs, Cs, es])
+    projected = columns - Bs @ factor.solve(np.asarray(Bs.T @ columns))
+    ndx = st.B.shape[1] // st.n_knots
+    n_w = Gs.shape[1]
+
+    def costates(z: np.ndarray, mu: np.ndarray) -> np.ndarray:
+        return -factor.solve(np.asarray(Bs.T @ (Gs @ z + Cs @ mu + es))).reshape(-1, ndx)
+
+    return _Reduced(projected[:, :n_w], projected[:, n_w:-1], projected[:, -1], scale, Gs, costates,
+                    st.dynamics_gap)
+
+
+def _least_squares(A: np.ndarray, offset: np.ndarray, label: str) -> np.ndarray:
+    """min ||A x + offset||^2 over x >= 0: a convex QP, cvxpy."""
+    import cvxpy as cp
+
+    if A.shape[1] == 0:
+        return np.zeros(0)
+    # The same minimiser from the QP's square-root form: R of a thin QR, (columns + 1) rows.
+    R = np.linalg.qr(np.column_stack([A, offset]), mode="r")
+    x = cp.Variable(A.shape[1], nonneg=True)
+    qp = cp.Problem(cp.Minimize(cp.sum_squares(R[:, :-1] @ x + R[:, -1])))
+    qp.solve(solver=cp.CLARABEL)
+    if qp.status not in ("optimal", "optimal_inaccurate") or x.value is None:
+        raise FitError(f"{label}: the KKT QP is {qp.status}; nothing was fitted")
+    return np.maximum(np.asarray(x.value), 0.0)
+
+
+class KKTResidualIOC:
+    """Weights a1..a6 that make a demonstrated gait closest to a stationary point of the OCP.
+
+    start: the weights the fit starts from and scales by (e.g. `ioc.load_weights("paper")`); free:
+    the weights to fit (the others stay at `start`); normalise: the free weight held at its start
+    value (default the torque weight: the data cannot fix the weights' common scale).
+    barriers: "multipliers" treats each active barrier item (joint limits, friction cones,
+    floor) as the inequality constraint it stands for, with its own multiplier >= 0, so that a
+    reference outside the generic model's joint ranges does not pass for evidence about the six
+    weights; "fixed" keeps the barriers' built-in weights. A weight is identifiable when the data
+    pin it down: its relative standard error (residual noise over the curvature along it, the
+    others, the multipliers and the costates re-fitted) is below `max_relative_error`.
+    Unidentifiable weights are held (at their start value where it lies within HOLD_WITHIN_SE
+    standard errors of the estimate, else at the nearest value that does) and the rest
+    re-fitted, so no value the data do not determine is returned as if they did. backend: the
+    derivatives' source, Crocoddyl's action models or the CasADi functions of the same OCP.
+    """
+
+    def __init__(self, start: CostWeights, free: tuple[str, ...] = COST_NAMES,
+                 normalise: str = "a5_torque", barriers: str = "multipliers",
+                 max_relative_error: float = 0.1, backend: str = "crocoddyl") -> None:
+        self.free = tuple(free)
+        self.backend = backend
+        self.start = start
+        self.normalise = normalise
+        self.barriers = barriers
+        self.max_relative_error = max_relative_error
+
+    def _check(self) -> None:
+        check_free_weights(self.free)
+        if not isinstance(self.start, CostWeights):
+            raise FitError(f"start={self.start!r}: give the six weights to start from, e.g. ioc.load_weights('paper')")
+        if self.normalise not in self.free:
+            raise FitError(f"normalise={self.normalise!r}: use one of the free weights ({', '.join(self.free)})")
+        if self.barriers not in ("multipliers", "fixed"):
+            raise FitError(f"barriers={self.barriers!r}: use 'multipliers' or 'fixed'")
+        if self.backend not in ("crocoddyl", "casadi"):
+            raise FitError(f"backend={self.backend!r}: use 'crocoddyl' or 'casadi'")
+
+    def fit(self, demonstration: Demonstration) -> KKTResidualIOC:
+        """Fit the weights to a demonstration; results in weights_, residual_, identifiability_."""
+        import time
+
+        started = time.perf_counter()
+        self._check()
+        st = stationarity(demonstration.problem, demonstration.xs, demonstration.us, self.backend)
+        self.fit_stationarity(st, demonstration.label)
+        self.demonstration_ = demonstration
+        self.fit_time_s_ = time.perf_counter() - started
+        return self
+
+    def fit_stationarity(self, st: Stationarity, label: str = "demonstration") -> KKTResidualIOC:
+        """Fit the weights to assembled stationarity conditions (what `fit` does after assembling them)."""
+        self._check()
+        w0 = np.array([self.start.as_dict()[n] for n in COST_NAMES])
+        red = _reduce(st, w0, self.barriers == "multipliers")
+        held = {i for i, n in enumerate(COST_NAMES) if n not in self.free or n == self.normalise}
+        var = [i for i in range(len(COST_NAMES)) if i not in held]
+        z, mu = self._solve(red, var, label)
+        self.identifiability_ = self._identifiability(red, var, z, mu)
+        per_weight = self.identifiability_["weights"]
+        unidentified = [i for i in var if not per_weight[COST_NAMES[i]]["identifiable"]]
+        if unidentified:
+            # Held at the start value where the data allow it, else at the allowed value nearest to it:
+            # a weight the data bound to a few units must not go back to a start 1e5 times larger.
+            held_at = {}
+            for i in unidentified:
+                se = per_weight[COST_NAMES[i]]["standard_error"] / red.scale[i]
+                held_at[i] = float(np.clip(1.0, max(z[i] - HOLD_WITHIN_SE * se, 0.0), z[i] + HOLD_WITHIN_SE * se))
+            z, mu = self._solve(red, [i for i in var if i not in unidentified], label, held_at)
+        self.weights_ = CostWeights(**{n: float(v) for n, v in zip(COST_NAMES, z * red.scale)})
+        r = red.M @ z + red.Cm @ mu + red.m
+        size = float(np.linalg.norm(red.gradients @ z))
+        self.residual_ = float(np.linalg.norm(r) / size) if size > 0 else float("inf")
+        self.costates_ = red.costates(z, mu)
+        self.active_barriers_ = int(np.sum(mu > 1e-9))
+        self.dynamics_gap_ = red.dynamics_gap
+        self.unidentifiable_ = [COST_NAMES[i] for i in unidentified]
+        self.at_bound_ = [COST_NAMES[i] for i in var if i not in unidentified and z[i] < 1e-6]
+        return self
+
+    def _solve(self, red: _Reduced, var: list[int], label: str,
+               held_at: dict[int, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """z (all six; those outside `var` at `held_at` or their start value, z = 1) and the barrier multipliers."""
+        z = np.ones(len(COST_NAMES))
+        for i, value in (held_at or {}).items():
+            z[i] = value
+        held = [i for i in range(len(z)) if i not in var]
+        offset = red.m + red.M[:, held] @ z[held]
+        x = _least_squares(np.column_stack([red.M[:, var], red.Cm]), offset, label)
+        z[var] = x[:len(var)]
+        return z, x[len(var):]
+
+    def _identifiability(self, red: _Reduced, var: list[int], z: np.ndarray, mu: np.ndarray) -> dict:
+        """Conditioning of the fit and, per fitted weight, its relative standard error."""
+        if not var:
+            return {"condition_number": float("nan"), "weights": {}}
+        # The multipliers of the barriers in use are re-fitted along with the other weights.
+        A = np.column_stack([red.M[:, var], red.Cm[:, mu > 1e-9]])
+        H = A.T @ A
+        eig = np.linalg.eigvalsh(H[:len(var), :len(var)])
+        residual = red.M @ z + red.Cm @ mu + red.m
+        sigma = float(np.linalg.norm(residual)) / np.sqrt(max(len(residual) - A.shape[1], 1))
+        tiny = 1e-12 * max(float(np.max(np.diag(H))), 1e-300)
+        out = {}
+        for j, i in enumerate(var):
+            others = [o for o in range(A.shape[1]) if o != j]
+            coupled = H[j, others] @ np.linalg.pinv(H[np.ix_(others, others)]) @ H[others, j] if others else 0.0
+            curvature = float(H[j, j] - coupled)
+            size = z[i] if z[i] > 1e-6 else 1.0  # a weight at zero: relative to its start value
+            z_error = sigma / np.sqrt(curvature) if curvature > tiny else float("inf")
+            error = z_error / size
+            out[COST_NAMES[i]] = {"identifiable": bool(error < self.max_relative_error),
+                                  "relative_standard_error": float(error),
+                                  "standard_error": float(z_error * red.scale[i])}
+        return {"condition_number": float(eig[-1] / eig[0]) if eig[0] > 0 else float("inf"), "weights": out}

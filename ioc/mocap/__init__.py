@@ -1,0 +1,1 @@
+"""From a c3d to a Reference: reading, scaling, inverse kinematics, filtering, phases, inverse dynamics."""

@@ -1,0 +1,177 @@
+"""The reference pipeline, from a subject's c3d files to a cached `Reference`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+
+import numpy as np
+import pinocchio as pin
+
+from forward.angles import angles_deg
+from forward.human_model import CONTACT_POINTS
+from ioc.errors import IocError, UnknownTrialError
+from ioc.mocap.filtering import (
+    butter_zero_lag,
+    configuration_derivatives,
+    filter_configurations,
+    filter_plate,
+)
+from ioc.mocap.c3d import PELVIS_MARKERS, Trial, read_trial
+from ioc.mocap.ik import MarkerIK, rigidity_outliers
+from ioc.mocap.inverse_dynamics import assign_plates, inverse_dynamics, plate_delay_s
+from ioc.mocap.phases import detect_cycle
+from ioc.mocap.reference import Reference, ReferenceOptions, cache_key, load_reference, save_reference
+from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel, calibrate
+from ioc.mocap.subjects import Subject, get_subject
+from ioc.paths import cache_dir
+
+# Markers that ride on a segment they do not belong to (scapula on the thorax) cannot anchor the
+# rigidity check of their segment mates.
+_ANCHOR_MIN_WEIGHT = 0.5
+
+
+def calibrate_subject(subject: Subject) -> tuple[SubjectModel, Trial]:
+    """Scale and calibrate the subject's model on its static trial."""
+    path = subject.trial_path("static")
+    static = read_trial(path, require_events=False)
+    markers = {k: np.nanmean(v, axis=0) for k, v in static.markers.items()}
+    sm = calibrate(subject.id, subject.height_m, subject.mass_kg, subject.gender, markers,
+                   f"{subject.id} static trial {path.name}")
+    return sm, static
+
+
+def _initial_pose(model: pin.Model, sm: SubjectModel, static: Trial, trial: Trial) -> np.ndarray:
+    """The static pose moved and turned onto the pelvis of the trial's first frame."""
+    q = np.array(sm.static_q)
+    first = np.nanmean([trial.markers[m][0] for m in PELVIS_MARKERS], axis=0)
+    standing = np.nanmean([static.markers[m][0] for m in PELVIS_MARKERS], axis=0)
+    if not np.isfinite(first).all():
+        raise IocError(f"{trial.path.name}: the pelvis markers are missing in the first frame")
+    q[:3] += first - standing
+    return q
+
+
+def track_markers(sm: SubjectModel, model: pin.Model, static: Trial, trial: Trial,
+                  options: ReferenceOptions) -> dict:
+    """Filtered markers, rigidity gating and the IK over the whole trial."""
+    names = [n for n in sm.markers if n in trial.markers]
+    absent = [n for n in sm.markers if n not in trial.markers]
+    raw = np.stack([trial.markers[n] for n in names], axis=1)
+    filtered = butter_zero_lag(raw, trial.rate_hz, options.cutoff_hz)
+    static_m = np.stack([np.nanmean(static.markers[n], axis=0) for n in names])
+    segments = [sm.markers[n]["segment"] for n in names]
+    anchors = np.array([sm.markers[n]["weight"] >= _ANCHOR_MIN_WEIGHT for n in names])
+    excluded = rigidity_outliers(filtered, static_m, segments, options.rigidity_tolerance_m, anchors)
+    targets = filtered.copy()
+    targets[excluded] = np.nan
+    points = sm.point_targets(model, names)
+    q0 = _initial_pose(model, sm, static, trial)
+    first = MarkerIK(model, points, LOCKED_JOINTS, max_iterations=200, tol=1e-9)
+    q0, _, _ = first.solve_frame(q0, targets[0])
+    ik = MarkerIK(model, points, LOCKED_JOINTS, tol=options.ik_tolerance_rad,
+                  max_iterations=options.ik_max_iterations)
+    start = time.perf_counter()
+    result = ik.solve_trial(q0, targets)
+    ms = (time.perf_counter() - start) * 1e3 / len(targets)
+    return {"names": names, "absent": absent, "q": result.q, "errors": result.errors_m,
+            "excluded": excluded | result.outliers, "ms_per_frame": ms}
+
+
+def contact_point_paths(model: pin.Model, q: np.ndarray) -> dict[str, np.ndarray]:
+    """World trajectories of the heel and toe contact points."""
+    data = model.createData()
+    ids = {n: model.getFrameId(n) for n in CONTACT_POINTS}
+    out = {n: np.empty((len(q), 3)) for n in CONTACT_POINTS}
+    for t, qt in enumerate(q):
+        pin.framesForwardKinematics(model, data, qt)
+        for n, fid in ids.items():
+            out[n][t] = data.oMf[fid].translation
+    return out
+
+
+def stance_masks(time_s: np.ndarray, events) -> dict[str, np.ndarray]:
+    """Per foot, the frames between a strike and the next off (before a first off: in stance)."""
+    out = {}
+    for side, key in (("right", "r"), ("left", "l")):
+        mine = [e for e in events if e.side == key]
+        mask = np.zeros(len(time_s), dtype=bool)
+        state = bool(mine) and mine[0].kind == "off"
+        last = time_s[0] - 1.0
+        for e in mine:
+            sel = (time_s >= last) & (time_s < e.time_s)
+            mask[sel] = state
+            state, last = e.kind == "strike", e.time_s
+        mask[time_s >= last] = state
+        out[side] = mask
+    return out
+
+
+def phase_targets(model: pin.Model, time_s: np.ndarray, q: np.ndarray, phases: list) -> list[dict]:
+    """Each phase as plain data with its end state: CoM, contact-point placements, posture."""
+    data = model.createData()
+    out = []
+    for phase in phases:
+        p = asdict(phase)
+        t = int(np.argmin(np.abs(time_s - phase.end_s)))
+        pin.framesForwardKinematics(model, data, q[t])
+        p["com_m"] = pin.centerOfMass(model, data, q[t]).tolist()
+        p["placements"] = {n: data.oMf[model.getFrameId(n)].homogeneous.tolist() for n in CONTACT_POINTS}
+        p["q_end"] = q[t].tolist()
+        p["end_frame"] = t
+        out.append(p)
+    return out
+
+
+def compute_reference(subject: Subject, trial_name: str, options: ReferenceOptions,
+                      progress: bool = False) -> Reference:
+    """Run the whole pipeline for one subject and walking trial."""
+    sm, static = calibrate_subject(subject)
+    model = sm.build()
+    path = subject.trial_path(trial_name)
+    trial = read_trial(path)
+    tracked = track_markers(sm, model, static, trial, options)
+    q = filter_configurations(model, tracked["q"], trial.rate_hz, options.cutoff_hz)
+    v, a = configuration_derivatives(model, q, trial.rate_hz)
+    points = contact_point_paths(model, q)
+    cycle = detect_cycle(trial.time_s, trial.events, points, trial.plates,
+                         f"{subject.id} {trial_name} trial {path.name}")
+    contact = stance_masks(trial.time_s, trial.events)
+    # Forces filtered as the kinematics are, else impact peaks the smoothed motion lacks show as
+    # residuals (Kristianslund et al. 2012).
+    plates = [filter_plate(plate, trial.rate_hz, options.cutoff_hz) for plate in trial.plates]
+    delay_s = plate_delay_s(model, q, v, a, plates, contact, trial.rate_hz) if options.sync_plates else 0.0
+    if delay_s:
+        plates = [filter_plate(plate, trial.rate_hz, options.cutoff_hz, delay_s) for plate in trial.plates]
+    loads = assign_plates(model, q, plates, contact)
+    dyn = inverse_dynamics(model, q, v, a, loads, contact)
+    cycle_dict = asdict(cycle)
+    cycle_dict["phases"] = phase_targets(model, trial.time_s, q, cycle.phases)
+    grf = {side: {"force_n": ld.force_n, "cop_m": ld.cop_m, "free_moment_nm": ld.free_moment_nm,
+                  "measured": ld.measured} for side, ld in dyn.loads.items()}
+    return Reference(
+        subject=subject.id, trial=trial_name, source=path.name, rate_hz=trial.rate_hz,
+        body_mass_kg=subject.mass_kg, time_s=trial.time_s, q=q, v=v, a=a,
+        marker_names=tracked["names"], marker_errors_m=tracked["errors"],
+        excluded_markers=tracked["excluded"], angles_deg=angles_deg(model, q),
+        contact_points_m=points, grf=grf, tau=dyn.tau, residual_force_n=dyn.residual_force_n,
+        residual_moment_nm=dyn.residual_moment_nm, all_measured=dyn.all_measured,
+        cycle=cycle_dict, subject_model=asdict(sm), ik_ms_per_frame=tracked["ms_per_frame"],
+        absent_markers=tracked["absent"], plate_delay_s=delay_s,
+    )
+
+
+def build_reference(subject_id: str, trial: str = "normal", options: ReferenceOptions | None = None,
+                    use_cache: bool = True, progress: bool = False) -> Reference:
+    """The subject's reference for a trial, read from the cache when the inputs are unchanged."""
+    options = options or ReferenceOptions()
+    subject = get_subject(subject_id)
+    if trial not in ("normal", "fast"):
+        raise UnknownTrialError(f"unknown walking trial {trial!r} for {subject_id}: use 'normal' or 'fast'")
+    key = cache_key(subject, trial, options)
+    path = cache_dir() / "reference" / f"{subject.id}_{trial}_{key[:20]}.npz"
+    if use_cache and path.exists():
+        return load_reference(path)
+    ref = compute_reference(subject, trial, options, progress=progress)
+    save_reference(ref, path)
+    return ref

@@ -1,0 +1,117 @@
+"""The results page of the documentation, rendered from the files measured runs wrote.
+
+Its numbers come only from what `ioc report --out` (report.json), `ioc fit --out` (fit.json) and
+`ioc dev bench --json` wrote, with the version and commit of the code that ran: regenerated, the
+page cannot drift from the code; hand-edited, it would.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+from pathlib import Path
+
+from ioc.atomic import write_file
+from ioc.errors import IocError
+from ioc.mocap.subjects import COHORTS
+from ioc.study.table_i import CHECKS
+
+HEADER = ("# Results\n\n*Written by `ioc dev results` from measured runs ({provenance}); do not edit "
+          "by hand: rerun the command each section names, then `ioc dev results` on their outputs.*\n")
+
+
+def write_results_page(report_dirs: list[Path], fit_dirs: list[Path], bench_json: Path | None,
+                       out: Path) -> Path:
+    """Render the page from report and fit output directories and a bench JSON; written whole or not at all."""
+    if not report_dirs and not fit_dirs and bench_json is None:
+        raise IocError("nothing to render: give --report, --fit or --bench (the outputs of measured runs)")
+    sections = [HEADER.format(provenance=_provenance())]
+    sections += [_report_section(_read_json(d / "report.json", "ioc report --out"), d) for d in report_dirs]
+    sections += [_fit_section(_read_json(d / "fit.json", "ioc fit --out")) for d in fit_dirs]
+    if bench_json is not None:
+        sections.append(_bench_section(_read_json(bench_json, "ioc dev bench --json")))
+    text = "\n".join(sections)
+    write_file(out, lambda tmp: tmp.write_text(text))
+    return out
+
+
+def _read_json(path: Path, written_by: str):
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise IocError(f"{path} does not exist: give a directory (or file) that `{written_by}` wrote") from None
+    except json.JSONDecodeError as error:
+        raise IocError(f"{path} is not valid JSON ({error}): rerun `{written_by}`") from None
+
+
+def _provenance() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        release = f"gait-ioc {version('gait-ioc')}"
+    except PackageNotFoundError:
+        release = "gait-ioc (not installed)"
+    root = Path(__file__).resolve().parents[2]
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty"], capture_output=True,
+                                text=True, timeout=10, check=True).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return release
+    return f"{release}, commit {commit}"
+
+
+def _table(header: tuple[str, ...], rows: list[tuple]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + " --- |" * len(header)]
+    lines += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return "\n".join(lines) + "\n"
+
+
+def _report_section(report: dict, directory: Path) -> str:
+    subjects = report["subjects"]
+    n_converged = len(report["converged"])
+    who = f"--cohort {report['cohort']}" if report["cohort"] in COHORTS else f"--subjects {report['cohort']}"
+    command = (f"ioc report {who} --trial {report['trial']} --weights {report['weights_name']} --dt {report['dt_s']} "
+               f"--max-iterations {report['max_iterations']} --out {directory.name}")
+    text = [f"## {report['title']}\n",
+            f"`{command}`: {n_converged}/{len(subjects)} converged. Table I difference (the paper's "
+            f"|mean sim − mean ref| per rotation) **{report['table_i_difference_deg']:.1f}°**; mean over subjects "
+            f"of |ROM sim − ROM ref| **{report['mean_abs_rom_diff_deg']:.1f}°**.\n"]
+    text.append(_table(("rotation", "simulation (deg)", "reference (deg)", "difference (deg)", "t-test p",
+                        "Shapiro-Wilk p"),
+                       [(r["rotation"], f"{r['sim_mean_deg']:.1f} ± {r['sim_sd_deg']:.1f}",
+                         f"{r['ref_mean_deg']:.1f} ± {r['ref_sd_deg']:.1f}", f"{r['diff_mean_deg']:+.1f}",
+                         f"{r['t_test_p']:.3f}", f"{r['shapiro_p']:.3f}") for r in report["table"]]))
+    rows = []
+    for name, (column, passes) in CHECKS.items():
+        values = [s[column] for s in subjects]
+        failing = [s["subject"] for s in subjects if not passes(s[column])]
+        rows.append((name, f"{len(subjects) - len(failing)}/{len(subjects)}",
+                     f"{min(values):.3g} .. {max(values):.3g}", ", ".join(failing) or "-"))
+    text.append("\n" + _table(("check", "pass", "range over subjects", "failing"), rows))
+    unconverged = [(s["subject"], s["iterations"], s["reason"]) for s in subjects if not s["converged"]]
+    if unconverged:
+        text.append("\nNot converged: " + "; ".join(f"{s} ({i} iterations: {r})" for s, i, r in unconverged) + ".\n")
+    return "\n".join(text)
+
+
+def _fit_section(fit: dict) -> str:
+    kkt = fit.get("kkt_weights") or {}
+    rows = [(name, f"{fit['paper_weights'][name]:.3g}", f"{kkt[name]:.3g}" if name in kkt else "-",
+             f"{fit['weights'][name]:.3g}") for name in fit["weights"]]
+    text = [f"## `ioc fit --subject {fit['subject']} --trial {fit['trial']} --method {fit['method']}`\n",
+            f"Weights the fit chose: {fit['chosen']}; KKT relative residual {fit['kkt_residual']:.3g}."
+            if fit.get("kkt_residual") is not None else f"Weights the fit chose: {fit['chosen']}.",
+            f"Final solve {'converged' if fit['converged'] else 'NOT converged'}; {fit['n_solves']} forward "
+            f"solves, {fit['fit_time_s']:.0f} s. Angle RMSE of the 12 Table I rotations: fitted "
+            f"**{fit['rmse_deg_fitted']:.2f}°**, paper {fit['rmse_deg_paper']:.2f}°; mean |ROM difference|: "
+            f"fitted {fit['mean_abs_rom_diff_fitted_deg']:.2f}°, paper {fit['mean_abs_rom_diff_paper_deg']:.2f}°.\n",
+            _table(("weight", "paper", "KKT", "fitted"), rows)]
+    return "\n".join(text)
+
+
+def _bench_section(rows: list[dict]) -> str:
+    def value(v: float) -> str:
+        return f"{v:.3f}" if v == 0 or abs(v) >= 0.01 else f"{v:.2e}"
+
+    return "## `ioc dev bench`\n\n" + _table(("what", "value", "unit"),
+                                             [(r["what"], value(r["value"]), r["unit"]) for r in rows])

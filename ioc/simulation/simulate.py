@@ -1,0 +1,198 @@
+"""Forward simulation of a subject's gait cycle with given weights: set-up, solve, cache, report."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import sys
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from forward.solution import Solution
+from forward.weights import CostWeights, PhysicalWeights
+from ioc.atomic import write_npz
+from ioc.paths import cache_dir
+
+if TYPE_CHECKING:  # the solver stack is imported only when a simulation is built
+    import pinocchio as pin
+
+    from forward.gait_problem import GaitProblem
+    from forward.gait_solver import GaitSolver
+    from forward.limits import JointLimits
+    from forward.phase_plan import PhasePlan
+    from ioc.mocap.reference import Reference
+
+FORWARD_VERSION = 7
+# Where IPOPT starts: FDDP's solution (as the fddp backend gives it), or FDDP's cold guess.
+IPOPT_STARTS = ("fddp", "guess")
+
+
+@dataclass
+class Simulation:
+    """Everything built once for a subject's trial: reference, model, plan, problem and solver."""
+
+    reference: Reference
+    model: pin.Model
+    plan: PhasePlan
+    problem: GaitProblem
+    solver: GaitSolver
+    reference_key: str
+
+    def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
+              progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
+        """Solve with these weights (the problem is re-weighted, never rebuilt): warm, or cold as GaitSolver does."""
+        show = progress and sys.stderr.isatty()  # a \r-updated line is noise in a log file
+        callback = progress_callback() if show else None
+        return self.solver.solve(weights, warm=warm, callback=callback, initial=initial)
+
+    def report(self, solution: Solution) -> dict:
+        """The evaluation of a solution against this reference."""
+        from ioc.simulation.evaluation import evaluate
+
+        return evaluate(solution, self.reference, self.problem.model, self.plan, self.problem.physical.friction_mu,
+                        self.problem.limits)
+
+
+def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
+                     max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None) -> Simulation:
+    """Reference (cached, or the one given), scaled model, phase plan and the FDDP problem for one trial."""
+    from forward.gait_solver import GaitSolver
+    from ioc.simulation.gait_plan import plan_from_reference
+    from ioc.mocap.pipeline import build_reference
+    from ioc.mocap.reference import ReferenceOptions, cache_key
+    from ioc.mocap.subjects import get_subject
+    from ioc.assets import joint_limits
+
+    reference = reference or build_reference(subject_id, trial)
+    model = reference.model()
+    limits = joint_limits(model, reference.body_mass_kg)
+    plan = plan_from_reference(reference, dt_s, limits)
+    problem = gait_problem(model, plan, weights, reference.body_mass_kg, limits)
+    solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
+    key = cache_key(get_subject(subject_id), trial, ReferenceOptions())
+    return Simulation(reference, model, plan, problem, solver, key)
+
+
+def gait_problem(model: pin.Model, plan: PhasePlan, weights: CostWeights, mass_kg: float,
+                 limits: JointLimits | None = None) -> GaitProblem:
+    """The paper's OCP on a plan with the shipped model data: posture profile, admissible sets (read here unless given), physical terms."""
+    from forward.gait_problem import GaitProblem
+    from ioc.assets import joint_limits, posture_final_factor, posture_profile
+
+    return GaitProblem(model, plan, weights, PhysicalWeights(), posture_final_factor(),
+                       posture=posture_profile(model), limits=limits or joint_limits(model, mass_kg))
+
+
+def solution_key(sim: Simulation, weights: CostWeights) -> str:
+    """Hash of everything a solution depends on."""
+    import crocoddyl
+
+    problem = sim.problem
+    # The admissible sets as the OCP reads them: bounds where the barriers start, the posture profile.
+    admissible = [np.asarray(getattr(problem.admissible, f.name)).tolist() for f in fields(problem.admissible)]
+    payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(problem.physical),
+               problem.posture_final_factor, admissible, sim.solver.max_iterations, sim.solver.th_stop,
+               FORWARD_VERSION, crocoddyl.__version__]
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
+             max_iterations: int = 1000, use_cache: bool = True, progress: bool = False,
+             nthreads: int = 2) -> tuple[Simulation, Solution]:
+    """Solve the subject's cycle from the standard guess; a converged solution is cached."""
+    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads)
+    return sim, cached_solve(sim, weights, use_cache, progress)
+
+
+def cached_solve(sim: Simulation, weights: CostWeights, use_cache: bool = True, progress: bool = False) -> Solution:
+    """FDDP from the standard guess, or the cached solution of the same inputs; a converged one is cached."""
+    key = solution_key(sim, weights)
+    path = cache_dir() / "simulation" / f"{sim.reference.subject}_{sim.reference.trial}_{key[:20]}.npz"
+    if use_cache and path.exists():
+        return load_solution(path)
+    solution = sim.solve(weights, progress=progress)
+    if solution.converged:
+        save_solution(solution, path)
+    return solution
+
+
+def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
+                   max_iterations: int = 1000, constraints: str = "soft", use_cache: bool = True,
+                   start: str = "fddp") -> tuple[Simulation, Solution, dict]:
+    """The same OCP by CasADi multiple shooting and IPOPT, from an FDDP solution or from FDDP's guess.
+
+    From the guess IPOPT can end in a far worse local optimum than FDDP's (measured on s02), so
+    by default FDDP solves first (or its cached solution is read) and IPOPT refines that.
+    Returns the simulation, the solution and IPOPT's extras (status, largest constraint
+    violation, active inequalities, start); a converged solution is cached with its extras. An
+    NLP larger than the machine's memory is refused before anything is built.
+    """
+    from forward.casadi.problem import CasadiGaitProblem, NlpTooLarge, check_memory
+    from ioc.errors import IocError
+    from ioc.simulation.gait_plan import plan_from_reference
+    from ioc.mocap.pipeline import build_reference
+
+    reference = build_reference(subject_id, trial)
+    try:
+        check_memory(plan_from_reference(reference, dt_s).n_action_models)
+    except NlpTooLarge as exc:
+        raise IocError(f"{subject_id} {trial}: {exc}") from exc
+    if start not in IPOPT_STARTS:
+        raise IocError(f"unknown IPOPT start {start!r}: use one of {', '.join(IPOPT_STARTS)}")
+    sim = build_simulation(subject_id, trial, weights, dt_s, reference=reference)
+    key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}-{start}"
+    path = cache_dir() / "simulation" / f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+    extras_path = path.with_suffix(".json")
+    if use_cache and path.exists() and extras_path.exists():
+        return sim, load_solution(path), json.loads(extras_path.read_text())
+    warm = None if start == "guess" else cached_solve(sim, weights, use_cache)
+    nlp = CasadiGaitProblem(sim.problem, constraints, max_iterations=max_iterations)
+    result = nlp.solve(weights, warm=warm)
+    extras = {"backend": "casadi", "constraints": constraints, "ipopt_start": start,
+              "ipopt_status": result.status, "constraint_violation_max": result.constraint_violation_max,
+              "active_constraints": result.active_constraints}
+    if warm is not None:
+        extras.update(start_cost=warm.cost, start_converged=warm.converged)
+    if result.solution.converged:
+        from ioc.atomic import write_file
+
+        save_solution(result.solution, path)
+        write_file(extras_path, lambda tmp: tmp.write_text(json.dumps(extras)))
+    return sim, result.solution, extras
+
+
+_ARRAYS = ("time_s", "xs", "us", "phase_index")
+_HEADER = ("kinds", "contacts", "cost_terms", "converged", "iterations", "stop", "solve_time_s",
+           "dynamics_gap_max", "reason", "nq")
+
+
+def save_solution(solution: Solution, path: Path) -> None:
+    """One .npz (arrays + JSON header), written to a temporary file and renamed."""
+    arrays = {k: getattr(solution, k) for k in _ARRAYS}
+    arrays.update({f"force:{p}": f for p, f in solution.forces_n.items()})
+    write_npz(path, {k: getattr(solution, k) for k in _HEADER}, arrays)
+
+
+def load_solution(path: Path) -> Solution:
+    """Read a solution written by `save_solution`."""
+    with np.load(path, allow_pickle=False) as z:
+        header = json.loads(str(z["header"]))
+        arrays = {k: z[k] for k in _ARRAYS}
+        forces = {k.split(":", 1)[1]: z[k] for k in z.files if k.startswith("force:")}
+    return Solution(forces_n=forces, **arrays, **header)
+
+
+def progress_callback():
+    """A Crocoddyl callback writing a one-line FDDP progress report on stderr."""
+    import crocoddyl
+
+    class FddpProgress(crocoddyl.CallbackAbstract):
+        def __call__(self, solver) -> None:
+            sys.stderr.write(f"\r  FDDP iteration {solver.iter:4d}  cost {solver.cost:12.6g}  "
+                             f"stop {solver.stop:9.3g}")
+            sys.stderr.flush()
+
+    return FddpProgress()

@@ -1,0 +1,223 @@
+"""`ioc fit`: a subject's weights from its MoCap (KKT, then bilevel), against the paper's weights.
+
+KKT works on the reference reconstructed on the model's dynamics; the bilevel search starts from
+the better of the KKT weights and the paper's, and its best
+weights are re-solved with the full FDDP budget. A converged fit's summary is cached, keyed by
+everything it depends on.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from forward.angles import TABLE_I
+from forward.weights import CostWeights
+from ioc.errors import IocError
+
+if TYPE_CHECKING:
+    from forward.solution import Solution
+    from ioc.estimators.bilevel import BilevelIOC
+    from ioc.estimators.kkt import KKTResidualIOC
+    from ioc.estimators.reconstruction import Reconstruction
+    from ioc.simulation.simulate import Simulation
+
+FIT_METHODS = ("kkt", "bilevel", "both")
+SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexion"), ("knee", "flexion"),
+                                                                   ("ankle", "dorsiflexion")))
+FIT_VERSION = 4
+PAPER = "paper"
+
+
+@dataclass(frozen=True)
+class FitOptions:
+    """Options of a subject's fit (part of its cache key)."""
+
+    method: str = "both"
+    max_solves: int = 20  # bilevel inner solves
+    inner_iterations: int = 60  # FDDP iterations per bilevel solve
+    final_iterations: int = 400  # FDDP iterations of the final solves (fitted and paper weights)
+    reconstruction_iterations: int = 200  # FDDP iterations of the MoCap reference's reconstruction
+    outer: str = "nelder-mead"  # the bilevel's outer method (ioc.estimators.bilevel.OUTERS)
+    warm_start: str = "start"  # the bilevel's solves from the start's solution, or the reconstructed MoCap
+
+    def __post_init__(self) -> None:
+        if self.method not in FIT_METHODS:
+            raise IocError(f"unknown fit method {self.method!r}: use one of {', '.join(FIT_METHODS)}")
+        if self.method != "kkt":
+            from ioc.estimators.bilevel import check_search_options
+
+            check_search_options(self.outer, self.warm_start)
+
+
+@dataclass
+class SubjectFit:
+    """A subject's fitted weights, the gaits they and the paper's weights give, and how they compare."""
+
+    subject: str
+    trial: str
+    options: FitOptions
+    simulation: Simulation
+    paper_weights: CostWeights
+    weights: CostWeights
+    fitted: Solution
+    paper: Solution
+    kkt: KKTResidualIOC | None = None
+    bilevel: BilevelIOC | None = None
+    reconstruction: Reconstruction | None = None
+    final_losses: dict = field(default_factory=dict)  # loss of each final candidate, full FDDP budget
+    chosen: str = "fitted"  # which candidate the weights are: fitted, start (of the search) or paper
+    fit_time_s: float = 0.0
+    test: dict = field(default_factory=dict)
+
+    def curves(self) -> dict[str, dict[str, np.ndarray]]:
+        """Table I angles on the cycle axis of the reference, the paper-weight and the fitted gait."""
+        from ioc.simulation.evaluation import reference_angles, simulated_angles
+
+        model = self.simulation.model
+        gaits = (("reference", reference_angles(self.simulation.reference)),
+                 ("paper", simulated_angles(self.paper, model)), ("fitted", simulated_angles(self.fitted, model)))
+        return {gait: {n: a[n] for n in TABLE_I} for gait, a in gaits}
+
+    def summary(self) -> dict:
+        """Everything `ioc fit --json` prints."""
+        fitted, paper = self.simulation.report(self.fitted), self.simulation.report(self.paper)
+        out = {
+            "subject": self.subject, "trial": self.trial, "method": self.options.method,
+            "weights": self.weights.as_dict(), "paper_weights": self.paper_weights.as_dict(),
+            "converged": bool(self.fitted.converged), "reason": self.fitted.reason,
+            "rmse_deg_fitted": fitted["rmse_deg"], "rmse_deg_paper": paper["rmse_deg"],
+            "mean_abs_rom_diff_fitted_deg": fitted["mean_abs_rom_diff_deg"],
+            "mean_abs_rom_diff_paper_deg": paper["mean_abs_rom_diff_deg"],
+            "table_i": [{"rotation": n, "rom_ref_deg": fitted["rom_ref_deg"][n],
+                         "rom_paper_deg": paper["rom_sim_deg"][n], "rom_fitted_deg": fitted["rom_sim_deg"][n]}
+                        for n in TABLE_I],
+            "physics_fitted": {k: fitted[k] for k in ("min_normal_force_n", "max_friction_cone_violation_n",
+                                                       "min_swing_clearance_m", "max_abs_torque_nm_per_kg")},
+            "com_error_max_m": {"fitted": fitted["com_error_m"]["max"], "paper": paper["com_error_m"]["max"]},
+            "final_losses": self.final_losses, "chosen": self.chosen,
+            "kkt_residual": None, "identifiability": None, "n_solves": 1, "fit_time_s": self.fit_time_s,
+            "curves": {gait: {n: a.tolist() for n, a in angles.items() if n in SAGITTAL_ANGLES}
+                       for gait, angles in self.curves().items()},
+            **self.test,
+        }
+        if self.kkt is not None:
+            out.update(kkt_weights=self.kkt.weights_.as_dict(), kkt_residual=self.kkt.residual_,
+                       identifiability=self.kkt.identifiability_, kkt_unidentifiable=self.kkt.unidentifiable_,
+                       kkt_at_bound=self.kkt.at_bound_, kkt_fit_time_s=self.kkt.fit_time_s_)
+        if self.reconstruction is not None:
+            r = self.reconstruction
+            out["reconstruction"] = {"raw_dynamics_gap": r.raw_dynamics_gap, "dynamics_gap": r.dynamics_gap,
+                                     "angle_rmse_deg": r.angle_rmse_deg,
+                                     "converged": r.converged, "iterations": r.iterations}
+        if self.bilevel is not None:
+            # The search's solves plus the final full solves (the paper's was solved before the search).
+            final_solves = len(self.final_losses) - ("paper" in self.final_losses)
+            out.update(n_solves=self.bilevel.n_solves_ + final_solves, bilevel_start_loss=self.bilevel.start_loss_,
+                       bilevel_loss=self.bilevel.loss_, bilevel_identifiability=self.bilevel.identifiability_,
+                       bilevel_history=[asdict(e) for e in self.bilevel.history_])
+        return out
+
+
+def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | None = None,
+                test_trial: str | None = None, nthreads: int = 2, progress: bool = False) -> SubjectFit:
+    """Fit the six weights to one subject's trial and simulate both weight sets."""
+    from ioc.assets import load_weights
+    from ioc.estimators.bilevel import BilevelIOC, gait_loss
+    from ioc.estimators.demonstration import from_reference
+    from ioc.estimators.kkt import KKTResidualIOC
+    from ioc.estimators.reconstruction import reconstruct
+    from ioc.simulation.simulate import simulate
+
+    options = options or FitOptions()
+    if test_trial == trial:
+        raise IocError(f"--test-trial {test_trial} is the trial the weights are fitted on; a test trial must be "
+                       "one the fit never sees (use the other of normal and fast)")
+    started = time.perf_counter()
+    # The named weight sets are read once, here: the estimators are given weights, not names.
+    paper = load_weights(PAPER)
+    sim, paper_solution = simulate(subject_id, trial, paper, max_iterations=options.final_iterations,
+                                   nthreads=nthreads)
+    demonstration = from_reference(sim)
+    kkt = reconstruction = bilevel = None
+    kkt_fitted, searched = options.method in ("kkt", "both"), options.method in ("bilevel", "both")
+    if kkt_fitted or (searched and options.warm_start == "demonstration"):
+        reconstruction = reconstruct(demonstration, paper_solution, options.reconstruction_iterations,
+                                     nthreads=nthreads)
+    if kkt_fitted:
+        kkt = KKTResidualIOC(start=paper).fit(reconstruction.demonstration)
+        weights = kkt.weights_
+    if searched:
+        # From the KKT weights, and from the paper's too (the search keeps the better).
+        first, extra = (kkt.weights_, (paper,)) if kkt is not None else (paper, ())
+        bilevel = BilevelIOC(start=first, extra_starts=extra, max_solves=options.max_solves,
+                             max_iterations=options.inner_iterations, outer=options.outer,
+                             warm_start=options.warm_start, nthreads=nthreads, progress=progress)
+        # Solves start from the MoCap reconstructed on the model's dynamics; the loss is against the MoCap.
+        bilevel.fit(reconstruction.demonstration if options.warm_start == "demonstration" else demonstration)
+        weights = bilevel.weights_
+    # Every candidate is solved as the paper's weights are, from the standard guess with the same
+    # budget: a warm start from the search would add its iterations to the fitted gait only.
+    candidates = {"fitted": (weights, sim.solve(weights))}
+    if bilevel is not None:
+        # The search judged solves of options.inner_iterations; with the full budget the ranking
+        # can change, so the search's start and the paper's weights are judged the same way and
+        # the best is kept: the fit is never worse than where it started, or than the paper.
+        if bilevel.start_weights_ != weights:
+            candidates["start"] = (bilevel.start_weights_, sim.solve(bilevel.start_weights_))
+        candidates["paper"] = (paper, paper_solution)
+    losses = {k: gait_loss(solution, demonstration) for k, (_, solution) in candidates.items()}
+    chosen = min(losses, key=losses.get)
+    weights, fitted = candidates[chosen]
+    result = SubjectFit(subject_id, trial, options, sim, paper, weights, fitted, paper_solution, kkt, bilevel,
+                        reconstruction, final_losses=losses, chosen=chosen)
+    if test_trial:
+        result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads)
+    result.fit_time_s = time.perf_counter() - started
+    return result
+
+
+def transfer(subject_id: str, trial: str, weights: CostWeights, paper_weights: CostWeights, max_iterations: int,
+             nthreads: int) -> dict:
+    """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
+    from ioc.simulation.simulate import simulate
+
+    sim, paper = simulate(subject_id, trial, paper_weights, max_iterations=max_iterations, nthreads=nthreads)
+    _, fitted = simulate(subject_id, trial, weights, max_iterations=max_iterations, nthreads=nthreads)
+    return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],
+            "rmse_deg_test_paper": sim.report(paper)["rmse_deg"], "test_converged": bool(fitted.converged)}
+
+
+def fit_key(subject_id: str, trial: str, options: FitOptions, test_trial: str | None) -> str:
+    """Hash of everything a fit's summary depends on."""
+    import crocoddyl
+
+    from ioc.mocap.reference import ReferenceOptions, cache_key
+    from ioc.simulation.simulate import FORWARD_VERSION
+    from ioc.mocap.subjects import get_subject
+    from ioc.assets import weight_sets
+
+    payload = [cache_key(get_subject(subject_id), trial, ReferenceOptions()), asdict(options), test_trial,
+               weight_sets(), FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
+    return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
+
+
+def cached_fit_summary(subject_id: str, trial: str = "normal", options: FitOptions | None = None,
+                       test_trial: str | None = None, nthreads: int = 1) -> dict:
+    """A fit's summary from the cache, or fitted now (and cached when it converged)."""
+    from ioc.atomic import json_safe, write_file
+    from ioc.paths import cache_dir
+
+    options = options or FitOptions()
+    path = cache_dir() / "fit" / f"{subject_id}_{trial}_{fit_key(subject_id, trial, options, test_trial)[:20]}.json"
+    if path.exists():
+        return json.loads(path.read_text())
+    summary = fit_subject(subject_id, trial, options, test_trial, nthreads).summary()
+    if summary["converged"]:
+        write_file(path, lambda tmp: tmp.write_text(json.dumps(json_safe(summary))))
+    return summary

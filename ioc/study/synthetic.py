@@ -1,0 +1,87 @@
+"""`ioc dev validate-synthetic`: both estimators on a gait whose weights are known.
+
+The paper's weights (or another shipped set), each multiplied by a log-uniform factor in
+[0.3, 3] (fixed seed), generate a forward gait on the subject's problem; that gait is then the
+demonstration, and both fits start from the unscaled set. The torque weight
+is the normaliser, so its factor is drawn but fixed at the truth for both fits.
+
+FDDP alone leaves a full cycle short of its optimum (it stalls near stop 1e-3), and the KKT
+conditions hold only as well as the solve converged; so by default IPOPT (the same OCP in CasADi,
+exact Hessian) polishes FDDP's gait to a true stationary point before the fits see it.
+
+The bilevel search runs by default as the gait allows here: its solves start from the
+demonstration (an optimum of the problem, so a solve at the true weights stays on it) and a
+Gauss-Newton outer step fits the angle residuals. `ioc fit` keeps Nelder-Mead from the start's
+cold solution, because a MoCap demonstration is no optimum: searched from its reconstruction, s07's
+fitted weights gave a cold-solved gait 12.3 degrees from the MoCap against 7.4.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from forward.weights import COST_NAMES, CostWeights
+
+FACTOR_RANGE = (0.3, 3.0)
+# The KKT conditions hold only as well as the solves converged: cold and warm alike.
+TH_STOP = 1e-9
+
+
+def true_weights(seed: int = 0, base: str = "paper") -> CostWeights:
+    """A weight set's weights (default the paper's) times log-uniform factors in FACTOR_RANGE."""
+    from ioc.assets import load_weights
+
+    rng = np.random.default_rng(seed)
+    low, high = np.log(FACTOR_RANGE)
+    factors = np.exp(rng.uniform(low, high, len(COST_NAMES)))
+    return load_weights(base).scaled(dict(zip(COST_NAMES, factors)))
+
+
+def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "paper", max_solves: int = 60,
+                       max_iterations: int = 1000, progress: bool = False, polish: bool = True,
+                       polish_iterations: int = 500, outer: str = "least-squares",
+                       warm_start: str = "demonstration") -> dict:
+    """Simulate with known weights (FDDP, then IPOPT's polish), fit KKT and bilevel, compare with the truth."""
+    from ioc.assets import load_weights
+    from ioc.estimators.bilevel import BilevelIOC
+    from ioc.estimators.demonstration import from_solution
+    from ioc.estimators.kkt import KKTResidualIOC
+    from ioc.simulation.simulate import build_simulation
+
+    truth = true_weights(seed, base)
+    start = load_weights(base)
+    start = start.scaled({"a5_torque": truth.a5_torque / start.a5_torque})
+    bilevel = BilevelIOC(start=start, max_solves=max_solves, th_stop=TH_STOP, warm_th_stop=TH_STOP, outer=outer,
+                         warm_start=warm_start, progress=progress)
+    bilevel.check_options()  # before minutes of forward solves
+    sim = build_simulation(subject_id, "normal", truth, max_iterations=max_iterations)
+    sim.solver.th_stop = sim.solver.warm_th_stop = TH_STOP
+    solution = sim.solve()
+    polished = {}
+    if polish:
+        from forward.casadi.problem import CasadiGaitProblem
+
+        result = CasadiGaitProblem(sim.problem, "soft", max_iterations=polish_iterations).solve(truth, warm=solution)
+        ipopt = result.solution
+        # An unfinished IPOPT iterate may break the dynamics; then FDDP's gait stays the demonstration.
+        used = ipopt.dynamics_gap_max < 1e-6 and ipopt.cost < solution.cost
+        polished = {"ipopt_status": result.status, "iterations": ipopt.iterations, "used": used,
+                    "solve_time_s": ipopt.solve_time_s, "cost_fddp": solution.cost, "cost": ipopt.cost,
+                    "dynamics_gap_max": ipopt.dynamics_gap_max}
+        solution = ipopt if used else solution
+    demonstration = from_solution(sim, solution, f"{subject_id} synthetic gait (seed {seed})")
+    kkt = KKTResidualIOC(start=start).fit(demonstration)
+    bilevel.fit(demonstration)
+    rows = {}
+    for name in COST_NAMES:
+        true, k, b = truth.as_dict()[name], kkt.weights_.as_dict()[name], bilevel.weights_.as_dict()[name]
+        k_id = kkt.identifiability_["weights"].get(name, {}).get("identifiable", True)
+        b_id = bilevel.identifiability_.get(name, {}).get("identifiable", True)
+        rows[name] = {"true": true, "kkt": k, "kkt_relative_error": abs(k - true) / true, "kkt_identifiable": k_id,
+                      "bilevel": b, "bilevel_relative_error": abs(b - true) / true, "bilevel_identifiable": b_id}
+    return {"subject": subject_id, "seed": seed, "base": base, "converged": bool(solution.converged),
+            "reason": solution.reason, "polish": polished,
+            "iterations": solution.iterations, "weights": rows, "kkt_residual": kkt.residual_,
+            "kkt_fit_time_s": kkt.fit_time_s_, "bilevel_loss": bilevel.loss_, "n_solves": bilevel.n_solves_,
+            "bilevel_outer": outer, "bilevel_warm_start": warm_start,
+            "bilevel_fit_time_s": bilevel.fit_time_s_}

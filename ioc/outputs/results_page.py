@@ -111,7 +111,9 @@ def _fit_section(fit: dict) -> str:
 
 def _bench_section(rows: list[dict]) -> str:
     def value(v: float) -> str:
-        return f"{v:.3f}" if v == 0 or abs(v) >= 0.01 else f"{v:.2e}"
+        if float(v).is_integer():
+            return f"{v:.0f}"
+        return f"{v:.3f}" if abs(v) >= 0.01 else f"{v:.2e}"
 
     return "## `ioc dev bench`\n\n" + _table(("what", "value", "unit"),
                                              [(r["what"], value(r["value"]), r["unit"]) for r in rows])

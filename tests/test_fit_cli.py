@@ -18,8 +18,9 @@ def _ioc(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
                           timeout=timeout, check=False)
 
 
-def _fit_cache() -> Path:
-    return Path(os.environ["IOC_CACHE_DIR"]) / "fit"
+def _cached_fits() -> set[Path]:
+    cache = Path(os.environ["IOC_CACHE_DIR"]) / "fit"
+    return set(cache.iterdir()) if cache.exists() else set()
 
 
 @pytest.mark.parametrize("args, message", [
@@ -46,6 +47,7 @@ def test_validate_synthetic_refuses_bad_options_before_solving(args, message) ->
 
 def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     out = tmp_path / "fit"
+    cached = _cached_fits()
     res = _ioc("fit", "--subject", "s02", "--max-solves", "4", "--inner-iterations", "3",
                "--max-iterations", "3", "--out", str(out), "--json")
     assert res.returncode == 3, res.stderr
@@ -58,7 +60,7 @@ def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     assert summary["final_losses"][summary["chosen"]] == min(summary["final_losses"].values())
     assert summary["bilevel_loss"] <= summary["bilevel_start_loss"]
     assert not out.exists() and "not writing" in res.stderr
-    assert not _fit_cache().exists() or not any(_fit_cache().iterdir())
+    assert _cached_fits() == cached
 
 
 def test_the_fit_files_hold_what_the_summary_says(tmp_path) -> None:

@@ -60,12 +60,13 @@ def test_bad_weights_files_are_refused_by_name(tmp_path, content, message) -> No
 
 
 def test_unknown_weight_set_and_subject(tmp_path) -> None:
+    cached = _cached_files()
     res = _ioc("simulate", "--subject", "s02", "--weights", "hand-tuned")
     assert res.returncode == 2
     assert "unknown weight set 'hand-tuned': use one of paper, paper-e6 or the path" in res.stderr
     res = _ioc("simulate", "--subject", "s99", "--weights", "paper")
     assert res.returncode == 2 and "s99" in res.stderr
-    assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())
+    assert _cached_files() == cached
 
 
 def test_invalid_json_names_the_file(tmp_path) -> None:
@@ -77,6 +78,7 @@ def test_invalid_json_names_the_file(tmp_path) -> None:
 
 def test_a_solve_stopped_by_its_budget_says_so_and_caches_nothing(tmp_path) -> None:
     out = tmp_path / "out"
+    cached = _cached_files()
     res = _ioc("simulate", "--subject", "s02", "--weights", "paper", "--max-iterations", "3",
                "--json", "--out", str(out))
     assert res.returncode == 3, res.stderr
@@ -90,7 +92,7 @@ def test_a_solve_stopped_by_its_budget_says_so_and_caches_nothing(tmp_path) -> N
                 "max_angle_jump_deg", "pelvis_trunk_rom_diff_deg"):
         assert key in report
     assert not out.exists()
-    assert not _simulation_cache().exists() or not any(_simulation_cache().iterdir())
+    assert _cached_files() == cached
 
 
 def test_ipopt_stopped_by_its_budget_says_so_with_its_status_and_caches_nothing(tmp_path) -> None:

@@ -12,7 +12,9 @@ def test_the_bench_table_has_every_step_and_the_anchor() -> None:
     res = subprocess.run([sys.executable, "-m", "ioc", "dev", "bench", "--json"], capture_output=True, text=True,
                          timeout=900, check=False)
     assert res.returncode == 0, res.stderr
-    rows = {r["what"]: r for r in json.loads(res.stdout)}
+    bench = json.loads(res.stdout)
+    assert bench["code"].startswith("gait-ioc ")  # what `ioc dev results` says the rows were measured on
+    rows = {r["what"]: r for r in bench["rows"]}
     names = " | ".join(rows)
     for step in ("IK over", "cold solve", "warm re-solve", "Talos-legs biped cycle", "ours / Talos",
                  "reconstruction of the reference", "KKT assembly + QP"):

@@ -72,6 +72,7 @@ def test_report_command_on_three_subjects(tmp_path) -> None:
     assert f"## {summary['title']}" in text and "0/3 converged" in text
     assert f"**{summary['table_i_difference_deg']:.1f}°**" in text
     assert "ioc report --subjects s02 s05 s07 --trial normal --weights paper" in text
+    assert f"measured on {summary['code']}" in text and summary["code"].startswith("gait-ioc ")
     for row in summary["table"]:
         assert f"| {row['rotation']} | {row['sim_mean_deg']:.1f} ± {row['sim_sd_deg']:.1f} |" in text
 

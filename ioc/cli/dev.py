@@ -72,7 +72,9 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     rows = run_bench(args.subject, args.weights, solver=not args.no_solver, fit_subject_id=args.fit,
                      casadi=args.casadi)
     if args.json:
-        print_json(rows)
+        from ioc.provenance import code_version
+
+        print_json({"code": code_version(), "rows": rows})
     else:
         width = max(len(r["what"]) for r in rows)
         print(f"{'what':<{width}}  {'value':>10}  unit")

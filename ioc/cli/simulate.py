@@ -117,6 +117,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
     from ioc.assets import load_weights
     from ioc.outputs.table_i import markdown_table, write_report
+    from ioc.provenance import code_version
     from ioc.study.table_i import run_cohort, subject_row, table_i, table_i_metrics
 
     weights = load_weights(args.weights)
@@ -129,7 +130,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     title = f"Table I, {group} {args.trial} trials, weights {args.weights}"
     converged = [r["subject"] for r in reports if r["converged"]]
     summary = {
-        "title": title, "cohort": group, "trial": args.trial, "weights_name": args.weights,
+        "title": title, "code": code_version(), "cohort": group, "trial": args.trial, "weights_name": args.weights,
         "weights": weights.as_dict(), "dt_s": args.dt, "max_iterations": args.max_iterations,
         "table": table.to_dict(orient="records"),
         **table_i_metrics(table),

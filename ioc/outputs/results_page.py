@@ -8,16 +8,17 @@ page cannot drift from the code; hand-edited, it would.
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 from ioc.atomic import write_file
 from ioc.errors import IocError
 from ioc.mocap.subjects import COHORTS
+from ioc.provenance import code_version
 from ioc.study.table_i import CHECKS
 
-HEADER = ("# Results\n\n*Written by `ioc dev results` from measured runs ({provenance}); do not edit "
-          "by hand: rerun the command each section names, then `ioc dev results` on their outputs.*\n")
+HEADER = ("# Results\n\n*Written by `ioc dev results` ({provenance}) from measured runs, each section with the "
+          "code it was measured on; do not edit by hand: rerun the command a section names, then `ioc dev results` "
+          "on the outputs.*\n")
 
 
 def write_results_page(report_dirs: list[Path], fit_dirs: list[Path], bench_json: Path | None,
@@ -25,7 +26,7 @@ def write_results_page(report_dirs: list[Path], fit_dirs: list[Path], bench_json
     """Render the page from report and fit output directories and a bench JSON; written whole or not at all."""
     if not report_dirs and not fit_dirs and bench_json is None:
         raise IocError("nothing to render: give --report, --fit or --bench (the outputs of measured runs)")
-    sections = [HEADER.format(provenance=_provenance())]
+    sections = [HEADER.format(provenance=code_version())]
     sections += [_report_section(_read_json(d / "report.json", "ioc report --out"), d) for d in report_dirs]
     sections += [_fit_section(_read_json(d / "fit.json", "ioc fit --out")) for d in fit_dirs]
     if bench_json is not None:
@@ -44,20 +45,8 @@ def _read_json(path: Path, written_by: str):
         raise IocError(f"{path} is not valid JSON ({error}): rerun `{written_by}`") from None
 
 
-def _provenance() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        release = f"gait-ioc {version('gait-ioc')}"
-    except PackageNotFoundError:
-        release = "gait-ioc (not installed)"
-    root = Path(__file__).resolve().parents[2]
-    try:
-        commit = subprocess.run(["git", "-C", str(root), "describe", "--always", "--dirty"], capture_output=True,
-                                text=True, timeout=10, check=True).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return release
-    return f"{release}, commit {commit}"
+def _measured_on(summary: dict) -> str:
+    return f"measured on {summary['code']}" if "code" in summary else "code version not recorded"
 
 
 def _table(header: tuple[str, ...], rows: list[tuple]) -> str:
@@ -73,7 +62,7 @@ def _report_section(report: dict, directory: Path) -> str:
     command = (f"ioc report {who} --trial {report['trial']} --weights {report['weights_name']} --dt {report['dt_s']} "
                f"--max-iterations {report['max_iterations']} --out {directory.name}")
     text = [f"## {report['title']}\n",
-            f"`{command}`: {n_converged}/{len(subjects)} converged. Table I difference (the paper's "
+            f"`{command}` ({_measured_on(report)}): {n_converged}/{len(subjects)} converged. Table I difference (the paper's "
             f"|mean sim − mean ref| per rotation) **{report['table_i_difference_deg']:.1f}°**; mean over subjects "
             f"of |ROM sim − ROM ref| **{report['mean_abs_rom_diff_deg']:.1f}°**.\n"]
     text.append(_table(("rotation", "simulation (deg)", "reference (deg)", "difference (deg)", "t-test p",
@@ -101,6 +90,7 @@ def _fit_section(fit: dict) -> str:
     text = [f"## `ioc fit --subject {fit['subject']} --trial {fit['trial']} --method {fit['method']}`\n",
             f"Weights the fit chose: {fit['chosen']}; KKT relative residual {fit['kkt_residual']:.3g}."
             if fit.get("kkt_residual") is not None else f"Weights the fit chose: {fit['chosen']}.",
+            f"Measured on {fit.get('code', 'an unrecorded version')}. "
             f"Final solve {'converged' if fit['converged'] else 'NOT converged'}; {fit['n_solves']} forward "
             f"solves, {fit['fit_time_s']:.0f} s. Angle RMSE of the 12 Table I rotations: fitted "
             f"**{fit['rmse_deg_fitted']:.2f}°**, paper {fit['rmse_deg_paper']:.2f}°; mean |ROM difference|: "
@@ -109,11 +99,11 @@ def _fit_section(fit: dict) -> str:
     return "\n".join(text)
 
 
-def _bench_section(rows: list[dict]) -> str:
+def _bench_section(bench: dict) -> str:
     def value(v: float) -> str:
         if float(v).is_integer():
             return f"{v:.0f}"
         return f"{v:.3f}" if abs(v) >= 0.01 else f"{v:.2e}"
 
-    return "## `ioc dev bench`\n\n" + _table(("what", "value", "unit"),
-                                             [(r["what"], value(r["value"]), r["unit"]) for r in rows])
+    return (f"## `ioc dev bench`\n\n{_measured_on(bench).capitalize()}, the machine otherwise idle.\n\n"
+            + _table(("what", "value", "unit"), [(r["what"], value(r["value"]), r["unit"]) for r in bench["rows"]]))

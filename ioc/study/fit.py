@@ -87,8 +87,10 @@ class SubjectFit:
     def summary(self) -> dict:
         """Everything `ioc fit --json` prints."""
         fitted, paper = self.simulation.report(self.fitted), self.simulation.report(self.paper)
+        from ioc.provenance import code_version
+
         out = {
-            "subject": self.subject, "trial": self.trial, "method": self.options.method,
+            "subject": self.subject, "trial": self.trial, "method": self.options.method, "code": code_version(),
             "weights": self.weights.as_dict(), "paper_weights": self.paper_weights.as_dict(),
             "converged": bool(self.fitted.converged), "reason": self.fitted.reason,
             "rmse_deg_fitted": fitted["rmse_deg"], "rmse_deg_paper": paper["rmse_deg"],

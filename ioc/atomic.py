@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import math
 import os
 import shutil
+import sys
 import tempfile
 from collections.abc import Callable
 from pathlib import Path
@@ -59,16 +61,19 @@ def write_npz(path: Path, header: dict, arrays: dict) -> None:
 
 def json_safe(obj: object) -> object:
     """JSON-safe copy: numpy scalars to floats, NaN and inf kept as strings JSON can carry."""
-    import numpy as np
-
+    # No numpy value exists before numpy is imported, so a command that never loaded it need not.
+    np = sys.modules.get("numpy")
     if isinstance(obj, dict):
         return {k: json_safe(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [json_safe(v) for v in obj]
-    if isinstance(obj, (np.floating, float)):
-        return float(obj) if np.isfinite(obj) else str(float(obj))
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.bool_):
-        return bool(obj)
+    if np is not None:
+        if isinstance(obj, np.integer):
+            return int(obj)
+        if isinstance(obj, np.bool_):
+            return bool(obj)
+        if isinstance(obj, np.floating):
+            obj = float(obj)
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else str(obj)
     return obj

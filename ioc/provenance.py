@@ -6,14 +6,20 @@ import subprocess
 from pathlib import Path
 
 
-def code_version() -> str:
-    """'gait-ioc 0.1.0, commit 1a2b3c4' (with '-dirty' for uncommitted changes), or the version alone."""
+def package_version() -> str | None:
+    """The installed gait-ioc's version, or None for a source tree that was never installed."""
     from importlib.metadata import PackageNotFoundError, version
 
     try:
-        release = f"gait-ioc {version('gait-ioc')}"
+        return version("gait-ioc")
     except PackageNotFoundError:
-        release = "gait-ioc (not installed)"
+        return None
+
+
+def code_version() -> str:
+    """'gait-ioc 0.1.0, commit 1a2b3c4' (with '-dirty' for uncommitted changes), or the version alone."""
+    installed = package_version()
+    release = f"gait-ioc {installed}" if installed else "gait-ioc (not installed)"
     root = Path(__file__).resolve().parents[1]
     if not (root / ".git").exists():  # an installed copy: the version is all there is
         return release

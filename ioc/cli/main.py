@@ -18,6 +18,7 @@ from ioc.cli.dev import add_dev
 from ioc.cli.fit import add_fit
 from ioc.cli.simulate import add_report, add_simulate
 from ioc.errors import IocError
+from ioc.provenance import package_version
 
 EPILOG = """\
 exit status:
@@ -40,15 +41,6 @@ examples:
 """
 
 
-def _version() -> str:
-    from importlib.metadata import PackageNotFoundError, version
-
-    try:
-        return version("gait-ioc")
-    except PackageNotFoundError:  # run from a source tree that was never installed
-        return "unknown (not installed)"
-
-
 def build_parser() -> argparse.ArgumentParser:
     """The parser of `ioc` and all its commands."""
     parser = argparse.ArgumentParser(
@@ -56,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
         description="Whole-body gait optimal control (Crocoddyl, CasADi) and inverse optimal control: "
         "which weighted costs explain a person's walking.",
     )
-    parser.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {package_version() or 'unknown (not installed)'}")
     subparsers = parser.add_subparsers(dest="command", metavar="<command>", required=True)
     for add in (add_subjects, add_reference, add_simulate, add_report, add_fit, add_dev):
         add(subparsers)

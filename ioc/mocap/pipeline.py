@@ -23,7 +23,7 @@ from ioc.mocap.inverse_dynamics import assign_plates, inverse_dynamics, plate_de
 from ioc.mocap.phases import detect_cycle
 from ioc.mocap.reference import Reference, ReferenceOptions, cache_key, load_reference, save_reference
 from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel, calibrate
-from ioc.mocap.subjects import Subject, get_subject
+from ioc.mocap.subjects import WALKING_TRIALS, Subject, get_subject
 from ioc.paths import cache_dir
 
 # Markers that ride on a segment they do not belong to (scapula on the thorax) cannot anchor the
@@ -166,7 +166,7 @@ def build_reference(subject_id: str, trial: str = "normal", options: ReferenceOp
     """The subject's reference for a trial, read from the cache when the inputs are unchanged."""
     options = options or ReferenceOptions()
     subject = get_subject(subject_id)
-    if trial not in ("normal", "fast"):
+    if trial not in WALKING_TRIALS:
         raise UnknownTrialError(f"unknown walking trial {trial!r} for {subject_id}: use 'normal' or 'fast'")
     key = cache_key(subject, trial, options)
     path = cache_dir() / "reference" / f"{subject.id}_{trial}_{key[:20]}.npz"

@@ -91,6 +91,7 @@ class GaitProblem:
                  physical: PhysicalWeights | None = None, posture_final_factor: float = 100.0,
                  posture: PostureProfile | None = None, limits: JointLimits | None = None,
                  tracking_xs: list[np.ndarray] | None = None, tracking_weight: float = 0.0) -> None:
+        self._given_model = model
         self.limits = limits or JointLimits.from_model(model)
         self.model = self.limits.applied_to(with_sole_frames(model))
         self.posture = posture or PostureProfile.uniform(self.model)
@@ -130,6 +131,12 @@ class GaitProblem:
         terminal = self._terminal_knot(last, plan.phases[last])
         self.problem = crocoddyl.ShootingProblem(np.asarray(plan.x0, dtype=float), running, terminal)
         self.set_weights(weights)
+
+    def __reduce__(self) -> tuple:
+        # Crocoddyl's models do not pickle: a copy (e.g. for a worker process) is rebuilt from
+        # what built this one, with its current weights.
+        return (GaitProblem, (self._given_model, self.plan, self._weights, self.physical, self.posture_final_factor,
+                              self.posture, self.limits, self.tracking_xs, self.tracking_weight))
 
     @property
     def weights(self) -> CostWeights:

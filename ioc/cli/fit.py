@@ -24,7 +24,7 @@ def _print_fit(summary: dict) -> None:
     kkt = (summary.get("identifiability") or {}).get("weights", {})
     bilevel = summary.get("bilevel_identifiability") or {}
     kkt_weights = summary.get("kkt_weights") or {}
-    lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}: final solve {status}",
+    lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}: final solves {status}",
              f"  {'weight':<16} {'paper':>10} {'KKT':>10} {'fitted':>10}  identifiable (KKT, bilevel)"]
     for name in COST_NAMES:
         flags = [("yes" if d[name]["identifiable"] else "no") if name in d else "-" for d in (kkt, bilevel)]
@@ -68,7 +68,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
 
         subject = get_subject(args.subject).id
         print(f"fitting {subject} ({args.trial} trial), method {args.method}...", file=sys.stderr)
-        fit = fit_subject(subject, args.trial, options, args.test_trial, progress=not args.json)
+        fit = fit_subject(subject, args.trial, options, args.test_trial, progress=not args.json, workers=args.workers)
         summary = fit.summary()
         if args.out and summary["converged"]:
             from ioc.outputs.fit import write_fit_outputs
@@ -76,7 +76,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
             written = write_fit_outputs(fit, summary, Path(args.out))
             print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
         elif args.out:
-            print(f"not writing {args.out}: the fitted weights' solve did not converge", file=sys.stderr)
+            print(f"not writing {args.out}: a final solve did not converge ({summary['reason']})", file=sys.stderr)
         print_json(summary) if args.json else _print_fit(summary)
         return 0 if summary["converged"] else 3
     from ioc.outputs.cohort import write_cohort
@@ -125,9 +125,10 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--test-trial", choices=WALKING_TRIALS, help="predict this trial with the fitted weights")
     p.add_argument("--max-solves", type=int, default=20, help="bilevel budget of forward solves")
     p.add_argument("--inner-iterations", type=int, default=60, help="FDDP iterations per bilevel solve")
-    p.add_argument("--max-iterations", type=int, default=400,
+    p.add_argument("--max-iterations", type=int, default=1000,
                    help="FDDP iterations of the final solves with the fitted and the paper's weights")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes for --cohort")
+    p.add_argument("--workers", type=int, default=2,
+                   help="processes: one subject each with --cohort, else the fit's independent solves")
     p.add_argument("--out", help="directory for weights.json, tables and figures")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_cmd_fit)

@@ -14,6 +14,9 @@ the best start's solution (`warm_start="start"`: the starts solved from the same
 demonstration itself (`"demonstration"`): when the demonstration is an optimum of the problem, a
 solve from it at the right weights stays there and at wrong ones moves away, so the truncated solve
 measures what a converged one would, where a cold one measures mostly how far 60 iterations get.
+Because no solve starts from another, the independent ones (the starts, Nelder-Mead's first
+simplex, the identifiability solves) run side by side on `workers` processes
+(`forward.solver_pool`), and the search is the same solve for solve whatever their number.
 """
 
 from __future__ import annotations
@@ -25,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from forward.gait_solver import TH_STOP, WARM_TH_STOP, GaitSolver
+from forward.gait_solver import TH_STOP, WARM_TH_STOP
+from forward.solver_pool import SolverPool, SolveTask
 from forward.solution import Solution
 from forward.weights import COST_NAMES, CostWeights
 from ioc.estimators.demonstration import Demonstration
@@ -80,8 +84,9 @@ class BilevelIOC:
     Jacobian by forward differences of fd_step_decades in log10 weight: one solve per free weight).
     With assess_identifiability, each free weight is then halved and doubled (2 more solves per
     weight, outside the budget): a weight is identifiable when that moves the loss by more than
-    min_loss_change of its value. The search builds its own solver on the demonstration's problem
-    and gives the problem back with the weights it had.
+    min_loss_change of its value. workers: processes for the independent solves (1: all in this
+    process, on nthreads OpenMP threads). The search builds its own solvers on the demonstration's
+    problem and gives the problem back with the weights it had.
     """
 
     def __init__(self, start: CostWeights, free: tuple[str, ...] = tuple(n for n in COST_NAMES if n != "a5_torque"),
@@ -89,7 +94,7 @@ class BilevelIOC:
                  th_stop: float = TH_STOP, warm_th_stop: float = WARM_TH_STOP, step_decades: float = 0.5,
                  warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
                  assess_identifiability: bool = True, min_loss_change: float = 0.01, nthreads: int = 2,
-                 progress: bool = True) -> None:
+                 workers: int = 1, progress: bool = True) -> None:
         self.start = start
         self.free = tuple(free)
         self.extra_starts = tuple(extra_starts)
@@ -104,6 +109,7 @@ class BilevelIOC:
         self.assess_identifiability = assess_identifiability
         self.min_loss_change = min_loss_change
         self.nthreads = nthreads
+        self.workers = workers
         self.progress = progress
 
     def check_options(self) -> None:
@@ -112,6 +118,8 @@ class BilevelIOC:
         if not all(isinstance(w, CostWeights) for w in (self.start, *self.extra_starts)):
             raise FitError("start and extra_starts must be CostWeights, e.g. ioc.load_weights('paper')")
         check_search_options(self.outer, self.warm_start)
+        if not isinstance(self.workers, int) or self.workers < 1:
+            raise FitError(f"workers={self.workers!r}: use a whole number of processes, at least 1")
         if self.max_solves < len(self.extra_starts) + 2:
             raise FitError(f"max_solves={self.max_solves} leaves no room to search: it needs at least "
                            f"{len(self.extra_starts) + 2}")
@@ -124,21 +132,22 @@ class BilevelIOC:
         started = time.perf_counter()
         problem = demonstration.problem
         given_weights = problem.weights
-        self._solver = GaitSolver(problem, max_iterations=self.max_iterations, th_stop=self.th_stop,
-                                  warm_th_stop=self.warm_th_stop, nthreads=self.nthreads)
+        self._pool = SolverPool(problem, self.workers, self.max_iterations, self.th_stop, self.warm_th_stop,
+                                self.nthreads)
+        self._known: dict[tuple, tuple[float, np.ndarray]] = {}
         self.history_: list[Evaluation] = []
         self._best: tuple[float, Solution | None, CostWeights | None] = (np.inf, None, None)
         self.demonstration_ = demonstration
         self._initial = (demonstration.xs, demonstration.us) if self.warm_start == "demonstration" else None
         try:
             starts = (self.start, *self.extra_starts)
-            for candidate in starts:
-                self._evaluate(candidate)
+            self._evaluate_all(starts)
             # Where the search starts: the best of the starts, whose solution every later solve
             # is warm-started from unless the demonstration is.
             self.start_loss_, self.start_solution_, self.start_weights_ = self._best
             if self.warm_start == "start":
                 self._initial = self.start_solution_.trajectory()
+                self._known.clear()  # the starts' cold solves are not solves from that trajectory
             base = self._best[2].as_dict()
             # A weight at zero (a KKT bound) starts eight decades under the largest start value,
             # from where the search can still raise it.
@@ -155,6 +164,8 @@ class BilevelIOC:
             try:
                 if self.outer == "nelder-mead":
                     simplex = np.vstack([x0] + [x0 + self.step_decades * e for e in np.eye(len(x0))])
+                    # Nelder-Mead's first len(x0) + 1 solves are its simplex's vertices, known in advance.
+                    self._evaluate_all([weights_at(x) for x in simplex])
                     minimize(lambda x: self._evaluate(weights_at(x))[0], x0, method="Nelder-Mead",
                              options={"initial_simplex": simplex, "maxfev": self.max_solves, "xatol": 0.02,
                                       "fatol": 0.01})
@@ -164,8 +175,9 @@ class BilevelIOC:
                 pass
             self.identifiability_ = self._sensitivity() if self.assess_identifiability else {}
         finally:
+            self._pool.close()
             problem.set_weights(given_weights)
-            del self._solver
+            del self._pool, self._known
             if self.progress and sys.stderr.isatty():
                 sys.stderr.write("\n")
         self.loss_, self.solution_, self.weights_ = self._best
@@ -186,7 +198,9 @@ class BilevelIOC:
         def jacobian(x: np.ndarray) -> np.ndarray:
             r0 = last["r"] if np.array_equal(last.get("x"), x) else residuals(x)
             h = self.fd_step_decades
-            return np.column_stack([(residuals(x + h * e) - r0) / h for e in np.eye(len(x))])
+            steps = [x + h * e for e in np.eye(len(x))]
+            columns = self._evaluate_all([weights_at(xi) for xi in steps])  # one solve per column, side by side
+            return np.column_stack([(r - r0) / h for _, r in columns])
 
         # xtol 1e-3 of |x| (log10 weights of order 1-5): steps under about 1 % of a weight.
         least_squares(residuals, x0, jac=jacobian, method="trf", xtol=1e-3, ftol=1e-4)
@@ -194,10 +208,11 @@ class BilevelIOC:
     def _sensitivity(self) -> dict:
         """Per free weight: the loss change when it is halved and doubled around the best weights."""
         best_loss, _, best = self._best
+        perturbed = [best.scaled({name: f}) for name in self.free for f in (0.5, 2.0)]
+        losses = iter(loss for loss, _ in self._evaluate_all(perturbed, spend=False))
         out = {}
         for name in self.free:
-            changes = [self._evaluate(best.scaled({name: f}), spend=False)[0] - best_loss
-                       for f in (0.5, 2.0)]
+            changes = [next(losses) - best_loss, next(losses) - best_loss]
             change = max(abs(c) for c in changes)
             out[name] = {"identifiable": bool(change > self.min_loss_change * best_loss),
                          "loss_change_half": changes[0], "loss_change_double": changes[1]}
@@ -205,11 +220,28 @@ class BilevelIOC:
 
     def _evaluate(self, weights: CostWeights, spend: bool = True) -> tuple[float, np.ndarray]:
         """One inner solve from the search's fixed trajectory (the standard guess before it is set): loss, residuals."""
-        if spend and len(self.history_) >= self.max_solves:
+        return self._evaluate_all([weights], spend)[0]
+
+    def _evaluate_all(self, candidates: list[CostWeights], spend: bool = True) -> list[tuple[float, np.ndarray]]:
+        """Inner solves of weights not solved yet (side by side), in order; a solve already made is not repeated."""
+        keys = [tuple(w.as_dict().values()) for w in candidates]
+        new = list(dict.fromkeys(k for k in keys if k not in self._known))
+        if spend and new and len(self.history_) >= self.max_solves:
             raise _BudgetSpent
-        solution = self._solver.solve(weights, initial=self._initial)
+        if spend:
+            new = new[: self.max_solves - len(self.history_)]
+        weights = {tuple(w.as_dict().values()): w for w in candidates}
+        solutions = self._pool.map([SolveTask(weights[k], self._initial) for k in new])
+        for key, solution in zip(new, solutions):
+            self._record(weights[key], solution, key)
+        if any(k not in self._known for k in keys):
+            raise _BudgetSpent
+        return [self._known[k] for k in keys]
+
+    def _record(self, weights: CostWeights, solution: Solution, key: tuple) -> None:
         residuals = angle_residuals(solution, self.demonstration_)
         loss = float(np.linalg.norm(residuals))
+        self._known[key] = (loss, residuals)
         self.history_.append(Evaluation(weights.as_dict(), loss, solution.converged, solution.iterations,
                                         solution.solve_time_s))
         if loss < self._best[0]:
@@ -218,7 +250,6 @@ class BilevelIOC:
             sys.stderr.write(f"\r  bilevel solve {len(self.history_):3d}/{self.max_solves}  loss {loss:8.3f}  "
                              f"best {self._best[0]:8.3f}")
             sys.stderr.flush()
-        return loss, residuals
 
 
 class _BudgetSpent(Exception):

@@ -41,7 +41,7 @@ class FitOptions:
     method: str = "both"
     max_solves: int = 20  # bilevel inner solves
     inner_iterations: int = 60  # FDDP iterations per bilevel solve
-    final_iterations: int = 400  # FDDP iterations of the final solves (fitted and paper weights)
+    final_iterations: int = 1000  # FDDP iterations of each final solve (as `ioc simulate`: s01 needed > 400)
     reconstruction_iterations: int = 200  # FDDP iterations of the MoCap reference's reconstruction
     outer: str = "nelder-mead"  # the bilevel's outer method (ioc.estimators.bilevel.OUTERS)
     warm_start: str = "start"  # the bilevel's solves from the start's solution, or the reconstructed MoCap
@@ -71,8 +71,10 @@ class SubjectFit:
     bilevel: BilevelIOC | None = None
     reconstruction: Reconstruction | None = None
     final_losses: dict = field(default_factory=dict)  # loss of each final candidate, full FDDP budget
+    final_solutions: dict = field(default_factory=dict)  # each final candidate's full solve
     chosen: str = "fitted"  # which candidate the weights are: fitted, start (of the search) or paper
     fit_time_s: float = 0.0
+    stage_times_s: dict = field(default_factory=dict)  # wall time of each stage of the fit
     test: dict = field(default_factory=dict)
 
     def curves(self) -> dict[str, dict[str, np.ndarray]]:
@@ -84,6 +86,14 @@ class SubjectFit:
                  ("paper", simulated_angles(self.paper, model)), ("fitted", simulated_angles(self.fitted, model)))
         return {gait: {n: a[n] for n in TABLE_I} for gait, a in gaits}
 
+    def convergence(self) -> dict:
+        """Whether every final solve converged (the paper's, each candidate's, the test trial's), and why not."""
+        solves = {name: {"converged": bool(sol.converged), "iterations": sol.iterations, "reason": sol.reason}
+                  for name, sol in {"paper": self.paper, **self.final_solutions}.items()}
+        solves.update(self.test.get("test_solves", {}))
+        failed = [f"{name}: {s['reason']}" for name, s in solves.items() if not s["converged"]]
+        return {"converged": not failed, "reason": "; ".join(failed), "solves": solves}
+
     def summary(self) -> dict:
         """Everything `ioc fit --json` prints."""
         fitted, paper = self.simulation.report(self.fitted), self.simulation.report(self.paper)
@@ -92,7 +102,7 @@ class SubjectFit:
         out = {
             "subject": self.subject, "trial": self.trial, "method": self.options.method, "code": code_version(),
             "weights": self.weights.as_dict(), "paper_weights": self.paper_weights.as_dict(),
-            "converged": bool(self.fitted.converged), "reason": self.fitted.reason,
+            **self.convergence(),
             "rmse_deg_fitted": fitted["rmse_deg"], "rmse_deg_paper": paper["rmse_deg"],
             "mean_abs_rom_diff_fitted_deg": fitted["mean_abs_rom_diff_deg"],
             "mean_abs_rom_diff_paper_deg": paper["mean_abs_rom_diff_deg"],
@@ -103,7 +113,8 @@ class SubjectFit:
                                                        "min_swing_clearance_m", "max_abs_torque_nm_per_kg")},
             "com_error_max_m": {"fitted": fitted["com_error_m"]["max"], "paper": paper["com_error_m"]["max"]},
             "final_losses": self.final_losses, "chosen": self.chosen,
-            "kkt_residual": None, "identifiability": None, "n_solves": 1, "fit_time_s": self.fit_time_s,
+            "kkt_residual": None, "identifiability": None, "n_solves": len(self.final_solutions) or 1,
+            "fit_time_s": self.fit_time_s, "stage_times_s": self.stage_times_s,
             "curves": {gait: {n: a.tolist() for n, a in angles.items() if n in SAGITTAL_ANGLES}
                        for gait, angles in self.curves().items()},
             **self.test,
@@ -118,8 +129,9 @@ class SubjectFit:
                                      "angle_rmse_deg": r.angle_rmse_deg,
                                      "converged": r.converged, "iterations": r.iterations}
         if self.bilevel is not None:
-            # The search's solves plus the final full solves (the paper's was solved before the search).
-            final_solves = len(self.final_losses) - ("paper" in self.final_losses)
+            # The search's solves plus the final full solves (the paper's was solved before the search,
+            # and a start that is the paper's weights is not solved again).
+            final_solves = len({id(s) for s in self.final_solutions.values()} - {id(self.paper)})
             out.update(n_solves=self.bilevel.n_solves_ + final_solves, bilevel_start_loss=self.bilevel.start_loss_,
                        bilevel_loss=self.bilevel.loss_, bilevel_identifiability=self.bilevel.identifiability_,
                        bilevel_history=[asdict(e) for e in self.bilevel.history_])
@@ -127,8 +139,15 @@ class SubjectFit:
 
 
 def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | None = None,
-                test_trial: str | None = None, nthreads: int = 2, progress: bool = False) -> SubjectFit:
-    """Fit the six weights to one subject's trial and simulate both weight sets."""
+                test_trial: str | None = None, nthreads: int = 2, progress: bool = False,
+                workers: int = 1) -> SubjectFit:
+    """Fit the six weights to one subject's trial and simulate both weight sets.
+
+    workers: processes for the solves that do not depend on each other (the bilevel's starts,
+    first simplex and identifiability solves, the final candidates, the test trial's two gaits);
+    the result is the same whatever their number.
+    """
+    from forward.solver_pool import SolverPool, SolveTask
     from ioc.assets import load_weights
     from ioc.estimators.bilevel import BilevelIOC, gait_loss
     from ioc.estimators.demonstration import from_reference
@@ -145,54 +164,75 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     paper = load_weights(PAPER)
     sim, paper_solution = simulate(subject_id, trial, paper, max_iterations=options.final_iterations,
                                    nthreads=nthreads)
+    stage_times_s = {"paper_solve": time.perf_counter() - started}
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
     kkt_fitted, searched = options.method in ("kkt", "both"), options.method in ("bilevel", "both")
     if kkt_fitted or (searched and options.warm_start == "demonstration"):
         reconstruction = reconstruct(demonstration, paper_solution, options.reconstruction_iterations,
                                      nthreads=nthreads)
+        stage_times_s["reconstruction"] = reconstruction.solve_time_s
     if kkt_fitted:
         kkt = KKTResidualIOC(start=paper).fit(reconstruction.demonstration)
         weights = kkt.weights_
+        stage_times_s["kkt"] = kkt.fit_time_s_
     if searched:
         # From the KKT weights, and from the paper's too (the search keeps the better).
         first, extra = (kkt.weights_, (paper,)) if kkt is not None else (paper, ())
         bilevel = BilevelIOC(start=first, extra_starts=extra, max_solves=options.max_solves,
                              max_iterations=options.inner_iterations, outer=options.outer,
-                             warm_start=options.warm_start, nthreads=nthreads, progress=progress)
+                             warm_start=options.warm_start, nthreads=nthreads, workers=workers, progress=progress)
         # Solves start from the MoCap reconstructed on the model's dynamics; the loss is against the MoCap.
         bilevel.fit(reconstruction.demonstration if options.warm_start == "demonstration" else demonstration)
         weights = bilevel.weights_
+        stage_times_s["bilevel"] = bilevel.fit_time_s_
     # Every candidate is solved as the paper's weights are, from the standard guess with the same
     # budget: a warm start from the search would add its iterations to the fitted gait only.
-    candidates = {"fitted": (weights, sim.solve(weights))}
-    if bilevel is not None:
+    to_solve = {"fitted": weights}
+    if bilevel is not None and bilevel.start_weights_ not in (weights, paper):
         # The search judged solves of options.inner_iterations; with the full budget the ranking
         # can change, so the search's start and the paper's weights are judged the same way and
         # the best is kept: the fit is never worse than where it started, or than the paper.
-        if bilevel.start_weights_ != weights:
-            candidates["start"] = (bilevel.start_weights_, sim.solve(bilevel.start_weights_))
+        to_solve["start"] = bilevel.start_weights_
+    final_started = time.perf_counter()
+    with SolverPool(sim.problem, workers, options.final_iterations, nthreads=nthreads) as pool:
+        solutions = pool.map([SolveTask(w) for w in to_solve.values()])
+    stage_times_s["final_solves"] = time.perf_counter() - final_started
+    sim.problem.set_weights(paper)
+    candidates = {name: (to_solve[name], solution) for name, solution in zip(to_solve, solutions)}
+    if bilevel is not None:
         candidates["paper"] = (paper, paper_solution)
+        if "start" not in candidates and bilevel.start_weights_ == paper:
+            candidates["start"] = candidates["paper"]
     losses = {k: gait_loss(solution, demonstration) for k, (_, solution) in candidates.items()}
     chosen = min(losses, key=losses.get)
     weights, fitted = candidates[chosen]
     result = SubjectFit(subject_id, trial, options, sim, paper, weights, fitted, paper_solution, kkt, bilevel,
-                        reconstruction, final_losses=losses, chosen=chosen)
+                        reconstruction, final_losses=losses, chosen=chosen,
+                        final_solutions={k: sol for k, (_, sol) in candidates.items()})
     if test_trial:
-        result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads)
+        test_started = time.perf_counter()
+        result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads, workers)
+        stage_times_s["test_trial"] = time.perf_counter() - test_started
+    result.stage_times_s = stage_times_s
     result.fit_time_s = time.perf_counter() - started
     return result
 
 
 def transfer(subject_id: str, trial: str, weights: CostWeights, paper_weights: CostWeights, max_iterations: int,
-             nthreads: int) -> dict:
+             nthreads: int, workers: int = 1) -> dict:
     """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
-    from ioc.simulation.simulate import simulate
+    from forward.solver_pool import SolverPool, SolveTask
+    from ioc.simulation.simulate import build_simulation
 
-    sim, paper = simulate(subject_id, trial, paper_weights, max_iterations=max_iterations, nthreads=nthreads)
-    _, fitted = simulate(subject_id, trial, weights, max_iterations=max_iterations, nthreads=nthreads)
+    sim = build_simulation(subject_id, trial, paper_weights, max_iterations=max_iterations, nthreads=nthreads)
+    with SolverPool(sim.problem, workers, max_iterations, nthreads=nthreads) as pool:
+        paper, fitted = pool.map([SolveTask(paper_weights), SolveTask(weights)])
+    solves = {f"test_{name}": {"converged": bool(sol.converged), "iterations": sol.iterations, "reason": sol.reason}
+              for name, sol in (("fitted", fitted), ("paper", paper))}
     return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],
-            "rmse_deg_test_paper": sim.report(paper)["rmse_deg"], "test_converged": bool(fitted.converged)}
+            "rmse_deg_test_paper": sim.report(paper)["rmse_deg"], "test_converged": bool(fitted.converged),
+            "test_solves": solves}
 
 
 def fit_key(subject_id: str, trial: str, options: FitOptions, test_trial: str | None) -> str:

@@ -1,0 +1,124 @@
+"""Independent FDDP solves of one gait problem, in this process or on worker processes.
+
+FDDP's time per iteration on the 42-DoF human is mostly its serial backward pass and line search
+(s07, 137 knots: calc + calcDiff 52 ms on two OpenMP threads, 89 ms on one, out of 182 and 198 ms
+per iteration), so a second thread buys 8 % while a second process solving another weight set
+buys nearly 2x. Crocoddyl holds the GIL during a solve (two Python threads take as long as one
+after the other) and a forked child of a process that has run OpenMP hangs in its first solve, so
+the workers are spawned, each with one OpenMP thread, and rebuild the problem from its pickle
+(`GaitProblem.__reduce__`). Every solve starts from what its task gives, never from another
+solve, so the results do not depend on the number of workers or on which one ran a task.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+from collections.abc import Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
+from contextlib import contextmanager
+from dataclasses import dataclass
+
+import numpy as np
+
+from forward.gait_problem import GaitProblem
+from forward.gait_solver import TH_STOP, WARM_TH_STOP, GaitSolver
+from forward.solution import Solution
+from forward.weights import CostWeights
+
+# Each worker's OpenMP runtime must start with one thread: two processes whose idle OpenMP
+# threads spin on 2 cores ran 50x slower (measured: 224 s instead of 4 s for 30 iterations).
+ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+
+Trajectory = tuple[list[np.ndarray], list[np.ndarray]]
+
+
+@dataclass(frozen=True)
+class SolveTask:
+    """One solve: its weights, what it starts from (None: cold, from the standard guess) and its budget."""
+
+    weights: CostWeights
+    initial: Trajectory | None = None
+    max_iterations: int | None = None  # None: the pool's
+
+
+@contextmanager
+def one_thread_environment() -> Iterator[None]:
+    """Set ONE_THREAD in os.environ for processes started inside the block, then restore it."""
+    saved = {k: os.environ.get(k) for k in ONE_THREAD}
+    os.environ.update(ONE_THREAD)
+    try:
+        yield
+    finally:
+        for key, value in saved.items():
+            if value is None:
+                os.environ.pop(key, None)
+            else:
+                os.environ[key] = value
+
+
+class SolverPool:
+    """Solves of one GaitProblem: in this process (workers=1, nthreads OpenMP threads), or spread
+    over `workers` spawned processes of one thread each, started at the first batch of two or
+    more tasks and stopped by close() (or the with block)."""
+
+    def __init__(self, problem: GaitProblem, workers: int = 1, max_iterations: int = 400,
+                 th_stop: float = TH_STOP, warm_th_stop: float = WARM_TH_STOP, nthreads: int = 2) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be at least 1, got {workers}")
+        self.problem = problem
+        self.workers = workers
+        self.max_iterations = max_iterations
+        self.settings = (max_iterations, th_stop, warm_th_stop)
+        self.local = GaitSolver(problem, max_iterations, th_stop, warm_th_stop, nthreads)
+        self._executor: ProcessPoolExecutor | None = None
+
+    def solve(self, task: SolveTask) -> Solution:
+        """One solve, in this process."""
+        return _run(self.local, task, self.max_iterations)
+
+    def map(self, tasks: Sequence[SolveTask]) -> list[Solution]:
+        """Every task's solution, in task order (on the workers when there are two tasks or more)."""
+        if self.workers == 1 or len(tasks) < 2:
+            return [self.solve(t) for t in tasks]
+        if self._executor is None:
+            with one_thread_environment():
+                self._executor = ProcessPoolExecutor(self.workers, multiprocessing.get_context("spawn"),
+                                                     initializer=_start_worker, initargs=(self.problem, self.settings))
+                # Spawned workers read the environment when they start: start them all inside the block.
+                list(self._executor.map(_ready, range(self.workers)))
+        return list(self._executor.map(_solve_in_worker, tasks))
+
+    def close(self) -> None:
+        """Stop the worker processes (the pool can still solve in this process)."""
+        if self._executor is not None:
+            self._executor.shutdown(cancel_futures=True)
+            self._executor = None
+
+    def __enter__(self) -> SolverPool:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _run(solver: GaitSolver, task: SolveTask, default_iterations: int) -> Solution:
+    solver.max_iterations = task.max_iterations or default_iterations
+    return solver.solve(task.weights, initial=task.initial)
+
+
+_WORKER: dict = {}
+
+
+def _start_worker(problem: GaitProblem, settings: tuple[int, float, float]) -> None:
+    max_iterations, th_stop, warm_th_stop = settings
+    _WORKER["solver"] = GaitSolver(problem, max_iterations, th_stop, warm_th_stop, nthreads=1)
+    _WORKER["max_iterations"] = max_iterations
+
+
+def _ready(_: int) -> bool:
+    return "solver" in _WORKER
+
+
+def _solve_in_worker(task: SolveTask) -> Solution:
+    return _run(_WORKER["solver"], task, _WORKER["max_iterations"])

@@ -24,6 +24,8 @@ def write_directory(out_dir: Path, fill: Callable[[Path], None]) -> list[Path]:
         names = sorted(p.name for p in staging.iterdir())
         if out_dir.exists():
             for name in names:
+                if (out_dir / name).is_dir() and not (out_dir / name).is_symlink():
+                    shutil.rmtree(out_dir / name)  # a folder cannot be renamed onto a non-empty one
                 os.replace(staging / name, out_dir / name)
         else:
             staging.rename(out_dir)

@@ -54,8 +54,16 @@ def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     summary = json.loads(res.stdout)
     assert summary["converged"] is False and "iteration limit (3)" in summary["reason"]
     assert summary["method"] == "both" and set(summary["weights"]) == set(summary["paper_weights"])
-    # The search's solves, then the full-budget solves of its best and its start (the paper's is reused).
-    assert summary["n_solves"] == len(summary["bilevel_history"]) + len(summary["final_losses"]) - 1
+    # The search's solves, then the full-budget solves of its best and of its start unless that is the
+    # paper's (whose solve is reused); every final solve says whether it converged and why not.
+    history = summary["bilevel_history"]
+    start, best = (min(h, key=lambda e: e["loss"])["weights"] for h in (history[:2], history))
+    solved = ["fitted"] + (["start"] if start not in (best, summary["paper_weights"]) else [])
+    assert summary["final_solved"] == solved
+    assert summary["n_solves"] == len(summary["bilevel_history"]) + len(solved)
+    assert {"paper", "fitted", "start"} <= set(summary["solves"])
+    assert all(f"{name}: FDDP stopped on its iteration limit (3)" in summary["reason"]
+               for name, s in summary["solves"].items() if not s["converged"])
     assert summary["chosen"] in summary["final_losses"]
     assert summary["final_losses"][summary["chosen"]] == min(summary["final_losses"].values())
     assert summary["bilevel_loss"] <= summary["bilevel_start_loss"]
@@ -100,3 +108,40 @@ def test_the_notebook_runs_end_to_end() -> None:
             os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
     printed = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
     assert "1 fits (both)" in printed and "beat the hand-tuned ones on" in printed
+
+
+def test_a_subject_that_cannot_be_fitted_is_a_cohort_row_with_its_reason(tmp_path, monkeypatch) -> None:
+    """s03 without its c3d files fails alone: its row says why, the table, tests and files hold the others."""
+    import pandas as pd
+
+    from ioc import paths
+    from ioc.cli.fit import _fit_one
+    from ioc.outputs.cohort import write_cohort
+    from ioc.study.cohort_fit import cohort_table
+    from ioc.study.fit import FitOptions, fit_subject
+
+    short = FitOptions(max_solves=4, inner_iterations=3, final_iterations=3, reconstruction_iterations=3)
+    fitted = fit_subject("s02", options=short).summary()
+    (tmp_path / "data" / "schreiber2019").mkdir(parents=True)
+    csv = paths.data_dir() / "schreiber2019" / "participants.csv"
+    (tmp_path / "data" / "schreiber2019" / "participants.csv").write_bytes(csv.read_bytes())
+    monkeypatch.setenv("IOC_DATA_DIR", str(tmp_path / "data"))
+    failed = _fit_one("s03", "normal", {}, None)
+    assert failed["converged"] is False and "s03" in failed["error"] and ".c3d" in failed["error"]
+    table, stats = cohort_table([fitted, failed])
+    assert list(table["subject"]) == ["s02", "s03"] and pd.isna(table.loc[1, "rmse_deg_fitted"])
+    assert stats["n_subjects"] == 2 and stats["n_fitted"] == 1 and stats["failed"]["s03"] == failed["error"]
+    assert stats["mean_rmse_deg_fitted"] == fitted["rmse_deg_fitted"]
+    written = write_cohort([fitted, failed], table, stats, tmp_path / "cohort")
+    assert [p.name for p in written] == ["cohort.csv", "cohort.json", "cohort.md", "rmse_by_subject.png", "subjects",
+                                         "weights_by_subject.png"]
+    assert [p.name for p in (tmp_path / "cohort" / "subjects").iterdir()] == ["s02_angles.png"]
+    write_cohort([fitted, failed], table, stats, tmp_path / "cohort")  # again, over the first
+    markdown = (tmp_path / "cohort" / "cohort.md").read_text()
+    assert "| s02 " in markdown and f"s03: no result ({failed['error']})" in markdown
+    from ioc.outputs.results_page import write_results_page
+
+    page = write_results_page([], [tmp_path / "cohort"], None, tmp_path / "results.md").read_text()
+    assert f"Mean angle RMSE fitted **{fitted['rmse_deg_fitted']:.2f}°**" in page
+    assert f"{int(fitted['converged'])}/2 fits converged" in page
+    assert f"| s03 | - | - | - | - | no result: {failed['error']} | - |" in page

@@ -52,10 +52,14 @@ def _print_fit(summary: dict) -> None:
 
 
 def _fit_one(subject_id: str, trial: str, options: dict, test_trial: str | None) -> dict:
-    """One subject's fit summary (worker process, one thread; cached)."""
+    """One subject's fit summary (worker process, one thread; cached), or why it has none."""
+    from ioc.errors import IocError
     from ioc.study.fit import FitOptions, cached_fit_summary
 
-    return cached_fit_summary(subject_id, trial, FitOptions(**options), test_trial, nthreads=1)
+    try:
+        return cached_fit_summary(subject_id, trial, FitOptions(**options), test_trial, nthreads=1)
+    except IocError as exc:  # bad data of one subject: reported in the table, the others go on
+        return {"subject": subject_id, "trial": trial, "converged": False, "error": str(exc)}
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
@@ -89,17 +93,20 @@ def _cmd_fit(args: argparse.Namespace) -> int:
                              test_trial=args.test_trial)
     table, stats = cohort_table(summaries)
     unconverged = [s["subject"] for s in summaries if not s["converged"]]
+    for s in summaries:
+        if not s["converged"]:
+            print(f"{s['subject']}: {s.get('error') or s['reason']}", file=sys.stderr)
     if args.out and not unconverged:
-        written = write_cohort(summaries, table, stats, Path(args.out))
+        written = write_cohort(summaries, table, {"cohort": args.cohort, **stats}, Path(args.out))
         print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
     elif args.out:
-        print(f"not writing {args.out}: the final solve did not converge for {', '.join(unconverged)}",
+        print(f"not writing {args.out}: no converged fit for {', '.join(unconverged)}",
               file=sys.stderr)
     if args.json:
         print_json({"cohort": args.cohort, "trial": args.trial, "method": args.method, **stats,
                      "subjects": table.to_dict(orient="records"), "fits": summaries})
     else:
-        print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+        print(table.drop(columns="reason").to_string(index=False, float_format=lambda v: f"{v:.3g}"))
         print(json.dumps(stats, indent=2, default=float))
     return 0 if not unconverged else 3
 

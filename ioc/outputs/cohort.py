@@ -14,13 +14,67 @@ from ioc.outputs.reference import FLOAT_FORMAT
 
 
 def write_cohort(summaries: list[dict], table: pd.DataFrame, stats: dict, out_dir: Path) -> list[Path]:
-    """cohort.csv, cohort.json (every subject's summary) and the weights figure; all or none."""
+    """cohort.csv / .md / .json (every subject's summary), the weights and RMSE figures, each subject's
+    angles; all or none."""
+    from ioc.outputs.fit import angles_figure
+
     def fill(staging: Path) -> None:
         table.to_csv(staging / "cohort.csv", index=False, float_format=FLOAT_FORMAT)
+        (staging / "cohort.md").write_text(cohort_markdown(table, stats))
         (staging / "cohort.json").write_text(json.dumps(json_safe({**stats, "subjects": summaries}), indent=2) + "\n")
-        weights_by_subject_figure(table, summaries[0]["paper_weights"], staging / "weights_by_subject.png")
+        fitted = [s for s in summaries if "error" not in s]
+        weights_by_subject_figure(table[table["subject"].isin([s["subject"] for s in fitted])],
+                                  fitted[0]["paper_weights"], staging / "weights_by_subject.png")
+        rmse_by_subject_figure(table, staging / "rmse_by_subject.png")
+        (staging / "subjects").mkdir()
+        for s in fitted:
+            curves = {gait: {n: np.asarray(a) for n, a in angles.items()} for gait, angles in s["curves"].items()}
+            angles_figure(curves, staging / "subjects" / f"{s['subject']}_angles.png",
+                          f"{s['subject']} {s['trial']}: RMSE fitted {s['rmse_deg_fitted']:.1f} deg, "
+                          f"paper {s['rmse_deg_paper']:.1f} deg")
 
     return write_directory(out_dir, fill)
+
+
+def cohort_markdown(table: pd.DataFrame, stats: dict) -> str:
+    """The cohort table and its paired tests as Markdown."""
+    columns = [c for c in ("subject", "rmse_deg_fitted", "rmse_deg_paper", "mean_abs_rom_diff_fitted_deg",
+                           "mean_abs_rom_diff_paper_deg", "rmse_deg_test_fitted", "rmse_deg_test_paper", *COST_NAMES)
+               if c in table]
+    lines = ["# Fitted against the paper's weights", "", table[columns].to_markdown(index=False, floatfmt=".3g"), ""]
+    for label, key in (("angle RMSE", "rmse_paired_t_test_p"), ("mean |ROM difference|", "rom_paired_t_test_p"),
+                       ("test-trial angle RMSE", "test_rmse_paired_t_test_p")):
+        if stats.get(key) is not None:
+            lines.append(f"- {label}: paired t-test p = {stats[key]:.3g}")
+    lines += [f"- {subject}: no result ({reason})" for subject, reason in stats.get("failed", {}).items()]
+    return "\n".join(lines) + "\n"
+
+
+def rmse_by_subject_figure(table: pd.DataFrame, path: Path) -> None:
+    """Each subject's angle RMSE with the paper's weights and with its own, on the fitted and the test trial."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fitted = table[table["rmse_deg_fitted"].notna()] if "rmse_deg_fitted" in table else table.iloc[:0]
+    panels = [("fitted trial", "rmse_deg_paper", "rmse_deg_fitted")]
+    if "rmse_deg_test_fitted" in fitted:
+        panels.append(("test trial (never seen by the fit)", "rmse_deg_test_paper", "rmse_deg_test_fitted"))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.5 * len(panels), 4.5), squeeze=False, sharey=True)
+    for ax, (title, paper, own) in zip(axes[0], panels):
+        for row in fitted.itertuples():
+            before, after = getattr(row, paper), getattr(row, own)
+            ax.plot([0, 1], [before, after], "-o", color="tab:green" if after < before else "tab:red", ms=4)
+            ax.annotate(row.subject, (1.03, after), fontsize=7, va="center")
+        ax.set_xticks([0, 1], ["paper's weights", "fitted weights"])
+        ax.set_xlim(-0.2, 1.3)
+        ax.set_title(title)
+        ax.grid(alpha=0.3)
+    axes[0, 0].set_ylabel("angle RMSE against the MoCap (deg)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def weights_by_subject_figure(table: pd.DataFrame, paper: dict, path: Path) -> None:

@@ -28,7 +28,8 @@ def write_results_page(report_dirs: list[Path], fit_dirs: list[Path], bench_json
         raise IocError("nothing to render: give --report, --fit or --bench (the outputs of measured runs)")
     sections = [HEADER.format(provenance=code_version())]
     sections += [_report_section(_read_json(d / "report.json", "ioc report --out"), d) for d in report_dirs]
-    sections += [_fit_section(_read_json(d / "fit.json", "ioc fit --out")) for d in fit_dirs]
+    sections += [_cohort_section(_read_json(d / "cohort.json", "ioc fit --cohort --out")) if (d / "cohort.json").exists()
+                 else _fit_section(_read_json(d / "fit.json", "ioc fit --out")) for d in fit_dirs]
     if bench_json is not None:
         sections.append(_bench_section(_read_json(bench_json, "ioc dev bench --json")))
     text = "\n".join(sections)
@@ -97,6 +98,37 @@ def _fit_section(fit: dict) -> str:
             f"fitted {fit['mean_abs_rom_diff_fitted_deg']:.2f}°, paper {fit['mean_abs_rom_diff_paper_deg']:.2f}°.\n",
             _table(("weight", "paper", "KKT", "fitted"), rows)]
     return "\n".join(text)
+
+
+def _p_value(p: float | None) -> str:
+    return f"p = {p:.3g}" if p is not None else "not run (fewer than 3 subjects)"
+
+
+def _cohort_section(cohort: dict) -> str:
+    fits = cohort["subjects"]
+    first = next(f for f in fits if "error" not in f)
+    test = "rmse_deg_test_fitted" in first
+    columns = ("rmse_deg_fitted", "rmse_deg_paper", "mean_abs_rom_diff_fitted_deg", "mean_abs_rom_diff_paper_deg",
+               *(("rmse_deg_test_fitted", "rmse_deg_test_paper") if test else ()))
+    rows = [(f["subject"], *("-" for _ in columns), f"no result: {f['error']}", "-") if "error" in f else
+            (f["subject"], *(f"{f[k]:.2f}" for k in columns), "yes" if f["converged"] else "NO",
+             f"{f['fit_time_s']:.0f}") for f in fits]
+    header = ("subject", "RMSE fitted", "RMSE paper", "|ROM diff| fitted", "|ROM diff| paper",
+              *((f"{first['test_trial']} RMSE fitted", f"{first['test_trial']} RMSE paper") if test else ()),
+              "converged", "fit s")
+    who = f"--cohort {cohort['cohort']}" if "cohort" in cohort else f"({len(fits)} subjects)"
+    lines = [f"## `ioc fit {who} --trial {first['trial']} --method {first['method']}"
+             + (f" --test-trial {first['test_trial']}`\n" if test else "`\n"),
+             f"{_measured_on(first).capitalize()}. {sum(f['converged'] for f in fits)}/{len(fits)} fits converged "
+             f"(every final solve). Mean angle RMSE fitted **{cohort['mean_rmse_deg_fitted']:.2f}°**, paper "
+             f"{cohort['mean_rmse_deg_paper']:.2f}° (lower on {cohort['subjects_better_than_paper']}/{len(fits)}, "
+             f"paired t-test {_p_value(cohort['rmse_paired_t_test_p'])}); mean |ROM difference| fitted "
+             f"{cohort['mean_abs_rom_diff_fitted_deg']:.2f}°, paper {cohort['mean_abs_rom_diff_paper_deg']:.2f}°."
+             + (f" On the {first['test_trial']} trials (never seen by the fits): fitted "
+                f"{cohort['mean_rmse_deg_test_fitted']:.2f}°, paper {cohort['mean_rmse_deg_test_paper']:.2f}° "
+                f"(lower on {cohort['test_subjects_better_than_paper']}/{len(fits)})." if test else "") + "\n",
+             _table(header, rows)]
+    return "\n".join(lines)
 
 
 def _bench_section(bench: dict) -> str:

@@ -9,12 +9,16 @@ from forward.weights import COST_NAMES
 
 
 def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
-    """One row per subject (weights, RMSE and ROM difference, fitted and paper) and cohort statistics."""
+    """One row per subject (weights, RMSE and ROM difference, fitted and paper; or why it has none)
+    and the statistics of the subjects that were fitted."""
     from scipy import stats
 
     rows = []
     for s in summaries:
-        row = {"subject": s["subject"], "converged": s["converged"], **s["weights"],
+        if "error" in s:
+            rows.append({"subject": s["subject"], "converged": False, "reason": s["error"]})
+            continue
+        row = {"subject": s["subject"], "converged": s["converged"], "reason": s["reason"], **s["weights"],
                "rmse_deg_fitted": s["rmse_deg_fitted"], "rmse_deg_paper": s["rmse_deg_paper"],
                "mean_abs_rom_diff_fitted_deg": s["mean_abs_rom_diff_fitted_deg"],
                "mean_abs_rom_diff_paper_deg": s["mean_abs_rom_diff_paper_deg"], "n_solves": s["n_solves"],
@@ -23,21 +27,39 @@ def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
             row.update(rmse_deg_test_fitted=s["rmse_deg_test_fitted"], rmse_deg_test_paper=s["rmse_deg_test_paper"])
         rows.append(row)
     table = pd.DataFrame(rows)
-    fitted, paper = table["rmse_deg_fitted"].to_numpy(), table["rmse_deg_paper"].to_numpy()
-    out = {
-        "mean_rmse_deg_fitted": float(fitted.mean()), "mean_rmse_deg_paper": float(paper.mean()),
-        "rmse_reduction": float(1.0 - fitted.mean() / paper.mean()),
-        "subjects_better_than_paper": int(np.sum(fitted < paper)),
-        "mean_abs_rom_diff_fitted_deg": float(table["mean_abs_rom_diff_fitted_deg"].mean()),
-        "mean_abs_rom_diff_paper_deg": float(table["mean_abs_rom_diff_paper_deg"].mean()),
-        "rmse_paired_t_test_p": float(stats.ttest_rel(fitted, paper).pvalue) if len(table) >= 3 else None,
+    fitted_rows = table[table["rmse_deg_fitted"].notna()] if "rmse_deg_fitted" in table else table.iloc[:0]
+    out = {"n_subjects": len(table), "n_fitted": len(fitted_rows), "n_converged": int(table["converged"].sum()),
+           "failed": {r.subject: r.reason for r in table.itertuples() if not r.converged}}
+    if fitted_rows.empty:
+        return table, out
+
+    def paired(fitted_column: str, paper_column: str, name: str) -> dict:
+        fitted, paper = fitted_rows[fitted_column].to_numpy(), fitted_rows[paper_column].to_numpy()
+        return {f"mean_{name}_fitted": float(fitted.mean()), f"mean_{name}_paper": float(paper.mean()),
+                f"subjects_{name}_better_than_paper": int(np.sum(fitted < paper)),
+                f"{name}_paired_t_test_p": float(stats.ttest_rel(fitted, paper).pvalue) if len(fitted) >= 3 else None}
+
+    rmse = paired("rmse_deg_fitted", "rmse_deg_paper", "rmse_deg")
+    rom = paired("mean_abs_rom_diff_fitted_deg", "mean_abs_rom_diff_paper_deg", "abs_rom_diff_deg")
+    out.update({
+        "mean_rmse_deg_fitted": rmse["mean_rmse_deg_fitted"], "mean_rmse_deg_paper": rmse["mean_rmse_deg_paper"],
+        "rmse_reduction": float(1.0 - rmse["mean_rmse_deg_fitted"] / rmse["mean_rmse_deg_paper"]),
+        "subjects_better_than_paper": rmse["subjects_rmse_deg_better_than_paper"],
+        "rmse_paired_t_test_p": rmse["rmse_deg_paired_t_test_p"],
+        "mean_abs_rom_diff_fitted_deg": rom["mean_abs_rom_diff_deg_fitted"],
+        "mean_abs_rom_diff_paper_deg": rom["mean_abs_rom_diff_deg_paper"],
+        "subjects_rom_better_than_paper": rom["subjects_abs_rom_diff_deg_better_than_paper"],
+        "rom_paired_t_test_p": rom["abs_rom_diff_deg_paired_t_test_p"],
         # Weights span decades: their spread is that of log10(weight).
-        "weights_geometric_mean": {n: float(10 ** np.log10(np.maximum(table[n], 1e-300)).mean()) for n in COST_NAMES},
-        "weights_log10_sd": {n: float(np.log10(np.maximum(table[n], 1e-300)).std(ddof=1)) if len(table) > 1 else None
-                             for n in COST_NAMES},
-    }
-    if "rmse_deg_test_fitted" in table:
-        tf, tp = table["rmse_deg_test_fitted"].to_numpy(), table["rmse_deg_test_paper"].to_numpy()
-        out.update(mean_rmse_deg_test_fitted=float(tf.mean()), mean_rmse_deg_test_paper=float(tp.mean()),
-                   test_subjects_better_than_paper=int(np.sum(tf < tp)))
+        "weights_geometric_mean": {n: float(10 ** np.log10(np.maximum(fitted_rows[n], 1e-300)).mean())
+                                   for n in COST_NAMES},
+        "weights_log10_sd": {n: float(np.log10(np.maximum(fitted_rows[n], 1e-300)).std(ddof=1))
+                             if len(fitted_rows) > 1 else None for n in COST_NAMES},
+    })
+    if "rmse_deg_test_fitted" in fitted_rows:
+        test = paired("rmse_deg_test_fitted", "rmse_deg_test_paper", "rmse_deg_test")
+        out.update(mean_rmse_deg_test_fitted=test["mean_rmse_deg_test_fitted"],
+                   mean_rmse_deg_test_paper=test["mean_rmse_deg_test_paper"],
+                   test_subjects_better_than_paper=test["subjects_rmse_deg_test_better_than_paper"],
+                   test_rmse_paired_t_test_p=test["rmse_deg_test_paired_t_test_p"])
     return table, out

@@ -75,6 +75,7 @@ class SubjectFit:
     chosen: str = "fitted"  # which candidate the weights are: fitted, start (of the search) or paper
     fit_time_s: float = 0.0
     stage_times_s: dict = field(default_factory=dict)  # wall time of each stage of the fit
+    final_solved: tuple[str, ...] = ("fitted",)  # the candidates solved with the full budget here
     test: dict = field(default_factory=dict)
 
     def curves(self) -> dict[str, dict[str, np.ndarray]]:
@@ -113,7 +114,7 @@ class SubjectFit:
                                                        "min_swing_clearance_m", "max_abs_torque_nm_per_kg")},
             "com_error_max_m": {"fitted": fitted["com_error_m"]["max"], "paper": paper["com_error_m"]["max"]},
             "final_losses": self.final_losses, "chosen": self.chosen,
-            "kkt_residual": None, "identifiability": None, "n_solves": len(self.final_solutions) or 1,
+            "kkt_residual": None, "identifiability": None, "n_solves": len(self.final_solved), "final_solved": list(self.final_solved),
             "fit_time_s": self.fit_time_s, "stage_times_s": self.stage_times_s,
             "curves": {gait: {n: a.tolist() for n, a in angles.items() if n in SAGITTAL_ANGLES}
                        for gait, angles in self.curves().items()},
@@ -131,8 +132,7 @@ class SubjectFit:
         if self.bilevel is not None:
             # The search's solves plus the final full solves (the paper's was solved before the search,
             # and a start that is the paper's weights is not solved again).
-            final_solves = len({id(s) for s in self.final_solutions.values()} - {id(self.paper)})
-            out.update(n_solves=self.bilevel.n_solves_ + final_solves, bilevel_start_loss=self.bilevel.start_loss_,
+            out.update(n_solves=self.bilevel.n_solves_ + len(self.final_solved), bilevel_start_loss=self.bilevel.start_loss_,
                        bilevel_loss=self.bilevel.loss_, bilevel_identifiability=self.bilevel.identifiability_,
                        bilevel_history=[asdict(e) for e in self.bilevel.history_])
         return out
@@ -209,7 +209,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     weights, fitted = candidates[chosen]
     result = SubjectFit(subject_id, trial, options, sim, paper, weights, fitted, paper_solution, kkt, bilevel,
                         reconstruction, final_losses=losses, chosen=chosen,
-                        final_solutions={k: sol for k, (_, sol) in candidates.items()})
+                        final_solutions={k: sol for k, (_, sol) in candidates.items()}, final_solved=tuple(to_solve))
     if test_trial:
         test_started = time.perf_counter()
         result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads, workers)

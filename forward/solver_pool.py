@@ -69,13 +69,16 @@ class SolverPool:
         self.problem = problem
         self.workers = workers
         self.max_iterations = max_iterations
-        self.settings = (max_iterations, th_stop, warm_th_stop)
         self.local = GaitSolver(problem, max_iterations, th_stop, warm_th_stop, nthreads)
         self._executor: ProcessPoolExecutor | None = None
 
     def solve(self, task: SolveTask) -> Solution:
-        """One solve, in this process."""
-        return _run(self.local, task, self.max_iterations)
+        """One solve, in this process; the problem keeps the weights it had."""
+        given = self.problem.weights
+        try:
+            return _run(self.local, task, self.max_iterations)
+        finally:
+            self.problem.set_weights(given)
 
     def map(self, tasks: Sequence[SolveTask]) -> list[Solution]:
         """Every task's solution, in task order (on the workers when there are two tasks or more)."""
@@ -84,7 +87,9 @@ class SolverPool:
         if self._executor is None:
             with one_thread_environment():
                 self._executor = ProcessPoolExecutor(self.workers, multiprocessing.get_context("spawn"),
-                                                     initializer=_start_worker, initargs=(self.problem, self.settings))
+                                                     initializer=_start_worker,
+                                                     initargs=(self.problem, self.max_iterations, self.local.th_stop,
+                                                               self.local.warm_th_stop))
                 # Spawned workers read the environment when they start: start them all inside the block.
                 list(self._executor.map(_ready, range(self.workers)))
         return list(self._executor.map(_solve_in_worker, tasks))
@@ -110,8 +115,7 @@ def _run(solver: GaitSolver, task: SolveTask, default_iterations: int) -> Soluti
 _WORKER: dict = {}
 
 
-def _start_worker(problem: GaitProblem, settings: tuple[int, float, float]) -> None:
-    max_iterations, th_stop, warm_th_stop = settings
+def _start_worker(problem: GaitProblem, max_iterations: int, th_stop: float, warm_th_stop: float) -> None:
     _WORKER["solver"] = GaitSolver(problem, max_iterations, th_stop, warm_th_stop, nthreads=1)
     _WORKER["max_iterations"] = max_iterations
 

@@ -130,11 +130,9 @@ class BilevelIOC:
 
         self.check_options()
         started = time.perf_counter()
-        problem = demonstration.problem
-        given_weights = problem.weights
-        self._pool = SolverPool(problem, self.workers, self.max_iterations, self.th_stop, self.warm_th_stop,
+        self._pool = SolverPool(demonstration.problem, self.workers, self.max_iterations, self.th_stop, self.warm_th_stop,
                                 self.nthreads)
-        self._known: dict[tuple, tuple[float, np.ndarray]] = {}
+        self._known: dict[CostWeights, tuple[float, np.ndarray]] = {}
         self.history_: list[Evaluation] = []
         self._best: tuple[float, Solution | None, CostWeights | None] = (np.inf, None, None)
         self.demonstration_ = demonstration
@@ -175,8 +173,7 @@ class BilevelIOC:
                 pass
             self.identifiability_ = self._sensitivity() if self.assess_identifiability else {}
         finally:
-            self._pool.close()
-            problem.set_weights(given_weights)
+            self._pool.close()  # the pool gives the problem back with the weights it had
             del self._pool, self._known
             if self.progress and sys.stderr.isatty():
                 sys.stderr.write("\n")
@@ -224,24 +221,21 @@ class BilevelIOC:
 
     def _evaluate_all(self, candidates: list[CostWeights], spend: bool = True) -> list[tuple[float, np.ndarray]]:
         """Inner solves of weights not solved yet (side by side), in order; a solve already made is not repeated."""
-        keys = [tuple(w.as_dict().values()) for w in candidates]
-        new = list(dict.fromkeys(k for k in keys if k not in self._known))
+        new = list(dict.fromkeys(w for w in candidates if w not in self._known))
         if spend and new and len(self.history_) >= self.max_solves:
             raise _BudgetSpent
         if spend:
             new = new[: self.max_solves - len(self.history_)]
-        weights = {tuple(w.as_dict().values()): w for w in candidates}
-        solutions = self._pool.map([SolveTask(weights[k], self._initial) for k in new])
-        for key, solution in zip(new, solutions):
-            self._record(weights[key], solution, key)
-        if any(k not in self._known for k in keys):
+        for weights, solution in zip(new, self._pool.map([SolveTask(w, self._initial) for w in new])):
+            self._record(weights, solution)
+        if any(w not in self._known for w in candidates):
             raise _BudgetSpent
-        return [self._known[k] for k in keys]
+        return [self._known[w] for w in candidates]
 
-    def _record(self, weights: CostWeights, solution: Solution, key: tuple) -> None:
+    def _record(self, weights: CostWeights, solution: Solution) -> None:
         residuals = angle_residuals(solution, self.demonstration_)
         loss = float(np.linalg.norm(residuals))
-        self._known[key] = (loss, residuals)
+        self._known[weights] = (loss, residuals)
         self.history_.append(Evaluation(weights.as_dict(), loss, solution.converged, solution.iterations,
                                         solution.solve_time_s))
         if loss < self._best[0]:

@@ -17,14 +17,15 @@ def write_cohort(summaries: list[dict], table: pd.DataFrame, stats: dict, out_di
     """cohort.csv / .md / .json (every subject's summary), the weights and RMSE figures, each subject's
     angles; all or none."""
     from ioc.outputs.fit import angles_figure
+    from ioc.study.cohort_fit import fitted_subjects
 
     def fill(staging: Path) -> None:
         table.to_csv(staging / "cohort.csv", index=False, float_format=FLOAT_FORMAT)
         (staging / "cohort.md").write_text(cohort_markdown(table, stats))
         (staging / "cohort.json").write_text(json.dumps(json_safe({**stats, "subjects": summaries}), indent=2) + "\n")
         fitted = [s for s in summaries if "error" not in s]
-        weights_by_subject_figure(table[table["subject"].isin([s["subject"] for s in fitted])],
-                                  fitted[0]["paper_weights"], staging / "weights_by_subject.png")
+        weights_by_subject_figure(fitted_subjects(table), fitted[0]["paper_weights"],
+                                  staging / "weights_by_subject.png")
         rmse_by_subject_figure(table, staging / "rmse_by_subject.png")
         (staging / "subjects").mkdir()
         for s in fitted:
@@ -57,7 +58,9 @@ def rmse_by_subject_figure(table: pd.DataFrame, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fitted = table[table["rmse_deg_fitted"].notna()] if "rmse_deg_fitted" in table else table.iloc[:0]
+    from ioc.study.cohort_fit import fitted_subjects
+
+    fitted = fitted_subjects(table)
     panels = [("fitted trial", "rmse_deg_paper", "rmse_deg_fitted")]
     if "rmse_deg_test_fitted" in fitted:
         panels.append(("test trial (never seen by the fit)", "rmse_deg_test_paper", "rmse_deg_test_fitted"))

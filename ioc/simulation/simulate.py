@@ -109,14 +109,34 @@ def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.
 
 def cached_solve(sim: Simulation, weights: CostWeights, use_cache: bool = True, progress: bool = False) -> Solution:
     """FDDP from the standard guess, or the cached solution of the same inputs; a converged one is cached."""
-    key = solution_key(sim, weights)
-    path = cache_dir() / "simulation" / f"{sim.reference.subject}_{sim.reference.trial}_{key[:20]}.npz"
+    path = solution_path(sim, weights)
     if use_cache and path.exists():
         return load_solution(path)
     solution = sim.solve(weights, progress=progress)
     if solution.converged:
         save_solution(solution, path)
     return solution
+
+
+def cached_solves(sim: Simulation, weight_sets: list[CostWeights], workers: int = 1) -> list[Solution]:
+    """`cached_solve` of several weight sets, the ones not cached solved side by side on `workers` processes."""
+    from forward.solver_pool import SolverPool, SolveTask
+
+    paths = [solution_path(sim, w) for w in weight_sets]
+    missing = [i for i, p in enumerate(paths) if not p.exists()]
+    with SolverPool(sim.problem, workers, sim.solver.max_iterations, sim.solver.th_stop, sim.solver.warm_th_stop,
+                    sim.problem.problem.nthreads) as pool:
+        solved = dict(zip(missing, pool.map([SolveTask(weight_sets[i]) for i in missing])))
+    for i, solution in solved.items():
+        if solution.converged:
+            save_solution(solution, paths[i])
+    return [solved[i] if i in solved else load_solution(p) for i, p in enumerate(paths)]
+
+
+def solution_path(sim: Simulation, weights: CostWeights) -> Path:
+    """Where the cache keeps the solution of these weights on this simulation."""
+    key = solution_key(sim, weights)
+    return cache_dir() / "simulation" / f"{sim.reference.subject}_{sim.reference.trial}_{key[:20]}.npz"
 
 
 def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,

@@ -8,6 +8,11 @@ import pandas as pd
 from forward.weights import COST_NAMES
 
 
+def fitted_subjects(table: pd.DataFrame) -> pd.DataFrame:
+    """The rows of the cohort table that have a fit (not those of a subject that failed before one)."""
+    return table[table["rmse_deg_fitted"].notna()] if "rmse_deg_fitted" in table else table.iloc[:0]
+
+
 def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
     """One row per subject (weights, RMSE and ROM difference, fitted and paper; or why it has none)
     and the statistics of the subjects that were fitted."""
@@ -27,7 +32,7 @@ def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
             row.update(rmse_deg_test_fitted=s["rmse_deg_test_fitted"], rmse_deg_test_paper=s["rmse_deg_test_paper"])
         rows.append(row)
     table = pd.DataFrame(rows)
-    fitted_rows = table[table["rmse_deg_fitted"].notna()] if "rmse_deg_fitted" in table else table.iloc[:0]
+    fitted_rows = fitted_subjects(table)
     out = {"n_subjects": len(table), "n_fitted": len(fitted_rows), "n_converged": int(table["converged"].sum()),
            "failed": {r.subject: r.reason for r in table.itertuples() if not r.converged}}
     if fitted_rows.empty:

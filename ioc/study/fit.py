@@ -89,8 +89,7 @@ class SubjectFit:
 
     def convergence(self) -> dict:
         """Whether every final solve converged (the paper's, each candidate's, the test trial's), and why not."""
-        solves = {name: {"converged": bool(sol.converged), "iterations": sol.iterations, "reason": sol.reason}
-                  for name, sol in {"paper": self.paper, **self.final_solutions}.items()}
+        solves = {name: solve_status(sol) for name, sol in {"paper": self.paper, **self.final_solutions}.items()}
         solves.update(self.test.get("test_solves", {}))
         failed = [f"{name}: {s['reason']}" for name, s in solves.items() if not s["converged"]]
         return {"converged": not failed, "reason": "; ".join(failed), "solves": solves}
@@ -136,6 +135,11 @@ class SubjectFit:
                        bilevel_loss=self.bilevel.loss_, bilevel_identifiability=self.bilevel.identifiability_,
                        bilevel_history=[asdict(e) for e in self.bilevel.history_])
         return out
+
+
+def solve_status(solution: Solution) -> dict:
+    """Whether a final solve converged, in how many iterations, and why not."""
+    return {"converged": bool(solution.converged), "iterations": solution.iterations, "reason": solution.reason}
 
 
 def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | None = None,
@@ -198,7 +202,6 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     with SolverPool(sim.problem, workers, options.final_iterations, nthreads=nthreads) as pool:
         solutions = pool.map([SolveTask(w) for w in to_solve.values()])
     stage_times_s["final_solves"] = time.perf_counter() - final_started
-    sim.problem.set_weights(paper)
     candidates = {name: (to_solve[name], solution) for name, solution in zip(to_solve, solutions)}
     if bilevel is not None:
         candidates["paper"] = (paper, paper_solution)
@@ -222,14 +225,11 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
 def transfer(subject_id: str, trial: str, weights: CostWeights, paper_weights: CostWeights, max_iterations: int,
              nthreads: int, workers: int = 1) -> dict:
     """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
-    from forward.solver_pool import SolverPool, SolveTask
-    from ioc.simulation.simulate import build_simulation
+    from ioc.simulation.simulate import build_simulation, cached_solves
 
     sim = build_simulation(subject_id, trial, paper_weights, max_iterations=max_iterations, nthreads=nthreads)
-    with SolverPool(sim.problem, workers, max_iterations, nthreads=nthreads) as pool:
-        paper, fitted = pool.map([SolveTask(paper_weights), SolveTask(weights)])
-    solves = {f"test_{name}": {"converged": bool(sol.converged), "iterations": sol.iterations, "reason": sol.reason}
-              for name, sol in (("fitted", fitted), ("paper", paper))}
+    paper, fitted = cached_solves(sim, [paper_weights, weights], workers)
+    solves = {"test_fitted": solve_status(fitted), "test_paper": solve_status(paper)}
     return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],
             "rmse_deg_test_paper": sim.report(paper)["rmse_deg"], "test_converged": bool(fitted.converged),
             "test_solves": solves}

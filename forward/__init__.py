@@ -11,6 +11,7 @@ _EXPORTS = {
     "COST_NAMES": "forward.weights",
     "CostWeights": "forward.weights",
     "PhysicalWeights": "forward.weights",
+    "PhaseWeights": "forward.weights",
     "PhasePlan": "forward.phase_plan",
     "PhaseSpec": "forward.phase_plan",
     "GaitProblem": "forward.gait_problem",

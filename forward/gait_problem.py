@@ -31,7 +31,7 @@ from forward.limits import JointLimits
 from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec
 from forward.posture import PostureProfile
 from forward.target_paths import hermite_path, placement_path, posture_path
-from forward.weights import CostWeights, PhysicalWeights
+from forward.weights import PhaseWeights, PhysicalWeights, Weights
 
 # Contact velocity damping only: a position gain would pull a foot to where the reference put it,
 # which the simulated foot need not be (Crocoddyl's biped uses the same [0, 50]). The drift the
@@ -87,7 +87,7 @@ class GaitProblem:
     `posture` is the posture term's per-DoF profile.
     """
 
-    def __init__(self, model: pin.Model, plan: PhasePlan, weights: CostWeights,
+    def __init__(self, model: pin.Model, plan: PhasePlan, weights: Weights,
                  physical: PhysicalWeights | None = None, posture_final_factor: float = 100.0,
                  posture: PostureProfile | None = None, limits: JointLimits | None = None,
                  tracking_xs: list[np.ndarray] | None = None, tracking_weight: float = 0.0) -> None:
@@ -139,18 +139,28 @@ class GaitProblem:
                               self.posture, self.limits, self.tracking_xs, self.tracking_weight))
 
     @property
-    def weights(self) -> CostWeights:
-        """The six weights the problem is weighted with."""
+    def weights(self) -> Weights:
+        """The six weights (or one set per phase) the problem is weighted with."""
         return self._weights
 
     def item_weights(self) -> list[dict[str, float]]:
         """Per knot, every cost item's weight under the current weights (`forward.cost_spec.item_weight`)."""
-        terms = term_weights(self._weights, self.physical, self.tracking_weight)
-        return [{item: item_weight(item, factor, terms) for item, factor in knot.costs.multipliers.items()}
-                for knot in self.knots]
+        terms = {phase.name: term_weights(self._weights.for_phase(phase.name), self.physical, self.tracking_weight)
+                 for phase in self.plan.phases}
+        return [{item: item_weight(item, factor, terms[self.plan.phases[knot.phase].name])
+                 for item, factor in knot.costs.multipliers.items()} for knot in self.knots]
 
-    def set_weights(self, weights: CostWeights) -> None:
-        """Re-weight every cost item in place (a1..a6 times each item's knot multiplier)."""
+    def phase_names(self) -> tuple[str, ...]:
+        """The contact phases' names in cycle order (what PhaseWeights are keyed by)."""
+        return tuple(phase.name for phase in self.plan.phases)
+
+    def set_weights(self, weights: Weights) -> None:
+        """Re-weight every cost item in place (a1..a6, of the knot's phase if per phase, times each item's multiplier)."""
+        if isinstance(weights, PhaseWeights):
+            missing = [p for p in self.phase_names() if p not in weights.phases]
+            if missing:
+                raise ValueError(f"PhaseWeights for phases {', '.join(weights.phases)} leave this plan's "
+                                 f"{', '.join(missing)} without weights")
         self._weights = weights
         for knot, item_weights in zip(self.knots, self.item_weights()):
             for item, weight in item_weights.items():

@@ -13,7 +13,7 @@ from forward.cost_spec import term_of
 from forward.gait_problem import GaitProblem, interpolated_guess
 from forward.phase_plan import FOOT_POINTS
 from forward.solution import Solution
-from forward.weights import CostWeights
+from forward.weights import Weights
 
 
 # The contact cones' weight in the stages of a cold solve, as fractions of its full value.
@@ -42,7 +42,7 @@ class GaitSolver:
         problem.problem.nthreads = nthreads
         self.fddp = crocoddyl.SolverFDDP(problem.problem)  # its th_stop is set by each run
 
-    def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
+    def solve(self, weights: Weights | None = None, warm: Solution | None = None,
               callback: crocoddyl.CallbackAbstract | None = None,
               initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
         """Solve from a previous solution, given (states, controls), or cold from the phase-end-posture guess.

@@ -24,7 +24,7 @@ import numpy as np
 from forward.gait_problem import GaitProblem
 from forward.gait_solver import TH_STOP, WARM_TH_STOP, GaitSolver
 from forward.solution import Solution
-from forward.weights import CostWeights
+from forward.weights import Weights
 
 # Each worker's OpenMP runtime must start with one thread: two processes whose idle OpenMP
 # threads spin on 2 cores ran 50x slower (measured: 224 s instead of 4 s for 30 iterations).
@@ -37,7 +37,7 @@ Trajectory = tuple[list[np.ndarray], list[np.ndarray]]
 class SolveTask:
     """One solve: its weights, what it starts from (None: cold, from the standard guess) and its budget."""
 
-    weights: CostWeights
+    weights: Weights
     initial: Trajectory | None = None
     max_iterations: int | None = None  # None: the pool's
 

@@ -53,6 +53,54 @@ class CostWeights:
             values[name] *= factor
         return CostWeights(**values)
 
+    def for_phase(self, phase: str) -> CostWeights:
+        """The weights of a contact phase's knots: the same six in every phase."""
+        return self
+
+
+@dataclass(frozen=True)
+class PhaseWeights:
+    """One set of a1..a6 per contact phase, by phase name (e.g. "flexing_LF")."""
+
+    phases: tuple[str, ...]
+    weights: tuple[CostWeights, ...]
+
+    def __post_init__(self) -> None:
+        if len(self.phases) != len(self.weights) or len(set(self.phases)) != len(self.phases) or not self.phases:
+            raise ValueError(f"PhaseWeights: give one set of weights per distinct phase, got phases {self.phases} "
+                             f"and {len(self.weights)} sets")
+        if not all(isinstance(w, CostWeights) for w in self.weights):
+            raise ValueError("PhaseWeights: every phase's weights must be CostWeights")
+
+    @classmethod
+    def uniform(cls, weights: CostWeights, phases: tuple[str, ...]) -> PhaseWeights:
+        """The same six weights in every phase."""
+        return cls(tuple(phases), tuple(weights for _ in phases))
+
+    @classmethod
+    def from_dict(cls, values: dict, what: str = "weights") -> PhaseWeights:
+        """Per-phase weights from {phase: {a1_com: ..., ...}} (a clear ValueError otherwise)."""
+        if not isinstance(values, dict) or not values:
+            raise ValueError(f"{what}: per-phase weights are an object of phase name -> the six weights")
+        return cls(tuple(values), tuple(CostWeights.from_dict(v, f"{what}, phase {p}") for p, v in values.items()))
+
+    def as_dict(self) -> dict[str, dict[str, float]]:
+        """The six weights of each phase, by phase name."""
+        return {p: w.as_dict() for p, w in zip(self.phases, self.weights)}
+
+    def for_phase(self, phase: str) -> CostWeights:
+        """The six weights of one phase."""
+        if phase not in self.phases:
+            raise ValueError(f"PhaseWeights: no weights for phase {phase!r}; they cover {', '.join(self.phases)}")
+        return self.weights[self.phases.index(phase)]
+
+    def scaled(self, factors: dict[str, float]) -> PhaseWeights:
+        """A copy with some terms multiplied by the given factors in every phase."""
+        return PhaseWeights(self.phases, tuple(w.scaled(factors) for w in self.weights))
+
+
+Weights = CostWeights | PhaseWeights  # what a problem can be weighted with
+
 
 @dataclass(frozen=True)
 class PhysicalWeights:
@@ -69,3 +117,10 @@ class PhysicalWeights:
 
     def __post_init__(self) -> None:
         _check(asdict(self), tuple(f.name for f in fields(self)), "PhysicalWeights")
+
+
+def weight_columns(values: dict) -> dict[str, float]:
+    """Weights as flat columns: a1..a6 for one set ({name: value}), "<phase>/<term>" for per-phase ones."""
+    if all(isinstance(v, dict) for v in values.values()):
+        return {f"{phase}/{term}": float(v) for phase, terms in values.items() for term, v in terms.items()}
+    return {name: float(v) for name, v in values.items()}

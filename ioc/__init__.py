@@ -38,6 +38,7 @@ _EXPORTS = {
     "fit_subject": "ioc.study.fit",
     "table_i": "ioc.study.table_i",
     "CostWeights": "forward.weights",
+    "PhaseWeights": "forward.weights",
     "GaitProblem": "forward.gait_problem",
     "GaitSolver": "forward.gait_solver",
 }

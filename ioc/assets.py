@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from forward.weights import CostWeights
+from forward.weights import CostWeights, PhaseWeights, Weights
 from ioc.errors import IocError
 from ioc.paths import models_dir
 
@@ -52,8 +52,8 @@ def joint_limits(model, mass_kg: float):
         raise WeightsError(str(error)) from None
 
 
-def load_weights(name_or_path: str) -> CostWeights:
-    """A named set ('paper', 'paper-e6') or a JSON file of the six weights."""
+def load_weights(name_or_path: str) -> Weights:
+    """A named set ("paper", "paper-e6") or a JSON file of the six weights (or of one set per phase, as `ioc fit --weights-per phase` writes)."""
     sets = weight_sets()
     if name_or_path in sets:
         return CostWeights.from_dict(sets[name_or_path], f"weight set {name_or_path!r}")
@@ -72,6 +72,8 @@ def load_weights(name_or_path: str) -> CostWeights:
     if not isinstance(values, dict):
         raise WeightsError(f"weights file {path} must hold a JSON object of the six weights")
     try:
+        if values and all(isinstance(v, dict) for v in values.values()):
+            return PhaseWeights.from_dict(values, f"weights file {path}")  # one set per phase (--weights-per phase)
         return CostWeights.from_dict(values, f"weights file {path}")
     except ValueError as error:
         raise WeightsError(f"{error}; the file needs all of a1_com ... a6_posture, numbers >= 0") from None

@@ -29,6 +29,9 @@ def _cached_fits() -> set[Path]:
     (("--subject", "s02", "--cohort", "paper9"), "not allowed with argument"),
     ((), "one of the arguments --subject --cohort is required"),
     (("--subject", "s02", "--test-trial", "normal"), "a test trial must be one the fit never sees"),
+    (("--subject", "s02", "--method", "single_level"), "invalid choice: 'single_level'"),
+    (("--subject", "s02", "--weights-per", "phases"), "invalid choice: 'phases' (choose from 'cycle', 'phase')"),
+    (("--subject", "s02", "--weights-per", "phase", "--method", "bilevel"), "use --method kkt or both"),
 ])
 def test_bad_input_is_refused_with_a_message(args, message) -> None:
     res = _ioc("fit", *args, timeout=60)
@@ -71,23 +74,44 @@ def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     assert _cached_fits() == cached
 
 
-def test_the_fit_files_hold_what_the_summary_says(tmp_path) -> None:
+@pytest.mark.parametrize("method, weights_per", [("both", "cycle"), ("both", "phase"), ("single-level", "cycle")])
+def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weights_per) -> None:
     """What `ioc fit --out` writes, from a real (if short) fit: every file, the history's RMSEs, the weights."""
     import pandas as pd
 
+    from forward.weights import COST_NAMES, PhaseWeights
+    from ioc.cli.fit import _print_fit
     from ioc.outputs.fit import write_fit_outputs
     from ioc.study.fit import FitOptions, fit_subject
 
-    options = FitOptions(max_solves=4, inner_iterations=3, final_iterations=3, reconstruction_iterations=3)
+    options = FitOptions(method=method, max_solves=4, inner_iterations=3, final_iterations=3,
+                         reconstruction_iterations=3, single_level_iterations=3, single_level_fddp_iterations=3,
+                         weights_per=weights_per)
     fit = fit_subject("s02", options=options)
     summary = fit.summary()
+    _print_fit(summary)
+    printed = capsys.readouterr().out
+    if weights_per == "phase":
+        phases = fit.simulation.problem.phase_names()
+        assert isinstance(fit.weights, PhaseWeights) and list(summary["weights"]) == list(phases)
+        assert set(summary["identifiability"]["weights"]) == {f"{p}/{n}" for p in phases for n in COST_NAMES
+                                                              if n != "a5_torque"}
+        assert "weights per phase" in printed and all(p in printed for p in phases)
+    elif method == "single-level":
+        assert "identifiable (KKT, single-level)" in printed and "single-level: " in printed
+        assert summary["single_level_iterations"] == len(summary["single_level_history"]) <= 3
+        assert summary["single_level_loss"] <= summary["single_level_start_loss"]
+    else:
+        assert "identifiable (KKT, bilevel)" in printed
     written = write_fit_outputs(fit, summary, tmp_path / "fit")
-    assert sorted(p.name for p in written) == ["angles.csv", "angles_reference_paper_fitted.png", "bilevel_history.csv",
-                                               "fit.json", "table_i.csv", "weights.json", "weights.png"]
+    searched = "single_level" if method == "single-level" else "bilevel"
+    assert sorted(p.name for p in written) == sorted(["angles.csv", "angles_reference_paper_fitted.png",
+                                                      f"{searched}_history.csv", "fit.json", "table_i.csv",
+                                                      "weights.json", "weights.png"])
     weights = json.loads((tmp_path / "fit" / "weights.json").read_text())
     assert weights["weights"] == summary["weights"] and weights["subject"] == "s02"
-    history = pd.read_csv(tmp_path / "fit" / "bilevel_history.csv")
-    assert list(history["rmse_deg"]) == pytest.approx([e["loss"] for e in summary["bilevel_history"]])
+    history = pd.read_csv(tmp_path / "fit" / f"{searched}_history.csv")
+    assert list(history["rmse_deg"]) == pytest.approx([e["loss"] for e in summary[f"{searched}_history"]])
     assert json.loads((tmp_path / "fit" / "fit.json").read_text())["rmse_deg_fitted"] == summary["rmse_deg_fitted"]
 
 
@@ -97,7 +121,7 @@ def test_the_notebook_runs_end_to_end() -> None:
 
     nb = nbformat.read(REPO / "notebooks" / "learned_vs_hand_tuned.ipynb", as_version=4)
     options = {"method": "both", "max_solves": 4, "inner_iterations": 3, "final_iterations": 3,
-               "reconstruction_iterations": 3}
+               "reconstruction_iterations": 3, "single_level_iterations": 2, "single_level_fddp_iterations": 3}
     env = {"IOC_NOTEBOOK_SUBJECTS": "s02", "IOC_NOTEBOOK_OPTIONS": json.dumps(options)}
     saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
@@ -108,6 +132,7 @@ def test_the_notebook_runs_end_to_end() -> None:
             os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
     printed = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
     assert "1 fits (both)" in printed and "beat the hand-tuned ones on" in printed
+    assert all(label in printed for label in ("KKT\n", "single-level\n", "KKT per phase\n"))
 
 
 def test_a_subject_that_cannot_be_fitted_is_a_cohort_row_with_its_reason(tmp_path, monkeypatch) -> None:

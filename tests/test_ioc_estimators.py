@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from forward.gait_solver import GaitSolver
-from forward.weights import CostWeights
+from forward.weights import CostWeights, PhaseWeights
 from ioc.estimators.bilevel import BilevelIOC, gait_loss
 from ioc.estimators.demonstration import Demonstration, DemonstrationError, from_reference, from_solution
 from ioc.estimators.kkt import FitError, KKTResidualIOC, stationarity
@@ -195,3 +195,119 @@ def test_bilevel_bad_options(exact, kwargs, message) -> None:
 def test_a_trajectory_from_another_plan_is_refused(exact) -> None:
     with pytest.raises(DemonstrationError, match="same phase plan"):
         Demonstration(exact.problem, exact.xs[:-3], exact.us[:-3], exact.angles_deg, "short")
+
+
+@pytest.fixture(scope="module")
+def exact_per_phase(piece):
+    """The piece solved with weights that differ between its two phases."""
+    first, second = piece.problem.phase_names()
+    true = PhaseWeights((first, second), (TRUE, TRUE.scaled({"a1_com": 3.0, "a6_posture": 0.4})))
+    solution = piece.solve(true)
+    piece.problem.set_weights(TRUE)
+    assert solution.converged, solution.reason
+    return true, from_solution(piece, solution, "s02 two phases, per-phase weights")
+
+
+def test_a_problem_weighted_per_phase_weights_each_knot_with_its_phase(piece) -> None:
+    problem = piece.problem
+    first, second = problem.phase_names()
+    problem.set_weights(TRUE)
+    one_set = problem.item_weights()
+    problem.set_weights(PhaseWeights((first, second), (TRUE, TRUE.scaled({"a1_com": 3.0}))))
+    per_phase = problem.item_weights()
+    problem.set_weights(TRUE)
+    for knot, a, b in zip(problem.knots, one_set, per_phase):
+        factor = 3.0 if problem.plan.phases[knot.phase].name == second else 1.0
+        for item in a:
+            assert b[item] == pytest.approx(a[item] * (factor if item.split(":")[0] == "a1_com" else 1.0)), item
+    with pytest.raises(ValueError, match=f"leave this plan's {second} without weights"):
+        problem.set_weights(PhaseWeights((first,), (TRUE,)))
+
+
+def test_kkt_per_phase_recovers_weights_that_change_between_phases(exact_per_phase) -> None:
+    true, demonstration = exact_per_phase
+    kkt = KKTResidualIOC(start=load_weights("paper"), weights_per="phase").fit(demonstration)
+    assert isinstance(kkt.weights_, PhaseWeights) and kkt.weights_.phases == true.phases
+    report = kkt.identifiability_["weights"]
+    for phase in true.phases:
+        fitted, expected = kkt.weights_.for_phase(phase).as_dict(), true.for_phase(phase).as_dict()
+        for name in ("a1_com", "a6_posture"):
+            assert report[f"{phase}/{name}"]["identifiable"], (phase, name)
+            assert fitted[name] == pytest.approx(expected[name], rel=0.05), (phase, name)
+        # No knot of the piece ends a half cycle: the toe-velocity term is absent from both phases.
+        assert report[f"{phase}/a4_toe_velocity"]["cause"] == "inactive"
+        assert fitted["a4_toe_velocity"] == load_weights("paper").a4_toe_velocity
+    # One set for both phases cannot match both: its residual is far larger.
+    one_set = KKTResidualIOC(start=load_weights("paper")).fit(demonstration)
+    assert kkt.residual_ < 1e-3 < one_set.residual_
+
+
+def test_kkt_weights_per_typo(exact) -> None:
+    with pytest.raises(FitError, match="unknown weights_per 'phases': use one of cycle, phase"):
+        KKTResidualIOC(start=load_weights("paper"), weights_per="phases").fit(exact)
+
+
+def test_a_per_phase_bilevel_moves_each_term_over_its_phase_profile(exact_per_phase) -> None:
+    true, demonstration = exact_per_phase
+    start = PhaseWeights(true.phases, tuple(w.scaled({"a1_com": 2.0, "a6_posture": 0.5}) for w in true.weights))
+    bilevel = BilevelIOC(start=start, free=("a1_com", "a6_posture"), max_solves=8, max_iterations=20,
+                         warm_start="demonstration", assess_identifiability=False, progress=False).fit(demonstration)
+    assert isinstance(bilevel.weights_, PhaseWeights) and bilevel.weights_.phases == true.phases
+    first, second = true.phases
+    for name in ("a1_com", "a6_posture"):
+        ratio = bilevel.weights_.for_phase(second).as_dict()[name] / bilevel.weights_.for_phase(first).as_dict()[name]
+        assert ratio == pytest.approx(start.for_phase(second).as_dict()[name] / start.for_phase(first).as_dict()[name])
+    assert bilevel.loss_ < bilevel.start_loss_
+    with pytest.raises(FitError, match="or all PhaseWeights"):
+        BilevelIOC(start=start, extra_starts=(TRUE,)).fit(demonstration)
+
+
+def test_the_weight_sensitivities_are_the_solvers_own_newton_step(exact) -> None:
+    """The Riccati sensitivity of a converged gait equals the change of FDDP's (Gauss-Newton) step with the weight."""
+    from ioc.estimators.sensitivity import weight_sensitivities
+
+    problem, h = exact.problem, 1e-3
+    S = weight_sensitivities(problem, exact.xs, exact.us, ("a1_com",))[0]
+    fddp = GaitSolver(problem, max_iterations=1).fddp
+
+    def newton_step(weights: CostWeights) -> np.ndarray:
+        problem.set_weights(weights)
+        fddp.setCandidate([np.asarray(x) for x in exact.xs], [np.asarray(u) for u in exact.us], True)
+        fddp.computeDirection(True)
+        step = [np.zeros(problem.state.ndx)]
+        for k, (model, data) in enumerate(zip(problem.problem.runningModels, problem.problem.runningDatas)):
+            du = -np.asarray(fddp.k[k]) - np.asarray(fddp.K[k]) @ step[k] if model.nu else np.zeros(0)
+            step.append(np.asarray(data.Fx) @ step[k] + (np.asarray(data.Fu) @ du if model.nu else 0.0))
+        return np.array(step)
+
+    try:
+        change = (newton_step(TRUE.scaled({"a1_com": 10.0**h})) - newton_step(TRUE)) / h
+    finally:
+        problem.set_weights(TRUE)
+    assert np.linalg.norm(change - S) < 0.01 * np.linalg.norm(change)
+
+
+def test_single_level_recovers_the_weights_of_an_exact_solution(exact) -> None:
+    from ioc.estimators.single_level import SingleLevelIOC
+
+    start = TRUE.scaled({"a1_com": 2.0, "a2_swing_foot": 0.6, "a3_clearance": 1.5, "a6_posture": 0.5})
+    fit = SingleLevelIOC(start=start, max_iterations=25, th_stop=1e-9, progress=False).fit(exact)
+    assert fit.loss_ < 0.01 * fit.start_loss_
+    fitted, true = fit.weights_.as_dict(), TRUE.as_dict()
+    for name in ("a2_swing_foot", "a3_clearance", "a6_posture"):
+        assert fit.identifiability_[name]["identifiable"], name
+        assert fitted[name] == pytest.approx(true[name], rel=0.05), name
+    assert fit.identifiability_["a4_toe_velocity"] == {**fit.identifiability_["a4_toe_velocity"],
+                                                       "identifiable": False, "cause": "inactive"}
+    assert all(later.loss < earlier.loss for earlier, later in zip(
+        [h for h in fit.history_ if h.accepted], [h for h in fit.history_ if h.accepted][1:]))
+
+
+def test_the_nelder_mead_search_is_the_same_on_two_workers(exact) -> None:
+    """Solving the simplex side by side changes nothing the search sees."""
+    start = TRUE.scaled({"a1_com": 2.0, "a2_swing_foot": 0.6, "a3_clearance": 1.5, "a6_posture": 0.5})
+    options = dict(start=start, extra_starts=(TRUE.scaled({"a1_com": 0.5}),), max_solves=14, max_iterations=10,
+                   assess_identifiability=False, progress=False)
+    one, two = BilevelIOC(**options).fit(exact), BilevelIOC(**options, workers=2).fit(exact)
+    assert [(e.weights, e.loss) for e in one.history_] == [(e.weights, e.loss) for e in two.history_]
+    assert one.weights_ == two.weights_ and one.loss_ == two.loss_

@@ -25,7 +25,7 @@ from forward.cost_spec import item_weight, term_weights
 from forward.gait_problem import GaitProblem, interpolated_guess
 from forward.phase_plan import FOOT_POINTS
 from forward.solution import Solution
-from forward.weights import CostWeights
+from forward.weights import Weights
 
 MODES = ("soft", "hard")
 # Peak memory of building and solving the NLP, measured on s02 (60 knots of 20 ms: 3.1 GB).
@@ -172,13 +172,15 @@ class CasadiGaitProblem:
         self.opti, self.cost, self.gaps, self.inequalities = opti, cost, gaps, inequalities
 
     # --- solving ----------------------------------------------------------------------------
-    def set_weights(self, weights: CostWeights) -> None:
-        """The weight of every item: its term's weight times its multiplier, as in the FDDP models."""
-        terms = term_weights(weights, self.source.physical, self.source.tracking_weight)
-        for fn, w in zip(self.knot_functions, self.w):
+    def set_weights(self, weights: Weights) -> None:
+        """The weight of every item: its term's (of the knot's phase) weight times its multiplier, as in the FDDP models."""
+        phases = self.source.plan.phases
+        for knot, fn, w in zip(self.source.knots, self.knot_functions, self.w):
+            terms = term_weights(weights.for_phase(phases[knot.phase].name), self.source.physical,
+                                 self.source.tracking_weight)
             self.opti.set_value(w, [item_weight(i.name, i.multiplier, terms) for i in fn.items])
 
-    def solve(self, weights: CostWeights | None = None, warm: Solution | None = None) -> IpoptResult:
+    def solve(self, weights: Weights | None = None, warm: Solution | None = None) -> IpoptResult:
         """Solve from a solution (FDDP's, or a previous IPOPT one) or the phase-end-posture guess."""
         self.set_weights(weights or self.source.weights)
         self._initial_guess(warm)
@@ -190,7 +192,7 @@ class CasadiGaitProblem:
             value = self.opti.debug.value
         return self._read(value, time.perf_counter() - start)
 
-    def evaluate(self, trajectory: Solution, weights: CostWeights | None = None) -> IpoptResult:
+    def evaluate(self, trajectory: Solution, weights: Weights | None = None) -> IpoptResult:
         """The NLP's cost terms and constraint residuals at a trajectory (e.g. FDDP's), unsolved."""
         self.set_weights(weights or self.source.weights)
         self._initial_guess(trajectory)

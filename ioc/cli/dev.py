@@ -119,21 +119,22 @@ def _cmd_validate(args: argparse.Namespace) -> int:
                f"{polish['cost_fddp']:.6g} -> {polish['cost']:.6g})" if polish else "FDDP")
         print(f"{report['subject']}: synthetic gait with known weights ({report['base']} x factors, seed "
               f"{report['seed']}; solved by {how}: {status})")
-        print(f"  {'weight':<16} {'true':>10} {'KKT':>10} {'err %':>7} {'bilevel':>10} {'err %':>7}  identifiable")
+        methods = (("kkt", "KKT"), ("bilevel", "bilevel"), ("single_level", "single-level"))
+        print(f"  {'weight':<16} {'true':>10}" + "".join(f" {label:>12} {'err %':>7}" for _, label in methods)
+              + "  identifiable (KKT, bilevel, single-level)")
         for name, row in report["weights"].items():
-            print(f"  {name:<16} {row['true']:10.4g} {row['kkt']:10.4g} {100 * row['kkt_relative_error']:7.1f} "
-                  f"{row['bilevel']:10.4g} {100 * row['bilevel_relative_error']:7.1f}  "
-                  f"KKT {'yes' if row['kkt_identifiable'] else 'no'}, "
-                  f"bilevel {'yes' if row['bilevel_identifiable'] else 'no'}")
+            print(f"  {name:<16} {row['true']:10.4g}"
+                  + "".join(f" {row[m]:12.4g} {100 * row[f'{m}_relative_error']:7.1f}" for m, _ in methods)
+                  + "  " + ", ".join("yes" if row[f"{m}_identifiable"] else "no" for m, _ in methods))
     return 0 if report["converged"] else 3
 
 
 def _add_validate(subparsers: argparse._SubParsersAction) -> None:
     """Register `ioc dev validate-synthetic`."""
     p = add_command(
-        subparsers, "validate-synthetic", "recover known weights from a simulated gait (both estimators)",
+        subparsers, "validate-synthetic", "recover known weights from a simulated gait (the three estimators)",
         "Simulate with the paper's weights each multiplied by a random factor in [0.3, 3] (fixed "
-        "seed), fit both estimators to that gait, print true vs recovered weights.",
+        "seed), fit the KKT, bilevel and single-level estimators to that gait, print true vs recovered weights.",
         ("ioc dev validate-synthetic --subject s02 --seed 0",),
     )
     p.add_argument("--subject", default="s02", help="subject whose problem generates the gait")

@@ -9,34 +9,43 @@ import sys
 from forward.weights import COST_NAMES
 from ioc.cli.common import add_command, print_json
 from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, cohort, get_subject
+from ioc.estimators.names import FIT_METHODS, WEIGHTS_PER
 
 
 def _options(args: argparse.Namespace):
     from ioc.study.fit import FitOptions
 
     return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
-                      final_iterations=args.max_iterations)
+                      final_iterations=args.max_iterations, weights_per=args.weights_per)
 
 
 def _print_fit(summary: dict) -> None:
     """Human-readable digest of one subject's fit."""
     status = "converged" if summary["converged"] else f"NOT converged ({summary['reason']})"
     kkt = (summary.get("identifiability") or {}).get("weights", {})
-    bilevel = summary.get("bilevel_identifiability") or {}
+    search = summary.get("bilevel_identifiability") or summary.get("single_level_identifiability") or {}
     kkt_weights = summary.get("kkt_weights") or {}
-    lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}: final solves {status}",
-             f"  {'weight':<16} {'paper':>10} {'KKT':>10} {'fitted':>10}  identifiable (KKT, bilevel)"]
-    for name in COST_NAMES:
-        flags = [("yes" if d[name]["identifiable"] else "no") if name in d else "-" for d in (kkt, bilevel)]
-        k = f"{kkt_weights[name]:10.3g}" if name in kkt_weights else f"{'-':>10}"
-        lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {k} {summary['weights'][name]:10.3g}"
-                     f"  {', '.join(flags)}")
+    lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}: final solves {status}"]
+    if all(isinstance(v, dict) for v in summary["weights"].values()):
+        lines += _phase_weight_lines(summary)
+    else:
+        searched = "single-level" if summary.get("single_level_identifiability") else "bilevel"
+        lines.append(f"  {'weight':<16} {'paper':>10} {'KKT':>10} {'fitted':>10}  identifiable (KKT, {searched})")
+        for name in COST_NAMES:
+            flags = [("yes" if d[name]["identifiable"] else "no") if name in d else "-" for d in (kkt, search)]
+            k = f"{kkt_weights[name]:10.3g}" if name in kkt_weights else f"{'-':>10}"
+            lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {k} "
+                         f"{summary['weights'][name]:10.3g}  {', '.join(flags)}")
     if summary.get("chosen") and summary["chosen"] != "fitted":
         lines.append(f"  after the full solves the search's {summary['chosen']} weights did best: they are the result")
     lines.append(f"  RMSE of the 12 Table I rotations: fitted {summary['rmse_deg_fitted']:.1f} deg, "
                  f"paper {summary['rmse_deg_paper']:.1f} deg")
     lines.append(f"  mean |ROM difference|: fitted {summary['mean_abs_rom_diff_fitted_deg']:.1f} deg, "
                  f"paper {summary['mean_abs_rom_diff_paper_deg']:.1f} deg")
+    if summary.get("single_level_iterations"):
+        lines.append(f"  single-level: {summary['single_level_iterations']} iterations "
+                     f"({summary['single_level_fddp_iterations']} FDDP iterations), RMSE "
+                     f"{summary['single_level_start_loss']:.2f} -> {summary['single_level_loss']:.2f} deg")
     if summary.get("kkt_residual") is not None:
         lines.append(f"  KKT relative residual {summary['kkt_residual']:.3g}; weights at their bound: "
                      f"{', '.join(summary['kkt_at_bound']) or 'none'}")
@@ -49,6 +58,19 @@ def _print_fit(summary: dict) -> None:
                      f"{row['rom_fitted_deg']:6.1f}")
     lines.append(f"  {summary['n_solves']} forward solves, {summary['fit_time_s']:.0f} s")
     print("\n".join(lines))
+
+
+def _phase_weight_lines(summary: dict) -> list[str]:
+    """The fitted weights per phase (rows) and term (columns); * marks a weight the KKT fit did not identify."""
+    kkt = (summary.get("identifiability") or {}).get("weights", {})
+    short = [n.split("_", 1)[0] for n in COST_NAMES]
+    lines = ["  weights per phase (* not identified by the KKT fit there):",
+             f"  {'phase':<18}" + "".join(f"{s:>11}" for s in short),
+             f"  {'paper':<18}" + "".join(f"{summary['paper_weights'][n]:10.3g} " for n in COST_NAMES)]
+    for phase, values in summary["weights"].items():
+        marks = ["*" if not kkt.get(f"{phase}/{n}", {}).get("identifiable", True) else " " for n in COST_NAMES]
+        lines.append(f"  {phase:<18}" + "".join(f"{values[n]:10.3g}{m}" for n, m in zip(COST_NAMES, marks)))
+    return lines
 
 
 def _fit_one(subject_id: str, trial: str, options: dict, test_trial: str | None) -> dict:
@@ -121,15 +143,21 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
         "weights' forward solve does not converge (then --out writes nothing).",
         ("ioc fit --subject s07 --out results/s07-fit",
          "ioc fit --subject s07 --test-trial fast",
+         "ioc fit --subject s07 --method single-level",
+         "ioc fit --subject s07 --method kkt --weights-per phase --test-trial fast",
          "ioc fit --cohort paper9 --workers 2 --out results/paper9-fit"),
     )
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--subject", help="subject id, e.g. s07")
     who.add_argument("--cohort", choices=COHORTS, help="fit every subject of a cohort, in parallel")
     p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="the walking trial fitted")
-    p.add_argument("--method", default="both", choices=("kkt", "bilevel", "both"),
-                   help="KKT-residual QP, bilevel search, or the search started from the KKT weights")
+    p.add_argument("--method", default="both", choices=FIT_METHODS,
+                   help="KKT-residual QP, bilevel search, the search started from the KKT weights, or "
+                        "single-level IOC (weights and gait as one problem)")
     p.add_argument("--test-trial", choices=WALKING_TRIALS, help="predict this trial with the fitted weights")
+    p.add_argument("--weights-per", default="cycle", choices=WEIGHTS_PER,
+                   help="one set of six weights for the cycle, or one per contact phase (KKT per phase; "
+                        "the bilevel search then moves each term's level over the KKT's phase profile)")
     p.add_argument("--max-solves", type=int, default=20, help="bilevel budget of forward solves")
     p.add_argument("--inner-iterations", type=int, default=60, help="FDDP iterations per bilevel solve")
     p.add_argument("--max-iterations", type=int, default=1000,

@@ -99,7 +99,8 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--subject", required=True, help="subject id, e.g. s02")
     p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
     p.add_argument("--weights", default="paper",
-                   help="paper | paper-e6 (models/cost_weights.json) or a JSON file of a1_com ... a6_posture")
+                   help="paper | paper-e6 (models/cost_weights.json) or a JSON file of a1_com ... a6_posture "
+                        "(or of one set per phase, as ioc fit --weights-per phase writes)")
     p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds")
     p.add_argument("--max-iterations", type=int, default=1000, help="iteration budget of the solver")
     p.add_argument("--backend", default="fddp", choices=("fddp", "casadi"),

@@ -31,7 +31,7 @@ import numpy as np
 from forward.gait_solver import TH_STOP, WARM_TH_STOP
 from forward.solver_pool import SolverPool, SolveTask
 from forward.solution import Solution
-from forward.weights import COST_NAMES, CostWeights
+from forward.weights import COST_NAMES, CostWeights, PhaseWeights, Weights
 from ioc.estimators.demonstration import Demonstration
 from ioc.estimators.kkt import FitError, check_free_weights
 
@@ -86,11 +86,13 @@ class BilevelIOC:
     weight, outside the budget): a weight is identifiable when that moves the loss by more than
     min_loss_change of its value. workers: processes for the independent solves (1: all in this
     process, on nthreads OpenMP threads). The search builds its own solvers on the demonstration's
-    problem and gives the problem back with the weights it had.
+    problem and gives the problem back with the weights it had. Starts that are PhaseWeights (all
+    of them) make a per-phase search: each free term's level moves in every phase at once, over
+    the best start's phase profile (`_parametrisation`).
     """
 
-    def __init__(self, start: CostWeights, free: tuple[str, ...] = tuple(n for n in COST_NAMES if n != "a5_torque"),
-                 extra_starts: tuple[CostWeights, ...] = (), max_solves: int = 20, max_iterations: int = 60,
+    def __init__(self, start: Weights, free: tuple[str, ...] = tuple(n for n in COST_NAMES if n != "a5_torque"),
+                 extra_starts: tuple[Weights, ...] = (), max_solves: int = 20, max_iterations: int = 60,
                  th_stop: float = TH_STOP, warm_th_stop: float = WARM_TH_STOP, step_decades: float = 0.5,
                  warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
                  assess_identifiability: bool = True, min_loss_change: float = 0.01, nthreads: int = 2,
@@ -115,8 +117,10 @@ class BilevelIOC:
     def check_options(self) -> None:
         """Raise FitError on an option the search cannot run with (fit calls it first)."""
         check_free_weights(self.free)
-        if not all(isinstance(w, CostWeights) for w in (self.start, *self.extra_starts)):
-            raise FitError("start and extra_starts must be CostWeights, e.g. ioc.load_weights('paper')")
+        starts = (self.start, *self.extra_starts)
+        if not (all(isinstance(w, CostWeights) for w in starts) or all(isinstance(w, PhaseWeights) for w in starts)):
+            raise FitError("start and extra_starts must be CostWeights, e.g. ioc.load_weights('paper'), or all "
+                           "PhaseWeights (one set per phase)")
         check_search_options(self.outer, self.warm_start)
         if not isinstance(self.workers, int) or self.workers < 1:
             raise FitError(f"workers={self.workers!r}: use a whole number of processes, at least 1")
@@ -132,9 +136,9 @@ class BilevelIOC:
         started = time.perf_counter()
         self._pool = SolverPool(demonstration.problem, self.workers, self.max_iterations, self.th_stop, self.warm_th_stop,
                                 self.nthreads)
-        self._known: dict[CostWeights, tuple[float, np.ndarray]] = {}
+        self._known: dict[Weights, tuple[float, np.ndarray]] = {}
         self.history_: list[Evaluation] = []
-        self._best: tuple[float, Solution | None, CostWeights | None] = (np.inf, None, None)
+        self._best: tuple[float, Solution | None, Weights | None] = (np.inf, None, None)
         self.demonstration_ = demonstration
         self._initial = (demonstration.xs, demonstration.us) if self.warm_start == "demonstration" else None
         try:
@@ -146,16 +150,7 @@ class BilevelIOC:
             if self.warm_start == "start":
                 self._initial = self.start_solution_.trajectory()
                 self._known.clear()  # the starts' cold solves are not solves from that trajectory
-            base = self._best[2].as_dict()
-            # A weight at zero (a KKT bound) starts eight decades under the largest start value,
-            # from where the search can still raise it.
-            largest = {n: max(w.as_dict()[n] for w in starts) for n in COST_NAMES}
-            x0 = np.log10([base[n] if base[n] > 0 else 1e-8 * (largest[n] or 1.0) for n in self.free])
-
-            def weights_at(x: np.ndarray) -> CostWeights:
-                values = dict(base)
-                values.update({n: float(10.0**v) for n, v in zip(self.free, x)})
-                return CostWeights(**values)
+            x0, weights_at = self._parametrisation(self._best[2], starts)
 
             # The start too is solved again from the search's fixed trajectory, so that every
             # point of the search has had the same iterations.
@@ -182,7 +177,36 @@ class BilevelIOC:
         self.fit_time_s_ = time.perf_counter() - started
         return self
 
-    def _least_squares(self, x0: np.ndarray, weights_at: Callable[[np.ndarray], CostWeights]) -> None:
+    def _parametrisation(self, best: Weights, starts: tuple[Weights, ...]) -> tuple[np.ndarray, Callable]:
+        """Where the search starts (x0) and the weights at a point x of its space.
+
+        One set of weights: x is log10 of each free weight. Per phase: x is log10 of a factor on
+        each free term in every phase, so the search moves each term's level and keeps its phase
+        profile (the start's, e.g. the per-phase KKT fit's): a budget of 20 solves cannot search
+        one weight per term and phase.
+        """
+        # A weight at zero (a KKT bound) starts eight decades under the largest start value,
+        # from where the search can still raise it.
+        largest = {n: max(v for w in starts for v in _term_values(w, n)) for n in COST_NAMES}
+
+        def lifted(w: CostWeights) -> dict[str, float]:
+            values = w.as_dict()
+            return {n: (v if v > 0 or n not in self.free else 1e-8 * (largest[n] or 1.0)) for n, v in values.items()}
+
+        if isinstance(best, PhaseWeights):
+            profile = PhaseWeights(best.phases, tuple(CostWeights(**lifted(w)) for w in best.weights))
+            return np.zeros(len(self.free)), lambda x: profile.scaled({n: float(10.0**v) for n, v in zip(self.free, x)})
+        base = lifted(best)
+        x0 = np.log10([base[n] for n in self.free])
+
+        def weights_at(x: np.ndarray) -> CostWeights:
+            values = dict(base)
+            values.update({n: float(10.0**v) for n, v in zip(self.free, x)})
+            return CostWeights(**values)
+
+        return x0, weights_at
+
+    def _least_squares(self, x0: np.ndarray, weights_at: Callable[[np.ndarray], Weights]) -> None:
         """Trust-region Gauss-Newton (scipy) on the angle residuals over log10 of the free weights."""
         from scipy.optimize import least_squares
 
@@ -215,11 +239,11 @@ class BilevelIOC:
                          "loss_change_half": changes[0], "loss_change_double": changes[1]}
         return out
 
-    def _evaluate(self, weights: CostWeights, spend: bool = True) -> tuple[float, np.ndarray]:
+    def _evaluate(self, weights: Weights, spend: bool = True) -> tuple[float, np.ndarray]:
         """One inner solve from the search's fixed trajectory (the standard guess before it is set): loss, residuals."""
         return self._evaluate_all([weights], spend)[0]
 
-    def _evaluate_all(self, candidates: list[CostWeights], spend: bool = True) -> list[tuple[float, np.ndarray]]:
+    def _evaluate_all(self, candidates: list[Weights], spend: bool = True) -> list[tuple[float, np.ndarray]]:
         """Inner solves of weights not solved yet (side by side), in order; a solve already made is not repeated."""
         new = list(dict.fromkeys(w for w in candidates if w not in self._known))
         if spend and new and len(self.history_) >= self.max_solves:
@@ -232,7 +256,7 @@ class BilevelIOC:
             raise _BudgetSpent
         return [self._known[w] for w in candidates]
 
-    def _record(self, weights: CostWeights, solution: Solution) -> None:
+    def _record(self, weights: Weights, solution: Solution) -> None:
         residuals = angle_residuals(solution, self.demonstration_)
         loss = float(np.linalg.norm(residuals))
         self._known[weights] = (loss, residuals)
@@ -244,6 +268,12 @@ class BilevelIOC:
             sys.stderr.write(f"\r  bilevel solve {len(self.history_):3d}/{self.max_solves}  loss {loss:8.3f}  "
                              f"best {self._best[0]:8.3f}")
             sys.stderr.flush()
+
+
+def _term_values(weights: Weights, term: str) -> list[float]:
+    """A term's weight in every phase (one value for one set of weights)."""
+    sets = weights.weights if isinstance(weights, PhaseWeights) else (weights,)
+    return [w.as_dict()[term] for w in sets]
 
 
 class _BudgetSpent(Exception):

@@ -24,9 +24,10 @@ from scipy.sparse.linalg import splu
 
 from forward.cost_spec import term_of
 from forward.gait_problem import GaitProblem, ItemGradients, KnotDerivatives
-from forward.weights import COST_NAMES, CostWeights
+from forward.weights import COST_NAMES, CostWeights, PhaseWeights, Weights
 from ioc.estimators.demonstration import Demonstration
 from ioc.errors import IocError
+from ioc.estimators.names import WEIGHTS_PER
 
 # The physical extras that are barriers: inequality constraints in the KKT sense.
 BARRIERS = ("joint_limits", "velocity_limits", "torque_limits", "friction_cone", "floor")
@@ -37,6 +38,18 @@ HOLD_WITHIN_SE = 2.0
 
 class FitError(IocError):
     """An inverse problem that cannot be solved as posed (bad options, failed QP)."""
+
+
+def check_weights_per(weights_per: str) -> None:
+    """A FitError unless weights_per is one of WEIGHTS_PER."""
+    if weights_per not in WEIGHTS_PER:
+        raise FitError(f"unknown weights_per {weights_per!r}: use one of {', '.join(WEIGHTS_PER)} (one set of "
+                       "weights for the whole cycle, or one per contact phase)")
+
+
+def _term(name: str) -> str:
+    """The cost term of a fitted weight's name ("a1_com" or "flexing_LF/a1_com")."""
+    return name.rsplit("/", 1)[-1]
 
 
 def check_free_weights(free: tuple[str, ...]) -> None:
@@ -69,11 +82,22 @@ class Stationarity:
     barrier_weights: np.ndarray  # (n_active,)
     dynamics_gap: float  # largest |x_{k+1} - f(x_k, u_k)| over the knots
     n_knots: int  # costate blocks (one per non-terminal knot)
+    phase: np.ndarray  # (rows,): index in `phases` of each row's knot
+    phases: tuple[str, ...]  # the plan's contact phases in cycle order
 
     def scaled(self, factor: float) -> Stationarity:
         """The same conditions multiplied by a constant (they have the same solutions)."""
         return Stationarity(factor * self.G, factor * self.e, factor * self.B, self.component, factor * self.C,
-                            self.barrier_weights, self.dynamics_gap, self.n_knots)
+                            self.barrier_weights, self.dynamics_gap, self.n_knots, self.phase, self.phases)
+
+    def per_phase(self) -> tuple[list[str], np.ndarray]:
+        """Columns "<phase>/<term>" of one weight per term and phase: each row keeps its knot's phase's part of G."""
+        names = [f"{p}/{n}" for p in self.phases for n in COST_NAMES]
+        G = np.zeros((self.G.shape[0], len(names)))
+        for i in range(len(self.phases)):
+            rows = self.phase == i
+            G[rows, i * len(COST_NAMES):(i + 1) * len(COST_NAMES)] = self.G[rows]
+        return names, G
 
 
 def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray],
@@ -121,7 +145,7 @@ def _assemble(problem: GaitProblem, knots: list, xs: list[np.ndarray]) -> Statio
     ndx, n = problem.state.ndx, len(knots) - 1
     item_weights = problem.item_weights()
     column = {name: i for i, name in enumerate(COST_NAMES)}
-    G_rows, e_rows, components, blocks = [], [], [], []
+    G_rows, e_rows, components, blocks, phase_rows = [], [], [], [], []
     barrier_cols: dict[tuple[int, str], list[tuple[int, np.ndarray]]] = {}
     row = 0
     for k, (knot, derivs) in enumerate(zip(problem.knots, knots)):
@@ -144,6 +168,7 @@ def _assemble(problem: GaitProblem, knots: list, xs: list[np.ndarray]) -> Statio
             G_rows.append(per_cost)
             e_rows.append(rest)
             components.append(np.arange(size) + (0 if attr == "Lx" else ndx))
+            phase_rows.append(np.full(size, knot.phase))
             # The costate blocks of these rows: (first row, costate block, matrix).
             if attr == "Lu":
                 blocks.append((row, k, derivs.Fu.T))
@@ -161,7 +186,8 @@ def _assemble(problem: GaitProblem, knots: list, xs: list[np.ndarray]) -> Statio
             C[r0:r0 + len(grad), j] = grad[:, None]
     weights = np.array([item_weights[k][item] for k, item in barrier_cols])
     return Stationarity(np.vstack(G_rows), np.concatenate(e_rows), B.tocsr(), np.concatenate(components),
-                        C.tocsc(), weights, dynamics_gap(problem, xs), n)
+                        C.tocsc(), weights, dynamics_gap(problem, xs), n, np.concatenate(phase_rows),
+                        problem.phase_names())
 
 
 def _row_scale(G: np.ndarray, component: np.ndarray) -> np.ndarray:
@@ -182,7 +208,7 @@ def _row_scale(G: np.ndarray, component: np.ndarray) -> np.ndarray:
 class _Reduced:
     """The fit after the costates are eliminated: residual = M z + Cm mu + m, z = weights / scale."""
 
-    M: np.ndarray  # (rows, 6) the weights' columns
+    M: np.ndarray  # (rows, n) the weights' columns (six, or six per phase)
     Cm: np.ndarray  # (rows, n_active) the barrier multipliers' columns (unit norm), or (rows, 0)
     m: np.ndarray
     scale: np.ndarray
@@ -191,9 +217,9 @@ class _Reduced:
     dynamics_gap: float
 
 
-def _reduce(st: Stationarity, start: np.ndarray, multipliers: bool) -> _Reduced:
+def _reduce(st: Stationarity, G: np.ndarray, start: np.ndarray, multipliers: bool) -> _Reduced:
     scale = np.where(start > 0, start, 1.0)  # fit z = w / scale: the weights span eight decades
-    Gz = st.G * scale
+    Gz = G * scale
     S = _row_scale(Gz, st.component)
     fixed = st.e - st.C @ st.barrier_weights if multipliers else st.e
     Gs, es, Bs = S[:, None] * Gz, S * fixed, sp.diags(S) @ st.B
@@ -244,12 +270,17 @@ class KKTResidualIOC:
     standard errors of the estimate, else at the nearest value that does) and the rest
     re-fitted, so no value the data do not determine is returned as if they did. backend: the
     derivatives' source, Crocoddyl's action models or the CasADi functions of the same OCP.
+    weights_per: "cycle" fits one set of six weights; "phase" one set per contact phase (the terms
+    in `free` free in every phase, `normalise` held in every phase): weights_ is then PhaseWeights,
+    and the identifiability is reported per "<phase>/<term>", a term absent from a phase's knots
+    being unidentifiable there with the cause "inactive".
     """
 
-    def __init__(self, start: CostWeights, free: tuple[str, ...] = COST_NAMES,
+    def __init__(self, start: Weights, free: tuple[str, ...] = COST_NAMES,
                  normalise: str = "a5_torque", barriers: str = "multipliers",
-                 max_relative_error: float = 0.1, backend: str = "crocoddyl") -> None:
+                 max_relative_error: float = 0.1, backend: str = "crocoddyl", weights_per: str = "cycle") -> None:
         self.free = tuple(free)
+        self.weights_per = weights_per
         self.backend = backend
         self.start = start
         self.normalise = normalise
@@ -258,8 +289,11 @@ class KKTResidualIOC:
 
     def _check(self) -> None:
         check_free_weights(self.free)
-        if not isinstance(self.start, CostWeights):
+        if not isinstance(self.start, (CostWeights, PhaseWeights)):
             raise FitError(f"start={self.start!r}: give the six weights to start from, e.g. ioc.load_weights('paper')")
+        check_weights_per(self.weights_per)
+        if self.weights_per == "cycle" and isinstance(self.start, PhaseWeights):
+            raise FitError("start is one set of weights per phase: fit with weights_per='phase'")
         if self.normalise not in self.free:
             raise FitError(f"normalise={self.normalise!r}: use one of the free weights ({', '.join(self.free)})")
         if self.barriers not in ("multipliers", "fixed"):
@@ -282,37 +316,52 @@ class KKTResidualIOC:
     def fit_stationarity(self, st: Stationarity, label: str = "demonstration") -> KKTResidualIOC:
         """Fit the weights to assembled stationarity conditions (what `fit` does after assembling them)."""
         self._check()
-        w0 = np.array([self.start.as_dict()[n] for n in COST_NAMES])
-        red = _reduce(st, w0, self.barriers == "multipliers")
-        held = {i for i, n in enumerate(COST_NAMES) if n not in self.free or n == self.normalise}
-        var = [i for i in range(len(COST_NAMES)) if i not in held]
+        names, G = st.per_phase() if self.weights_per == "phase" else (list(COST_NAMES), st.G)
+        start = (PhaseWeights.uniform(self.start, st.phases) if isinstance(self.start, CostWeights)
+                 and self.weights_per == "phase" else self.start)
+        w0 = np.array([start.for_phase(n.split("/")[0]).as_dict()[_term(n)] for n in names])
+        red = _reduce(st, G, w0, self.barriers == "multipliers")
+        held = {i for i, n in enumerate(names) if _term(n) not in self.free or _term(n) == self.normalise}
+        # A term with no item on a phase's knots has nothing to be fitted from there.
+        inactive = [i for i in range(len(names)) if i not in held and not np.any(G[:, i])]
+        var = [i for i in range(len(names)) if i not in held and i not in inactive]
+        self._names = names
         z, mu = self._solve(red, var, label)
         self.identifiability_ = self._identifiability(red, var, z, mu)
         per_weight = self.identifiability_["weights"]
-        unidentified = [i for i in var if not per_weight[COST_NAMES[i]]["identifiable"]]
+        for i in inactive:
+            per_weight[names[i]] = {"identifiable": False, "relative_standard_error": float("inf"),
+                                    "standard_error": float("inf"), "cause": "inactive"}
+        unidentified = [i for i in var if not per_weight[names[i]]["identifiable"]]
         if unidentified:
             # Held at the start value where the data allow it, else at the allowed value nearest to it:
             # a weight the data bound to a few units must not go back to a start 1e5 times larger.
             held_at = {}
             for i in unidentified:
-                se = per_weight[COST_NAMES[i]]["standard_error"] / red.scale[i]
+                se = per_weight[names[i]]["standard_error"] / red.scale[i]
                 held_at[i] = float(np.clip(1.0, max(z[i] - HOLD_WITHIN_SE * se, 0.0), z[i] + HOLD_WITHIN_SE * se))
             z, mu = self._solve(red, [i for i in var if i not in unidentified], label, held_at)
-        self.weights_ = CostWeights(**{n: float(v) for n, v in zip(COST_NAMES, z * red.scale)})
+        values = dict(zip(names, (float(v) for v in z * red.scale)))
+        if self.weights_per == "phase":
+            self.weights_ = PhaseWeights(st.phases, tuple(
+                CostWeights(**{n: values[f"{p}/{n}"] for n in COST_NAMES}) for p in st.phases))
+        else:
+            self.weights_ = CostWeights(**values)
         r = red.M @ z + red.Cm @ mu + red.m
         size = float(np.linalg.norm(red.gradients @ z))
         self.residual_ = float(np.linalg.norm(r) / size) if size > 0 else float("inf")
         self.costates_ = red.costates(z, mu)
         self.active_barriers_ = int(np.sum(mu > 1e-9))
         self.dynamics_gap_ = red.dynamics_gap
-        self.unidentifiable_ = [COST_NAMES[i] for i in unidentified]
-        self.at_bound_ = [COST_NAMES[i] for i in var if i not in unidentified and z[i] < 1e-6]
+        self.unidentifiable_ = [names[i] for i in sorted(unidentified + inactive)]
+        self.inactive_ = [names[i] for i in inactive]  # unidentifiable because their term has no item there
+        self.at_bound_ = [names[i] for i in var if i not in unidentified and z[i] < 1e-6]
         return self
 
     def _solve(self, red: _Reduced, var: list[int], label: str,
                held_at: dict[int, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """z (all six; those outside `var` at `held_at` or their start value, z = 1) and the barrier multipliers."""
-        z = np.ones(len(COST_NAMES))
+        """z (every weight; those outside `var` at `held_at` or their start value, z = 1) and the barrier multipliers."""
+        z = np.ones(red.M.shape[1])
         for i, value in (held_at or {}).items():
             z[i] = value
         held = [i for i in range(len(z)) if i not in var]
@@ -340,7 +389,7 @@ class KKTResidualIOC:
             size = z[i] if z[i] > 1e-6 else 1.0  # a weight at zero: relative to its start value
             z_error = sigma / np.sqrt(curvature) if curvature > tiny else float("inf")
             error = z_error / size
-            out[COST_NAMES[i]] = {"identifiable": bool(error < self.max_relative_error),
+            out[self._names[i]] = {"identifiable": bool(error < self.max_relative_error),
                                   "relative_standard_error": float(error),
                                   "standard_error": float(z_error * red.scale[i])}
         return {"condition_number": float(eig[-1] / eig[0]) if eig[0] > 0 else float("inf"), "weights": out}

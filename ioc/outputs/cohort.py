@@ -24,8 +24,9 @@ def write_cohort(summaries: list[dict], table: pd.DataFrame, stats: dict, out_di
         (staging / "cohort.md").write_text(cohort_markdown(table, stats))
         (staging / "cohort.json").write_text(json.dumps(json_safe({**stats, "subjects": summaries}), indent=2) + "\n")
         fitted = [s for s in summaries if "error" not in s]
-        weights_by_subject_figure(fitted_subjects(table), fitted[0]["paper_weights"],
-                                  staging / "weights_by_subject.png")
+        if all(n in table for n in COST_NAMES):  # one set per subject (per-phase weights are in cohort.csv)
+            weights_by_subject_figure(fitted_subjects(table), fitted[0]["paper_weights"],
+                                      staging / "weights_by_subject.png")
         rmse_by_subject_figure(table, staging / "rmse_by_subject.png")
         (staging / "subjects").mkdir()
         for s in fitted:

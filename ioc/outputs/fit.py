@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from forward.weights import COST_NAMES, weight_columns
 from ioc.atomic import json_safe, write_directory
 from ioc.outputs.reference import FLOAT_FORMAT, SAGITTAL, SIDES
 from ioc.simulation.evaluation import cycle_percent
@@ -17,7 +18,7 @@ COLOURS = {"reference": "0.25", "paper": "#c0392b", "fitted": "#1f6fb4"}
 
 
 def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path) -> list[Path]:
-    """weights.json, fit.json, table_i.csv, angles.csv, bilevel_history.csv and the figures; all or none."""
+    """weights.json, fit.json, table_i.csv, angles.csv, the search's history (bilevel or single-level) and the figures; all or none."""
     curves = fit.curves()
 
     def fill(staging: Path) -> None:
@@ -33,11 +34,21 @@ def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path) -> list[Pat
         pd.DataFrame(columns).to_csv(staging / "angles.csv", index=False, float_format=FLOAT_FORMAT)
         if "bilevel_history" in summary:
             rows = [{"solve": i + 1, "rmse_deg": e["loss"], "converged": e["converged"],
-                     "iterations": e["iterations"], **e["weights"]} for i, e in enumerate(summary["bilevel_history"])]
+                     "iterations": e["iterations"], **weight_columns(e["weights"])}
+                    for i, e in enumerate(summary["bilevel_history"])]
             pd.DataFrame(rows).to_csv(staging / "bilevel_history.csv", index=False, float_format=FLOAT_FORMAT)
+        if "single_level_history" in summary:
+            rows = [{"iteration": i + 1, "rmse_deg": e["loss"], "accepted": e["accepted"],
+                     "fddp_iterations": e["fddp_iterations"], "fddp_converged": e["fddp_converged"],
+                     "step_decades": e["step_decades"], **e["weights"]}
+                    for i, e in enumerate(summary["single_level_history"])]
+            pd.DataFrame(rows).to_csv(staging / "single_level_history.csv", index=False, float_format=FLOAT_FORMAT)
         angles_figure(curves, staging / "angles_reference_paper_fitted.png",
                       f"{fit.subject} {fit.trial}: reference, paper weights and fitted weights")
-        weights_figure(summary, staging / "weights.png")
+        if is_per_phase(summary["weights"]):
+            phase_weights_figure(summary, staging / "weights.png")
+        else:
+            weights_figure(summary, staging / "weights.png")
 
     return write_directory(out_dir, fill)
 
@@ -66,6 +77,35 @@ def angles_figure(curves: dict[str, dict[str, np.ndarray]], path: Path, title: s
         ax.set_xlim(0, 100)
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def is_per_phase(weights: dict) -> bool:
+    """Whether a summary's weights are one set per phase ({phase: {term: value}})."""
+    return all(isinstance(v, dict) for v in weights.values())
+
+
+def phase_weights_figure(summary: dict, path: Path) -> None:
+    """Per-phase weights: each term's fitted value through the cycle's phases against the paper's (dashed)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    phases = list(summary["weights"])
+    x = np.arange(len(phases))
+    fig, ax = plt.subplots(figsize=(10, 4.5))
+    for i, name in enumerate(COST_NAMES):
+        colour = f"C{i}"
+        ax.plot(x, [max(summary["weights"][p][name], 1e-12) for p in phases], "o-", color=colour, label=name)
+        ax.axhline(summary["paper_weights"][name], color=colour, ls="--", lw=0.8)
+    ax.set_yscale("log")
+    ax.set_xticks(x, phases, rotation=25, ha="right")
+    ax.set_ylabel("weight")
+    ax.set_title(f"{summary['subject']}: weights per contact phase (dashed: the paper's)")
+    ax.legend(fontsize=7, ncol=3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)

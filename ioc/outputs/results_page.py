@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from forward.weights import weight_columns
 from ioc.atomic import write_file
 from ioc.errors import IocError
 from ioc.mocap.subjects import COHORTS
@@ -85,9 +86,10 @@ def _report_section(report: dict, directory: Path) -> str:
 
 
 def _fit_section(fit: dict) -> str:
-    kkt = fit.get("kkt_weights") or {}
-    rows = [(name, f"{fit['paper_weights'][name]:.3g}", f"{kkt[name]:.3g}" if name in kkt else "-",
-             f"{fit['weights'][name]:.3g}") for name in fit["weights"]]
+    kkt = weight_columns(fit.get("kkt_weights") or {})
+    fitted = weight_columns(fit["weights"])
+    rows = [(name, f"{fit['paper_weights'][name.rsplit('/', 1)[-1]]:.3g}", f"{kkt[name]:.3g}" if name in kkt else "-",
+             f"{value:.3g}") for name, value in fitted.items()]
     text = [f"## `ioc fit --subject {fit['subject']} --trial {fit['trial']} --method {fit['method']}`\n",
             f"Weights the fit chose: {fit['chosen']}; KKT relative residual {fit['kkt_residual']:.3g}."
             if fit.get("kkt_residual") is not None else f"Weights the fit chose: {fit['chosen']}.",

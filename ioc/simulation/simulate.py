@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from forward.solution import Solution
-from forward.weights import CostWeights, PhysicalWeights
+from forward.weights import PhysicalWeights, Weights
 from ioc.atomic import write_npz
 from ioc.paths import cache_dir
 
@@ -41,7 +41,7 @@ class Simulation:
     solver: GaitSolver
     reference_key: str
 
-    def solve(self, weights: CostWeights | None = None, warm: Solution | None = None,
+    def solve(self, weights: Weights | None = None, warm: Solution | None = None,
               progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
         """Solve with these weights (the problem is re-weighted, never rebuilt): warm, or cold as GaitSolver does."""
         show = progress and sys.stderr.isatty()  # a \r-updated line is noise in a log file
@@ -56,7 +56,7 @@ class Simulation:
                         self.problem.limits)
 
 
-def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
+def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
                      max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None) -> Simulation:
     """Reference (cached, or the one given), scaled model, phase plan and the FDDP problem for one trial."""
     from forward.gait_solver import GaitSolver
@@ -76,7 +76,7 @@ def build_simulation(subject_id: str, trial: str, weights: CostWeights, dt_s: fl
     return Simulation(reference, model, plan, problem, solver, key)
 
 
-def gait_problem(model: pin.Model, plan: PhasePlan, weights: CostWeights, mass_kg: float,
+def gait_problem(model: pin.Model, plan: PhasePlan, weights: Weights, mass_kg: float,
                  limits: JointLimits | None = None) -> GaitProblem:
     """The paper's OCP on a plan with the shipped model data: posture profile, admissible sets (read here unless given), physical terms."""
     from forward.gait_problem import GaitProblem
@@ -86,7 +86,7 @@ def gait_problem(model: pin.Model, plan: PhasePlan, weights: CostWeights, mass_k
                        posture=posture_profile(model), limits=limits or joint_limits(model, mass_kg))
 
 
-def solution_key(sim: Simulation, weights: CostWeights) -> str:
+def solution_key(sim: Simulation, weights: Weights) -> str:
     """Hash of everything a solution depends on."""
     import crocoddyl
 
@@ -99,7 +99,7 @@ def solution_key(sim: Simulation, weights: CostWeights) -> str:
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
-def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
+def simulate(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
              max_iterations: int = 1000, use_cache: bool = True, progress: bool = False,
              nthreads: int = 2) -> tuple[Simulation, Solution]:
     """Solve the subject's cycle from the standard guess; a converged solution is cached."""
@@ -107,7 +107,7 @@ def simulate(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.
     return sim, cached_solve(sim, weights, use_cache, progress)
 
 
-def cached_solve(sim: Simulation, weights: CostWeights, use_cache: bool = True, progress: bool = False) -> Solution:
+def cached_solve(sim: Simulation, weights: Weights, use_cache: bool = True, progress: bool = False) -> Solution:
     """FDDP from the standard guess, or the cached solution of the same inputs; a converged one is cached."""
     path = solution_path(sim, weights)
     if use_cache and path.exists():
@@ -118,7 +118,7 @@ def cached_solve(sim: Simulation, weights: CostWeights, use_cache: bool = True, 
     return solution
 
 
-def cached_solves(sim: Simulation, weight_sets: list[CostWeights], workers: int = 1) -> list[Solution]:
+def cached_solves(sim: Simulation, weight_sets: list[Weights], workers: int = 1) -> list[Solution]:
     """`cached_solve` of several weight sets, the ones not cached solved side by side on `workers` processes."""
     from forward.solver_pool import SolverPool, SolveTask
 
@@ -133,13 +133,13 @@ def cached_solves(sim: Simulation, weight_sets: list[CostWeights], workers: int 
     return [solved[i] if i in solved else load_solution(p) for i, p in enumerate(paths)]
 
 
-def solution_path(sim: Simulation, weights: CostWeights) -> Path:
+def solution_path(sim: Simulation, weights: Weights) -> Path:
     """Where the cache keeps the solution of these weights on this simulation."""
     key = solution_key(sim, weights)
     return cache_dir() / "simulation" / f"{sim.reference.subject}_{sim.reference.trial}_{key[:20]}.npz"
 
 
-def simulate_ipopt(subject_id: str, trial: str, weights: CostWeights, dt_s: float = 0.01,
+def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
                    max_iterations: int = 1000, constraints: str = "soft", use_cache: bool = True,
                    start: str = "fddp") -> tuple[Simulation, Solution, dict]:
     """The same OCP by CasADi multiple shooting and IPOPT, from an FDDP solution or from FDDP's guess.

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from forward.weights import COST_NAMES
+from forward.weights import COST_NAMES, weight_columns
 
 
 def fitted_subjects(table: pd.DataFrame) -> pd.DataFrame:
@@ -23,7 +23,7 @@ def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
         if "error" in s:
             rows.append({"subject": s["subject"], "converged": False, "reason": s["error"]})
             continue
-        row = {"subject": s["subject"], "converged": s["converged"], "reason": s["reason"], **s["weights"],
+        row = {"subject": s["subject"], "converged": s["converged"], "reason": s["reason"], **weight_columns(s["weights"]),
                "rmse_deg_fitted": s["rmse_deg_fitted"], "rmse_deg_paper": s["rmse_deg_paper"],
                "mean_abs_rom_diff_fitted_deg": s["mean_abs_rom_diff_fitted_deg"],
                "mean_abs_rom_diff_paper_deg": s["mean_abs_rom_diff_paper_deg"], "n_solves": s["n_solves"],
@@ -44,6 +44,8 @@ def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
                 f"subjects_{name}_better_than_paper": int(np.sum(fitted < paper)),
                 f"{name}_paired_t_test_p": float(stats.ttest_rel(fitted, paper).pvalue) if len(fitted) >= 3 else None}
 
+    # The weight columns: a1..a6, or "<phase>/<term>" for weights per phase.
+    weights = [c for c in table if c.rsplit("/", 1)[-1] in COST_NAMES]
     rmse = paired("rmse_deg_fitted", "rmse_deg_paper", "rmse_deg")
     rom = paired("mean_abs_rom_diff_fitted_deg", "mean_abs_rom_diff_paper_deg", "abs_rom_diff_deg")
     out.update({
@@ -57,9 +59,9 @@ def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
         "rom_paired_t_test_p": rom["abs_rom_diff_deg_paired_t_test_p"],
         # Weights span decades: their spread is that of log10(weight).
         "weights_geometric_mean": {n: float(10 ** np.log10(np.maximum(fitted_rows[n], 1e-300)).mean())
-                                   for n in COST_NAMES},
+                                   for n in weights},
         "weights_log10_sd": {n: float(np.log10(np.maximum(fitted_rows[n], 1e-300)).std(ddof=1))
-                             if len(fitted_rows) > 1 else None for n in COST_NAMES},
+                             if len(fitted_rows) > 1 else None for n in weights},
     })
     if "rmse_deg_test_fitted" in fitted_rows:
         test = paired("rmse_deg_test_fitted", "rmse_deg_test_paper", "rmse_deg_test")

@@ -1,8 +1,8 @@
-"""`ioc fit`: a subject's weights from its MoCap (KKT, then bilevel), against the paper's weights.
+"""`ioc fit`: a subject's weights from its MoCap (KKT, then bilevel; or single-level), against the paper's weights.
 
 KKT works on the reference reconstructed on the model's dynamics; the bilevel search starts from
-the better of the KKT weights and the paper's, and its best
-weights are re-solved with the full FDDP budget. A converged fit's summary is cached, keyed by
+the better of the KKT weights and the paper's; the single-level fit from the paper's weights and
+gait. The result's weights are re-solved with the full FDDP budget. A converged fit's summary is cached, keyed by
 everything it depends on.
 """
 
@@ -17,17 +17,18 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from forward.angles import TABLE_I
-from forward.weights import CostWeights
+from forward.weights import CostWeights, PhaseWeights, Weights
 from ioc.errors import IocError
+from ioc.estimators.names import FIT_METHODS
 
 if TYPE_CHECKING:
     from forward.solution import Solution
     from ioc.estimators.bilevel import BilevelIOC
     from ioc.estimators.kkt import KKTResidualIOC
     from ioc.estimators.reconstruction import Reconstruction
+    from ioc.estimators.single_level import SingleLevelIOC
     from ioc.simulation.simulate import Simulation
 
-FIT_METHODS = ("kkt", "bilevel", "both")
 SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexion"), ("knee", "flexion"),
                                                                    ("ankle", "dorsiflexion")))
 FIT_VERSION = 4
@@ -45,11 +46,20 @@ class FitOptions:
     reconstruction_iterations: int = 200  # FDDP iterations of the MoCap reference's reconstruction
     outer: str = "nelder-mead"  # the bilevel's outer method (ioc.estimators.bilevel.OUTERS)
     warm_start: str = "start"  # the bilevel's solves from the start's solution, or the reconstructed MoCap
+    single_level_iterations: int = 25  # SQP iterations of the single-level fit
+    single_level_fddp_iterations: int = 20  # FDDP steps on the gait per single-level iteration
+    weights_per: str = "cycle"  # one set of weights, or one per contact phase (ioc.estimators.kkt.WEIGHTS_PER)
 
     def __post_init__(self) -> None:
+        from ioc.estimators.kkt import check_weights_per
+
         if self.method not in FIT_METHODS:
             raise IocError(f"unknown fit method {self.method!r}: use one of {', '.join(FIT_METHODS)}")
-        if self.method != "kkt":
+        check_weights_per(self.weights_per)
+        if self.weights_per == "phase" and self.method in ("bilevel", "single-level"):
+            raise IocError("weights per phase take their phase profile from the KKT fit (the bilevel search moves "
+                           "each term's level over it): use --method kkt or both")
+        if self.method in ("bilevel", "both"):
             from ioc.estimators.bilevel import check_search_options
 
             check_search_options(self.outer, self.warm_start)
@@ -64,7 +74,7 @@ class SubjectFit:
     options: FitOptions
     simulation: Simulation
     paper_weights: CostWeights
-    weights: CostWeights
+    weights: Weights  # one set, or PhaseWeights
     fitted: Solution
     paper: Solution
     kkt: KKTResidualIOC | None = None
@@ -77,6 +87,7 @@ class SubjectFit:
     stage_times_s: dict = field(default_factory=dict)  # wall time of each stage of the fit
     final_solved: tuple[str, ...] = ("fitted",)  # the candidates solved with the full budget here
     test: dict = field(default_factory=dict)
+    single_level: SingleLevelIOC | None = None
 
     def curves(self) -> dict[str, dict[str, np.ndarray]]:
         """Table I angles on the cycle axis of the reference, the paper-weight and the fitted gait."""
@@ -134,6 +145,12 @@ class SubjectFit:
             out.update(n_solves=self.bilevel.n_solves_ + len(self.final_solved), bilevel_start_loss=self.bilevel.start_loss_,
                        bilevel_loss=self.bilevel.loss_, bilevel_identifiability=self.bilevel.identifiability_,
                        bilevel_history=[asdict(e) for e in self.bilevel.history_])
+        if self.single_level is not None:
+            sl = self.single_level
+            out.update(single_level_start_loss=sl.start_loss_, single_level_loss=sl.loss_,
+                       single_level_identifiability=sl.identifiability_, single_level_iterations=sl.n_iterations_,
+                       single_level_fddp_iterations=sum(e.fddp_iterations for e in sl.history_),
+                       single_level_history=[asdict(e) for e in sl.history_])
         return out
 
 
@@ -171,18 +188,31 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     stage_times_s = {"paper_solve": time.perf_counter() - started}
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
+    paper_start = (PhaseWeights.uniform(paper, sim.problem.phase_names()) if options.weights_per == "phase"
+                   else paper)  # the paper's weights as the fit's kind of weights
     kkt_fitted, searched = options.method in ("kkt", "both"), options.method in ("bilevel", "both")
     if kkt_fitted or (searched and options.warm_start == "demonstration"):
         reconstruction = reconstruct(demonstration, paper_solution, options.reconstruction_iterations,
                                      nthreads=nthreads)
         stage_times_s["reconstruction"] = reconstruction.solve_time_s
     if kkt_fitted:
-        kkt = KKTResidualIOC(start=paper).fit(reconstruction.demonstration)
+        kkt = KKTResidualIOC(start=paper, weights_per=options.weights_per).fit(reconstruction.demonstration)
         weights = kkt.weights_
         stage_times_s["kkt"] = kkt.fit_time_s_
+    single_level = None
+    if options.method == "single-level":
+        from ioc.estimators.single_level import SingleLevelIOC
+
+        # From the paper's weights and their converged gait: the gait and the weights then move together.
+        single_level = SingleLevelIOC(start=paper, max_iterations=options.single_level_iterations,
+                                      inner_iterations=options.single_level_fddp_iterations, nthreads=nthreads,
+                                      progress=progress)
+        single_level.fit(demonstration, initial=paper_solution)
+        weights = single_level.weights_
+        stage_times_s["single_level"] = single_level.fit_time_s_
     if searched:
         # From the KKT weights, and from the paper's too (the search keeps the better).
-        first, extra = (kkt.weights_, (paper,)) if kkt is not None else (paper, ())
+        first, extra = (kkt.weights_, (paper_start,)) if kkt is not None else (paper, ())
         bilevel = BilevelIOC(start=first, extra_starts=extra, max_solves=options.max_solves,
                              max_iterations=options.inner_iterations, outer=options.outer,
                              warm_start=options.warm_start, nthreads=nthreads, workers=workers, progress=progress)
@@ -193,7 +223,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     # Every candidate is solved as the paper's weights are, from the standard guess with the same
     # budget: a warm start from the search would add its iterations to the fitted gait only.
     to_solve = {"fitted": weights}
-    if bilevel is not None and bilevel.start_weights_ not in (weights, paper):
+    if bilevel is not None and bilevel.start_weights_ not in (weights, paper_start):
         # The search judged solves of options.inner_iterations; with the full budget the ranking
         # can change, so the search's start and the paper's weights are judged the same way and
         # the best is kept: the fit is never worse than where it started, or than the paper.
@@ -203,16 +233,18 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
         solutions = pool.map([SolveTask(w) for w in to_solve.values()])
     stage_times_s["final_solves"] = time.perf_counter() - final_started
     candidates = {name: (to_solve[name], solution) for name, solution in zip(to_solve, solutions)}
+    if bilevel is not None or single_level is not None:
+        candidates["paper"] = (paper_start, paper_solution)
     if bilevel is not None:
-        candidates["paper"] = (paper, paper_solution)
-        if "start" not in candidates and bilevel.start_weights_ == paper:
+        if "start" not in candidates and bilevel.start_weights_ == paper_start:
             candidates["start"] = candidates["paper"]
     losses = {k: gait_loss(solution, demonstration) for k, (_, solution) in candidates.items()}
     chosen = min(losses, key=losses.get)
     weights, fitted = candidates[chosen]
     result = SubjectFit(subject_id, trial, options, sim, paper, weights, fitted, paper_solution, kkt, bilevel,
                         reconstruction, final_losses=losses, chosen=chosen,
-                        final_solutions={k: sol for k, (_, sol) in candidates.items()}, final_solved=tuple(to_solve))
+                        final_solutions={k: sol for k, (_, sol) in candidates.items()}, final_solved=tuple(to_solve),
+                        single_level=single_level)
     if test_trial:
         test_started = time.perf_counter()
         result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads, workers)
@@ -222,7 +254,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     return result
 
 
-def transfer(subject_id: str, trial: str, weights: CostWeights, paper_weights: CostWeights, max_iterations: int,
+def transfer(subject_id: str, trial: str, weights: Weights, paper_weights: CostWeights, max_iterations: int,
              nthreads: int, workers: int = 1) -> dict:
     """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
     from ioc.simulation.simulate import build_simulation, cached_solves

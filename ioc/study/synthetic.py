@@ -1,4 +1,4 @@
-"""`ioc dev validate-synthetic`: both estimators on a gait whose weights are known.
+"""`ioc dev validate-synthetic`: the three estimators on a gait whose weights are known.
 
 The paper's weights (or another shipped set), each multiplied by a log-uniform factor in
 [0.3, 3] (fixed seed), generate a forward gait on the subject's problem; that gait is then the
@@ -41,11 +41,12 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
                        max_iterations: int = 1000, progress: bool = False, polish: bool = True,
                        polish_iterations: int = 500, outer: str = "least-squares",
                        warm_start: str = "demonstration") -> dict:
-    """Simulate with known weights (FDDP, then IPOPT's polish), fit KKT and bilevel, compare with the truth."""
+    """Simulate with known weights (FDDP, then IPOPT's polish), fit KKT, bilevel and single-level, compare with the truth."""
     from ioc.assets import load_weights
     from ioc.estimators.bilevel import BilevelIOC
     from ioc.estimators.demonstration import from_solution
     from ioc.estimators.kkt import KKTResidualIOC
+    from ioc.estimators.single_level import SingleLevelIOC
     from ioc.simulation.simulate import build_simulation
 
     truth = true_weights(seed, base)
@@ -72,16 +73,22 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
     demonstration = from_solution(sim, solution, f"{subject_id} synthetic gait (seed {seed})")
     kkt = KKTResidualIOC(start=start).fit(demonstration)
     bilevel.fit(demonstration)
+    # From the start's weights and the demonstration's own trajectory, as the bilevel's solves start.
+    single_level = SingleLevelIOC(start=start, th_stop=TH_STOP, progress=progress).fit(demonstration)
     rows = {}
+    reports = {"kkt": (kkt.weights_, kkt.identifiability_["weights"]), "bilevel": (bilevel.weights_, bilevel.identifiability_),
+               "single_level": (single_level.weights_, single_level.identifiability_)}
     for name in COST_NAMES:
-        true, k, b = truth.as_dict()[name], kkt.weights_.as_dict()[name], bilevel.weights_.as_dict()[name]
-        k_id = kkt.identifiability_["weights"].get(name, {}).get("identifiable", True)
-        b_id = bilevel.identifiability_.get(name, {}).get("identifiable", True)
-        rows[name] = {"true": true, "kkt": k, "kkt_relative_error": abs(k - true) / true, "kkt_identifiable": k_id,
-                      "bilevel": b, "bilevel_relative_error": abs(b - true) / true, "bilevel_identifiable": b_id}
+        true = truth.as_dict()[name]
+        rows[name] = {"true": true}
+        for method, (weights, identifiability) in reports.items():
+            value = weights.as_dict()[name]
+            rows[name].update({method: value, f"{method}_relative_error": abs(value - true) / true,
+                               f"{method}_identifiable": identifiability.get(name, {}).get("identifiable", True)})
     return {"subject": subject_id, "seed": seed, "base": base, "converged": bool(solution.converged),
             "reason": solution.reason, "polish": polished,
             "iterations": solution.iterations, "weights": rows, "kkt_residual": kkt.residual_,
             "kkt_fit_time_s": kkt.fit_time_s_, "bilevel_loss": bilevel.loss_, "n_solves": bilevel.n_solves_,
             "bilevel_outer": outer, "bilevel_warm_start": warm_start,
-            "bilevel_fit_time_s": bilevel.fit_time_s_}
+            "bilevel_fit_time_s": bilevel.fit_time_s_, "single_level_loss": single_level.loss_,
+            "single_level_iterations": single_level.n_iterations_, "single_level_fit_time_s": single_level.fit_time_s_}

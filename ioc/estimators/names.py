@@ -1,0 +1,6 @@
+"""The names the estimators are chosen by (light: the command line imports them at start-up)."""
+
+# `ioc fit --method`: the KKT QP, the bilevel search, the search from the KKT weights, single-level IOC.
+FIT_METHODS = ("kkt", "bilevel", "both", "single-level")
+# `ioc fit --weights-per`: one set of weights for the cycle, or one per contact phase.
+WEIGHTS_PER = ("cycle", "phase")

@@ -1,0 +1,87 @@
+"""How a gait that solves the OCP moves when one weight changes: the linearised KKT system, by Riccati.
+
+Differentiating the stationarity conditions (`ioc.estimators.kkt`) with respect to log10 of a
+weight gives a linear-quadratic problem on the knots: the OCP's Hessians (the Gauss-Newton ones
+FDDP uses), its dynamics Jacobians, zero gaps and, as linear terms, d(gradient)/d(log10 w_j), the
+term's own gradient times w_j ln 10. One Riccati recursion (the Hessian part shared by all the
+weights) and one linear rollout per weight give dx/d(log10 w_j) on every knot: the sensitivity a
+bilevel search would measure with one forward solve per weight, here for the cost of one calcDiff.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import cho_factor, cho_solve
+
+from forward.cost_spec import term_of
+from forward.gait_problem import GaitProblem
+from forward.weights import CostWeights
+
+# Added to every Quu: the Riccati recursion of the gait's Gauss-Newton model is positive definite
+# (the torque term), this only guards its factorisation against round-off.
+QUU_REGULARISATION = 1e-9
+
+
+def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray],
+                         names: tuple[str, ...]) -> np.ndarray:
+    """d(state)/d(log10 weight) for each named weight: (len(names), knots, ndx), tangent space, x_0 fixed."""
+    from ioc.estimators.kkt import _crocoddyl_derivatives
+
+    if not isinstance(problem.weights, CostWeights):
+        raise ValueError("weight sensitivities are of one set of six weights, not of weights per phase")
+    weights = problem.weights.as_dict()
+    knots = _crocoddyl_derivatives(problem, xs, us)  # calc + calcDiff at (xs, us)
+    shooting = problem.problem
+    datas = list(shooting.runningDatas) + [shooting.terminalData]
+    n_w, ndx = len(names), problem.state.ndx
+    # The linear terms: d(Lx, Lu)/d(log10 w_j) per knot.
+    lin_x, lin_u = [], []
+    for derivs in knots:
+        gx = np.zeros((ndx, n_w))
+        gu = np.zeros((derivs.Fu.shape[1] if derivs.Fu is not None else 0, n_w))
+        for item in derivs.items:
+            term = term_of(item.name)
+            if term in names:
+                j = names.index(term)
+                scale = np.log(10.0) * weights[term] * item.multiplier
+                gx[:, j] += scale * item.Lx
+                if gu.shape[0]:
+                    gu[:, j] += scale * item.Lu
+        lin_x.append(gx)
+        lin_u.append(gu)
+    n = len(knots) - 1
+    terminal = datas[n]
+    Vxx = np.asarray(terminal.Lxx).copy()
+    Vx = lin_x[n].copy()
+    gains: list[tuple | None] = [None] * n
+    for k in range(n - 1, -1, -1):
+        A, B, data = knots[k].Fx, knots[k].Fu, datas[k]
+        Qxx = np.asarray(data.Lxx) + A.T @ Vxx @ A
+        Qx = lin_x[k] + A.T @ Vx
+        if B is not None and B.shape[1]:
+            Quu = np.asarray(data.Luu) + B.T @ Vxx @ B + QUU_REGULARISATION * np.eye(B.shape[1])
+            Qux = np.asarray(data.Lxu).T + B.T @ Vxx @ A
+            factor = cho_factor(Quu)
+            K = -cho_solve(factor, Qux)
+            kff = -cho_solve(factor, lin_u[k] + B.T @ Vx)
+            Vxx = Qxx + Qux.T @ K
+            Vx = Qx + Qux.T @ kff
+            gains[k] = (K, kff)
+        else:
+            Vxx, Vx = Qxx, Qx
+        Vxx = 0.5 * (Vxx + Vxx.T)
+    dx = np.zeros((n + 1, ndx, n_w))
+    for k in range(n):
+        A, B = knots[k].Fx, knots[k].Fu
+        step = A @ dx[k]
+        if gains[k] is not None:
+            K, kff = gains[k]
+            step = step + B @ (kff + K @ dx[k])
+        dx[k + 1] = step
+    return np.moveaxis(dx, 2, 0)
+
+
+def moved_states(problem: GaitProblem, xs: np.ndarray, dx: np.ndarray, step: float) -> np.ndarray:
+    """The states x_k (+) step * dx_k on the state manifold."""
+    state = problem.state
+    return np.array([state.integrate(np.asarray(x), step * d) for x, d in zip(xs, dx)])

@@ -103,6 +103,13 @@ def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weig
         assert summary["single_level_loss"] <= summary["single_level_start_loss"]
     else:
         assert "identifiable (KKT, bilevel)" in printed
+    reports = [(summary["identifiability"] or {}).get("weights", {}), summary.get("bilevel_identifiability") or {},
+               summary.get("single_level_identifiability") or {}]
+    for report in reports:  # a weight not identified says why
+        for name, entry in report.items():
+            assert entry["identifiable"] or entry["cause"] in ("inactive", "flat", "uncertain"), (name, entry)
+            if weights_per == "cycle" and not entry["identifiable"]:
+                assert f"no ({entry['cause']})" in printed
     written = write_fit_outputs(fit, summary, tmp_path / "fit")
     searched = "single_level" if method == "single-level" else "bilevel"
     assert sorted(p.name for p in written) == sorted(["angles.csv", "angles_reference_paper_fitted.png",

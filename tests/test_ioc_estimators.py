@@ -69,6 +69,7 @@ def test_kkt_flags_a_weight_without_a_knot_and_holds_it(exact) -> None:
     start = load_weights("paper")
     kkt = KKTResidualIOC(start=start).fit(exact)
     assert kkt.identifiability_["weights"]["a4_toe_velocity"]["identifiable"] is False
+    assert kkt.identifiability_["weights"]["a4_toe_velocity"]["cause"] == "inactive"
     assert kkt.unidentifiable_ == ["a4_toe_velocity"]
     assert kkt.weights_.a4_toe_velocity == start.a4_toe_velocity
 
@@ -82,6 +83,8 @@ def test_kkt_holds_an_unidentifiable_weight_where_the_data_allow(exact) -> None:
     kkt = KKTResidualIOC(start=start).fit_stationarity(replace(st, e=st.e + noise))
     held = [name for name in kkt.unidentifiable_ if name != "a4_toe_velocity"]
     assert held and "a4_toe_velocity" in kkt.unidentifiable_, kkt.unidentifiable_
+    # The noise leaves them some curvature, too little against its scatter.
+    assert {kkt.identifiability_["weights"][name]["cause"] for name in held} == {"uncertain"}
     fitted, true, first = kkt.weights_.as_dict(), TRUE.as_dict(), start.as_dict()
     for name in held:
         # Held within two standard errors of its estimate (kkt.HOLD_WITHIN_SE), which the data
@@ -177,7 +180,8 @@ def test_least_squares_bilevel_from_the_demonstration_recovers_the_weights(exact
         assert fitted[name] == pytest.approx(true[name], rel=0.01), name
     # The angles hardly see the CoM weight on two phases (doubling it moves their RMSE by 0.02 deg).
     assert fitted["a1_com"] == pytest.approx(true["a1_com"], rel=0.10)
-    assert bilevel.identifiability_["a4_toe_velocity"]["identifiable"] is False  # no knot in the piece
+    a4 = bilevel.identifiability_["a4_toe_velocity"]  # no knot of its term in the piece
+    assert (a4["identifiable"], a4["cause"], a4["loss_change_half"], a4["loss_change_double"]) == (False, "inactive", 0, 0)
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -125,7 +125,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         for name, row in report["weights"].items():
             print(f"  {name:<16} {row['true']:10.4g}"
                   + "".join(f" {row[m]:12.4g} {100 * row[f'{m}_relative_error']:7.1f}" for m, _ in methods)
-                  + "  " + ", ".join("yes" if row[f"{m}_identifiable"] else "no" for m, _ in methods))
+                  + "  " + ", ".join("yes" if row[f"{m}_identifiable"] else f"no ({row[f'{m}_cause']})" for m, _ in methods))
     return 0 if report["converged"] else 3
 
 

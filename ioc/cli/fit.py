@@ -32,7 +32,7 @@ def _print_fit(summary: dict) -> None:
         searched = "single-level" if summary.get("single_level_identifiability") else "bilevel"
         lines.append(f"  {'weight':<16} {'paper':>10} {'KKT':>10} {'fitted':>10}  identifiable (KKT, {searched})")
         for name in COST_NAMES:
-            flags = [("yes" if d[name]["identifiable"] else "no") if name in d else "-" for d in (kkt, search)]
+            flags = [_verdict(d[name]) if name in d else "-" for d in (kkt, search)]
             k = f"{kkt_weights[name]:10.3g}" if name in kkt_weights else f"{'-':>10}"
             lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {k} "
                          f"{summary['weights'][name]:10.3g}  {', '.join(flags)}")
@@ -58,6 +58,11 @@ def _print_fit(summary: dict) -> None:
                      f"{row['rom_fitted_deg']:6.1f}")
     lines.append(f"  {summary['n_solves']} forward solves, {summary['fit_time_s']:.0f} s")
     print("\n".join(lines))
+
+
+def _verdict(entry: dict) -> str:
+    """yes, or no with its cause (inactive, flat, uncertain)."""
+    return "yes" if entry["identifiable"] else f"no ({entry['cause']})"
 
 
 def _phase_weight_lines(summary: dict) -> list[str]:

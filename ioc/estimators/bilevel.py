@@ -33,6 +33,7 @@ from forward.solver_pool import SolverPool, SolveTask
 from forward.solution import Solution
 from forward.weights import COST_NAMES, CostWeights, PhaseWeights, Weights
 from ioc.estimators.demonstration import Demonstration
+from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, verdict
 from ioc.estimators.kkt import FitError, check_free_weights
 
 WARM_STARTS = ("start", "demonstration")
@@ -83,8 +84,8 @@ class BilevelIOC:
     "least-squares" (trust-region Gauss-Newton on the angle residuals whose norm is the loss,
     Jacobian by forward differences of fd_step_decades in log10 weight: one solve per free weight).
     With assess_identifiability, each free weight is then halved and doubled (2 more solves per
-    weight, outside the budget): a weight is identifiable when that moves the loss by more than
-    min_loss_change of its value. workers: processes for the independent solves (1: all in this
+    weight, outside the budget): a weight is identifiable when either moves the loss by more than
+    min_loss_change_deg (`ioc.estimators.identifiability`). workers: processes for the independent solves (1: all in this
     process, on nthreads OpenMP threads). The search builds its own solvers on the demonstration's
     problem and gives the problem back with the weights it had. Starts that are PhaseWeights (all
     of them) make a per-phase search: each free term's level moves in every phase at once, over
@@ -95,7 +96,7 @@ class BilevelIOC:
                  extra_starts: tuple[Weights, ...] = (), max_solves: int = 20, max_iterations: int = 60,
                  th_stop: float = TH_STOP, warm_th_stop: float = WARM_TH_STOP, step_decades: float = 0.5,
                  warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
-                 assess_identifiability: bool = True, min_loss_change: float = 0.01, nthreads: int = 2,
+                 assess_identifiability: bool = True, min_loss_change_deg: float = MIN_LOSS_CHANGE_DEG, nthreads: int = 2,
                  workers: int = 1, progress: bool = True) -> None:
         self.start = start
         self.free = tuple(free)
@@ -109,7 +110,7 @@ class BilevelIOC:
         self.outer = outer
         self.fd_step_decades = fd_step_decades
         self.assess_identifiability = assess_identifiability
-        self.min_loss_change = min_loss_change
+        self.min_loss_change_deg = min_loss_change_deg
         self.nthreads = nthreads
         self.workers = workers
         self.progress = progress
@@ -234,9 +235,9 @@ class BilevelIOC:
         out = {}
         for name in self.free:
             changes = [next(losses) - best_loss, next(losses) - best_loss]
-            change = max(abs(c) for c in changes)
-            out[name] = {"identifiable": bool(change > self.min_loss_change * best_loss),
-                         "loss_change_half": changes[0], "loss_change_double": changes[1]}
+            # The solves are deterministic: a weight that multiplies no residual of this gait
+            # gives the very same solve, a loss change of exactly zero both ways.
+            out[name] = verdict(*changes, active=any(changes), min_loss_change_deg=self.min_loss_change_deg)
         return out
 
     def _evaluate(self, weights: Weights, spend: bool = True) -> tuple[float, np.ndarray]:

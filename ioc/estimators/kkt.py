@@ -389,7 +389,10 @@ class KKTResidualIOC:
             size = z[i] if z[i] > 1e-6 else 1.0  # a weight at zero: relative to its start value
             z_error = sigma / np.sqrt(curvature) if curvature > tiny else float("inf")
             error = z_error / size
-            out[self._names[i]] = {"identifiable": bool(error < self.max_relative_error),
-                                  "relative_standard_error": float(error),
-                                  "standard_error": float(z_error * red.scale[i])}
+            entry = {"identifiable": bool(error < self.max_relative_error), "relative_standard_error": float(error),
+                     "standard_error": float(z_error * red.scale[i])}
+            if not entry["identifiable"]:
+                # flat: the others' columns absorb its own; uncertain: some curvature, too little for the data's scatter.
+                entry["cause"] = "flat" if curvature <= tiny else "uncertain"
+            out[self._names[i]] = entry
         return {"condition_number": float(eig[-1] / eig[0]) if eig[0] > 0 else float("inf"), "weights": out}

@@ -15,7 +15,6 @@ from scipy.linalg import cho_factor, cho_solve
 
 from forward.cost_spec import term_of
 from forward.gait_problem import GaitProblem
-from forward.weights import CostWeights
 
 # Added to every Quu: the Riccati recursion of the gait's Gauss-Newton model is positive definite
 # (the torque term), this only guards its factorisation against round-off.
@@ -24,26 +23,27 @@ QUU_REGULARISATION = 1e-9
 
 def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray],
                          names: tuple[str, ...]) -> np.ndarray:
-    """d(state)/d(log10 weight) for each named weight: (len(names), knots, ndx), tangent space, x_0 fixed."""
+    """d(state)/d(log10 weight) for each named term: (len(names), knots, ndx), tangent space, x_0 fixed.
+
+    Under weights per phase, a name stands for a factor on its term in every phase at once.
+    """
     from ioc.estimators.kkt import _crocoddyl_derivatives
 
-    if not isinstance(problem.weights, CostWeights):
-        raise ValueError("weight sensitivities are of one set of six weights, not of weights per phase")
-    weights = problem.weights.as_dict()
+    item_weights = problem.item_weights()
     knots = _crocoddyl_derivatives(problem, xs, us)  # calc + calcDiff at (xs, us)
     shooting = problem.problem
     datas = list(shooting.runningDatas) + [shooting.terminalData]
     n_w, ndx = len(names), problem.state.ndx
     # The linear terms: d(Lx, Lu)/d(log10 w_j) per knot.
     lin_x, lin_u = [], []
-    for derivs in knots:
+    for derivs, weights in zip(knots, item_weights):
         gx = np.zeros((ndx, n_w))
         gu = np.zeros((derivs.Fu.shape[1] if derivs.Fu is not None else 0, n_w))
         for item in derivs.items:
             term = term_of(item.name)
             if term in names:
                 j = names.index(term)
-                scale = np.log(10.0) * weights[term] * item.multiplier
+                scale = np.log(10.0) * weights[item.name]
                 gx[:, j] += scale * item.Lx
                 if gu.shape[0]:
                     gu[:, j] += scale * item.Lu

@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -29,13 +29,8 @@ from forward.solution import Solution
 from forward.weights import COST_NAMES, CostWeights
 from ioc.estimators.bilevel import angle_residuals
 from ioc.estimators.demonstration import Demonstration
+from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, identifiability, loss_jacobian
 from ioc.estimators.kkt import FitError, check_free_weights
-
-# A weight is identifiable when halving or doubling it moves the linearised loss by more than
-# this fraction of the loss (the bilevel's rule, on the linear model instead of two solves).
-MIN_LOSS_CHANGE = 0.01
-# Tangent-space length of the probe along a sensitivity: small against the gait, large against round-off.
-PROBE = 1e-3
 
 
 @dataclass
@@ -56,13 +51,14 @@ class SingleLevelIOC:
     start: the first weights; free: those fitted (the torque weight is held by default, the scale
     the angles cannot fix); max_iterations: SQP iterations; inner_iterations: FDDP steps per
     iteration; trust_decades: the first trust radius of a step, in decades of each weight;
-    tol_decades: stop once a step is smaller and FDDP has converged at its weights.
+    tol_decades: stop once a step is smaller and FDDP has converged at its weights;
+    min_loss_change_deg: the identifiability threshold (`ioc.estimators.identifiability`).
     """
 
     def __init__(self, start: CostWeights, free: tuple[str, ...] = tuple(n for n in COST_NAMES if n != "a5_torque"),
                  max_iterations: int = 25, inner_iterations: int = 20, trust_decades: float = 0.5,
-                 tol_decades: float = 0.01, th_stop: float = WARM_TH_STOP, nthreads: int = 2,
-                 progress: bool = True) -> None:
+                 tol_decades: float = 0.01, th_stop: float = WARM_TH_STOP,
+                 min_loss_change_deg: float = MIN_LOSS_CHANGE_DEG, nthreads: int = 2, progress: bool = True) -> None:
         self.start = start
         self.free = tuple(free)
         self.max_iterations = max_iterations
@@ -70,6 +66,7 @@ class SingleLevelIOC:
         self.trust_decades = trust_decades
         self.tol_decades = tol_decades
         self.th_stop = th_stop
+        self.min_loss_change_deg = min_loss_change_deg
         self.nthreads = nthreads
         self.progress = progress
 
@@ -115,7 +112,7 @@ class SingleLevelIOC:
                                              bool(solution.converged), 0.0))
                 self._report(loss, best)
                 if accepted:
-                    jacobian = self._jacobian(problem, solution, demonstration, residuals)
+                    _, jacobian = loss_jacobian(problem, solution, demonstration, self.free)
                     best = (loss, x, solution, residuals, jacobian)
                     trajectory = solution.trajectory()
                     radius = min(2.0 * radius, self.trust_decades)
@@ -133,7 +130,7 @@ class SingleLevelIOC:
         self.loss_, x_best, self.solution_, residuals, jacobian = best
         self.start_loss_ = self.history_[0].loss
         self.weights_ = self._weights_at(base, x_best)
-        self.identifiability_ = self._identifiability(residuals, jacobian)
+        self.identifiability_ = identifiability(residuals, jacobian, self.free, self.min_loss_change_deg)
         self.n_iterations_ = len(self.history_)
         self.fit_time_s_ = time.perf_counter() - started
         return self
@@ -142,24 +139,6 @@ class SingleLevelIOC:
         values = dict(base)
         values.update({n: float(10.0**v) for n, v in zip(self.free, x)})
         return CostWeights(**values)
-
-    def _jacobian(self, problem, solution: Solution, demonstration: Demonstration,
-                  residuals: np.ndarray) -> np.ndarray:
-        """d(angle residuals)/d(log10 w) along the linearised KKT conditions at the solution."""
-        from ioc.estimators.sensitivity import moved_states, weight_sensitivities
-
-        xs, us = solution.trajectory()
-        dxs = weight_sensitivities(problem, xs, us, self.free)
-        columns = []
-        for dx in dxs:
-            size = float(np.max(np.abs(dx)))
-            if size == 0.0:  # the term has no item on this gait: its weight moves nothing
-                columns.append(np.zeros_like(residuals))
-                continue
-            h = PROBE / size
-            moved = replace(solution, xs=moved_states(problem, solution.xs, dx, h))
-            columns.append((angle_residuals(moved, demonstration) - residuals) / h)
-        return np.column_stack(columns)
 
     @staticmethod
     def _step(residuals: np.ndarray, jacobian: np.ndarray, radius: float) -> np.ndarray:
@@ -174,20 +153,6 @@ class SingleLevelIOC:
             if np.all(np.isfinite(step)) and np.max(np.abs(step)) <= radius:
                 return step
         return np.zeros(len(g))
-
-    def _identifiability(self, residuals: np.ndarray, jacobian: np.ndarray) -> dict:
-        """Per free weight: the linearised loss change when it is halved and doubled, and whether that matters."""
-        loss = float(np.linalg.norm(residuals))
-        out = {}
-        for j, name in enumerate(self.free):
-            column = jacobian[:, j]
-            changes = [float(np.linalg.norm(residuals + column * d) - loss) for d in (-np.log10(2.0), np.log10(2.0))]
-            entry = {"identifiable": bool(max(abs(c) for c in changes) > MIN_LOSS_CHANGE * loss and np.any(column)),
-                     "loss_change_half": changes[0], "loss_change_double": changes[1]}
-            if not np.any(column):
-                entry["cause"] = "inactive"
-            out[name] = entry
-        return out
 
     def _report(self, loss: float, best) -> None:
         if self.progress and sys.stderr.isatty():

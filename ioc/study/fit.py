@@ -31,7 +31,7 @@ if TYPE_CHECKING:
 
 SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexion"), ("knee", "flexion"),
                                                                    ("ankle", "dorsiflexion")))
-FIT_VERSION = 4
+FIT_VERSION = 5
 PAPER = "paper"
 
 

@@ -84,7 +84,8 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
         for method, (weights, identifiability) in reports.items():
             value = weights.as_dict()[name]
             rows[name].update({method: value, f"{method}_relative_error": abs(value - true) / true,
-                               f"{method}_identifiable": identifiability.get(name, {}).get("identifiable", True)})
+                               f"{method}_identifiable": identifiability.get(name, {}).get("identifiable", True),
+                               f"{method}_cause": identifiability.get(name, {}).get("cause")})
     return {"subject": subject_id, "seed": seed, "base": base, "converged": bool(solution.converged),
             "reason": solution.reason, "polish": polished,
             "iterations": solution.iterations, "weights": rows, "kkt_residual": kkt.residual_,

@@ -109,7 +109,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
     report = validate_synthetic(get_subject(args.subject).id, seed=args.seed, base=args.weights,
                                 max_solves=args.max_solves, progress=not args.json, polish=not args.no_polish,
-                                outer=args.outer, warm_start=args.warm_start)
+                                outer=args.outer, warm_start=args.warm_start,
+                                inner_iterations=args.inner_iterations, workers=args.workers)
     if args.json:
         print_json(report)
     else:
@@ -142,6 +143,9 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", default="paper", choices=("paper", "paper-e6"),
                    help="the weight set the true weights are drawn around")
     p.add_argument("--max-solves", type=int, default=60, help="bilevel budget of forward solves")
+    p.add_argument("--inner-iterations", type=int,
+                   help="FDDP iterations per bilevel solve (default 200: `ioc fit`'s 60 hide the loss's rise here)")
+    p.add_argument("--workers", type=int, default=2, help="processes for the bilevel's independent solves")
     # No argparse choices: the lists live with the estimator, whose import would slow every command.
     p.add_argument("--outer", default="least-squares",
                    help="the bilevel's outer method, least-squares or nelder-mead (`ioc fit`'s)")

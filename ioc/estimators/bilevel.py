@@ -85,9 +85,11 @@ class BilevelIOC:
     Jacobian by forward differences of fd_step_decades in log10 weight: one solve per free weight).
     With assess_identifiability, each free weight is then halved and doubled (2 more solves per
     weight, outside the budget): a weight is identifiable when either moves the loss by more than
-    min_loss_change_deg (`ioc.estimators.identifiability`). workers: processes for the independent solves (1: all in this
-    process, on nthreads OpenMP threads). The search builds its own solvers on the demonstration's
-    problem and gives the problem back with the weights it had. Starts that are PhaseWeights (all
+    min_loss_change_deg (`ioc.estimators.identifiability`); a halved or doubled weight that lowers
+    the loss becomes the result (its changes are those around the weights it beat). workers:
+    processes for the independent solves (1: all in this process, on nthreads OpenMP threads).
+    The search builds its own solvers on the demonstration's problem and gives the problem back
+    with the weights it had. Starts that are PhaseWeights (all
     of them) make a per-phase search: each free term's level moves in every phase at once, over
     the best start's phase profile (`_parametrisation`).
     """
@@ -123,6 +125,8 @@ class BilevelIOC:
             raise FitError("start and extra_starts must be CostWeights, e.g. ioc.load_weights('paper'), or all "
                            "PhaseWeights (one set per phase)")
         check_search_options(self.outer, self.warm_start)
+        if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
+            raise FitError(f"max_iterations={self.max_iterations!r}: use a whole number of FDDP iterations, at least 1")
         if not isinstance(self.workers, int) or self.workers < 1:
             raise FitError(f"workers={self.workers!r}: use a whole number of processes, at least 1")
         if self.max_solves < len(self.extra_starts) + 2:

@@ -25,6 +25,10 @@ from forward.weights import COST_NAMES, CostWeights
 FACTOR_RANGE = (0.3, 3.0)
 # The KKT conditions hold only as well as the solves converged: cold and warm alike.
 TH_STOP = 1e-9
+# FDDP iterations per bilevel solve from the demonstration. At `ioc fit`'s 60, s02 seed 1's search
+# stopped 48-980 % off, its loss 0.12 deg where converged solves at those weights are 0.30 deg
+# away: truncated solves hide the loss's rise. At 200 it recovered every weight within 0.1 %.
+INNER_ITERATIONS = 200
 
 
 def true_weights(seed: int = 0, base: str = "paper") -> CostWeights:
@@ -40,7 +44,8 @@ def true_weights(seed: int = 0, base: str = "paper") -> CostWeights:
 def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "paper", max_solves: int = 60,
                        max_iterations: int = 1000, progress: bool = False, polish: bool = True,
                        polish_iterations: int = 500, outer: str = "least-squares",
-                       warm_start: str = "demonstration") -> dict:
+                       warm_start: str = "demonstration", inner_iterations: int | None = None,
+                       workers: int = 2) -> dict:
     """Simulate with known weights (FDDP, then IPOPT's polish), fit KKT, bilevel and single-level, compare with the truth."""
     from ioc.assets import load_weights
     from ioc.estimators.bilevel import BilevelIOC
@@ -52,8 +57,9 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
     truth = true_weights(seed, base)
     start = load_weights(base)
     start = start.scaled({"a5_torque": truth.a5_torque / start.a5_torque})
-    bilevel = BilevelIOC(start=start, max_solves=max_solves, th_stop=TH_STOP, warm_th_stop=TH_STOP, outer=outer,
-                         warm_start=warm_start, progress=progress)
+    inner_iterations = INNER_ITERATIONS if inner_iterations is None else inner_iterations
+    bilevel = BilevelIOC(start=start, max_solves=max_solves, max_iterations=inner_iterations, th_stop=TH_STOP,
+                         warm_th_stop=TH_STOP, outer=outer, warm_start=warm_start, workers=workers, progress=progress)
     bilevel.check_options()  # before minutes of forward solves
     sim = build_simulation(subject_id, "normal", truth, max_iterations=max_iterations)
     sim.solver.th_stop = sim.solver.warm_th_stop = TH_STOP
@@ -90,6 +96,6 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
             "reason": solution.reason, "polish": polished,
             "iterations": solution.iterations, "weights": rows, "kkt_residual": kkt.residual_,
             "kkt_fit_time_s": kkt.fit_time_s_, "bilevel_loss": bilevel.loss_, "n_solves": bilevel.n_solves_,
-            "bilevel_outer": outer, "bilevel_warm_start": warm_start,
+            "bilevel_outer": outer, "bilevel_warm_start": warm_start, "bilevel_inner_iterations": inner_iterations,
             "bilevel_fit_time_s": bilevel.fit_time_s_, "single_level_loss": single_level.loss_,
             "single_level_iterations": single_level.n_iterations_, "single_level_fit_time_s": single_level.fit_time_s_}

@@ -32,7 +32,7 @@ from forward.gait_solver import TH_STOP, WARM_TH_STOP
 from forward.solver_pool import SolverPool, SolveTask
 from forward.solution import Solution
 from forward.weights import COST_NAMES, CostWeights, PhaseWeights, Weights
-from ioc.estimators.demonstration import Demonstration
+from ioc.estimators.demonstration import Demonstration, angle_residuals, gait_loss
 from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, verdict
 from ioc.estimators.kkt import FitError, check_free_weights
 
@@ -49,18 +49,6 @@ class Evaluation:
     converged: bool
     iterations: int
     solve_time_s: float
-
-
-def angle_residuals(solution: Solution, demonstration: Demonstration) -> np.ndarray:
-    """Simulated minus demonstrated Table I angles (degrees) over the cycle, scaled so their norm is the RMSE."""
-    from ioc.simulation.evaluation import angle_residuals_deg, simulated_angles
-
-    return angle_residuals_deg(simulated_angles(solution, demonstration.problem.model), demonstration.angles_deg)
-
-
-def gait_loss(solution: Solution, demonstration: Demonstration) -> float:
-    """The bilevel loss of a forward solution: its Table I angle RMSE (deg) against the demonstration."""
-    return float(np.linalg.norm(angle_residuals(solution, demonstration)))
 
 
 def check_search_options(outer: str, warm_start: str) -> None:

@@ -100,3 +100,15 @@ def from_solution(simulation: Simulation, solution: Solution, label: str) -> Dem
 
     xs, us = solution.trajectory()
     return Demonstration(simulation.problem, xs, us, simulated_angles(solution, simulation.model), label)
+
+
+def angle_residuals(solution: Solution, demonstration: Demonstration) -> np.ndarray:
+    """Simulated minus demonstrated Table I angles (degrees) over the cycle, scaled so their norm is the RMSE."""
+    from ioc.simulation.evaluation import angle_residuals_deg, simulated_angles
+
+    return angle_residuals_deg(simulated_angles(solution, demonstration.problem.model), demonstration.angles_deg)
+
+
+def gait_loss(solution: Solution, demonstration: Demonstration) -> float:
+    """The loss of a forward solution (bilevel, single-level): its Table I angle RMSE (deg) against the demonstration."""
+    return float(np.linalg.norm(angle_residuals(solution, demonstration)))

@@ -38,7 +38,7 @@ FACTOR_TWO_DECADES = float(np.log10(2.0))
 def loss_jacobian(problem: GaitProblem, solution: Solution, demonstration: Demonstration,
                   free: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
     """The angle residuals of a solution and their Jacobian in log10 of the free weights (at the problem's weights)."""
-    from ioc.estimators.bilevel import angle_residuals
+    from ioc.estimators.demonstration import angle_residuals
     from ioc.estimators.sensitivity import moved_states, weight_sensitivities
 
     residuals = angle_residuals(solution, demonstration)

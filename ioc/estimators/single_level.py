@@ -27,8 +27,7 @@ import numpy as np
 from forward.gait_solver import GaitSolver, WARM_TH_STOP
 from forward.solution import Solution
 from forward.weights import COST_NAMES, CostWeights
-from ioc.estimators.bilevel import angle_residuals
-from ioc.estimators.demonstration import Demonstration
+from ioc.estimators.demonstration import Demonstration, angle_residuals
 from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, identifiability, loss_jacobian
 from ioc.estimators.kkt import FitError, check_free_weights
 

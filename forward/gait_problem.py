@@ -23,6 +23,7 @@ from forward.cost_spec import (
     item_weight,
     release_items,
     state_items,
+    term_of,
     term_weights,
 )
 from forward.contacts import contact_frame_name, with_sole_frames
@@ -149,6 +150,10 @@ class GaitProblem:
                  for phase in self.plan.phases}
         return [{item: item_weight(item, factor, terms[self.plan.phases[knot.phase].name])
                  for item, factor in knot.costs.multipliers.items()} for knot in self.knots]
+
+    def terms_with_items(self) -> set[str]:
+        """The criteria (a1..a6 and the physical terms) with a cost item on at least one knot."""
+        return {term_of(item) for knot in self.knots for item in knot.costs.multipliers}
 
     def phase_names(self) -> tuple[str, ...]:
         """The contact phases' names in cycle order (what PhaseWeights are keyed by)."""

@@ -15,8 +15,8 @@ import pytest
 from forward.gait_solver import GaitSolver
 from forward.weights import CostWeights, PhaseWeights
 from ioc.estimators.bilevel import BilevelIOC
-from ioc.estimators.demonstration import gait_loss
-from ioc.estimators.demonstration import Demonstration, DemonstrationError, from_reference, from_solution
+from ioc.estimators.demonstration import (Demonstration, DemonstrationError, from_reference, from_solution,
+                                          gait_loss)
 from ioc.estimators.kkt import FitError, KKTResidualIOC, stationarity
 from ioc.simulation.simulate import Simulation, build_simulation, gait_problem
 from ioc.assets import load_weights

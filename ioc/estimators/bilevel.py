@@ -77,17 +77,17 @@ class BilevelIOC:
     the loss becomes the result (its changes are those around the weights it beat). workers:
     processes for the independent solves (1: all in this process, on nthreads OpenMP threads).
     The search builds its own solvers on the demonstration's problem and gives the problem back
-    with the weights it had. Starts that are PhaseWeights (all
-    of them) make a per-phase search: each free term's level moves in every phase at once, over
-    the best start's phase profile (`_parametrisation`).
+    with the weights it had. Starts that are PhaseWeights (all of them) make a per-phase search:
+    each free term's level moves in every phase at once, over the best start's phase profile
+    (`_parametrisation`).
     """
 
     def __init__(self, start: Weights, free: tuple[str, ...] = tuple(n for n in COST_NAMES if n != "a5_torque"),
                  extra_starts: tuple[Weights, ...] = (), max_solves: int = 20, max_iterations: int = 60,
                  th_stop: float = TH_STOP, warm_th_stop: float = WARM_TH_STOP, step_decades: float = 0.5,
                  warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
-                 assess_identifiability: bool = True, min_loss_change_deg: float = MIN_LOSS_CHANGE_DEG, nthreads: int = 2,
-                 workers: int = 1, progress: bool = True) -> None:
+                 assess_identifiability: bool = True, min_loss_change_deg: float = MIN_LOSS_CHANGE_DEG,
+                 nthreads: int = 2, workers: int = 1, progress: bool = True) -> None:
         self.start = start
         self.free = tuple(free)
         self.extra_starts = tuple(extra_starts)
@@ -224,12 +224,12 @@ class BilevelIOC:
         best_loss, _, best = self._best
         perturbed = [best.scaled({name: f}) for name in self.free for f in (0.5, 2.0)]
         losses = iter(loss for loss, _ in self._evaluate_all(perturbed, spend=False))
+        acting = self.demonstration_.problem.terms_with_items()
         out = {}
         for name in self.free:
-            changes = [next(losses) - best_loss, next(losses) - best_loss]
-            # The solves are deterministic: a weight that multiplies no residual of this gait
-            # gives the very same solve, a loss change of exactly zero both ways.
-            out[name] = verdict(*changes, active=any(changes), min_loss_change_deg=self.min_loss_change_deg)
+            half, double = next(losses) - best_loss, next(losses) - best_loss
+            out[name] = {**verdict(max(abs(half), abs(double)), name in acting, self.min_loss_change_deg),
+                         "loss_change_half": half, "loss_change_double": double}
         return out
 
     def _evaluate(self, weights: Weights, spend: bool = True) -> tuple[float, np.ndarray]:

@@ -171,8 +171,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     from forward.solver_pool import SolverPool, SolveTask
     from ioc.assets import load_weights
     from ioc.estimators.bilevel import BilevelIOC
-    from ioc.estimators.demonstration import gait_loss
-    from ioc.estimators.demonstration import from_reference
+    from ioc.estimators.demonstration import from_reference, gait_loss
     from ioc.estimators.kkt import KKTResidualIOC
     from ioc.estimators.reconstruction import reconstruct
     from ioc.simulation.simulate import simulate

@@ -44,6 +44,7 @@ def test_bad_input_is_refused_with_a_message(args, message) -> None:
     (("--max-solves", "1"), "max_solves=1 leaves no room"),
     (("--inner-iterations", "0"), "max_iterations=0"),
     (("--workers", "0"), "workers=0"),
+    (("--search-start", "truth"), "invalid choice: 'truth'"),
 ])
 def test_validate_synthetic_refuses_bad_options_before_solving(args, message) -> None:
     res = _ioc("dev", "validate-synthetic", *args, timeout=60)

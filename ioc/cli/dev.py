@@ -110,7 +110,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     report = validate_synthetic(get_subject(args.subject).id, seed=args.seed, base=args.weights,
                                 max_solves=args.max_solves, progress=not args.json, polish=not args.no_polish,
                                 outer=args.outer, warm_start=args.warm_start,
-                                inner_iterations=args.inner_iterations, workers=args.workers)
+                                inner_iterations=args.inner_iterations, workers=args.workers,
+                                search_start=args.search_start)
     if args.json:
         print_json(report)
     else:
@@ -119,7 +120,8 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         how = (f"FDDP then IPOPT ({polish['ipopt_status']}, {polish['iterations']} iterations, cost "
                f"{polish['cost_fddp']:.6g} -> {polish['cost']:.6g})" if polish else "FDDP")
         print(f"{report['subject']}: synthetic gait with known weights ({report['base']} x factors, seed "
-              f"{report['seed']}; solved by {how}: {status})")
+              f"{report['seed']}; solved by {how}: {status}); searches from the "
+              + ("KKT fit's weights" if report["search_start"] == "kkt" else f"unscaled {report['base']} weights"))
         methods = (("kkt", "KKT"), ("bilevel", "bilevel"), ("single_level", "single-level"))
         print(f"  {'weight':<16} {'true':>10}" + "".join(f" {label:>12} {'err %':>7}" for _, label in methods)
               + "  identifiable (KKT, bilevel, single-level)")
@@ -152,6 +154,9 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--warm-start", default="demonstration",
                    help="what the bilevel's solves start from: the demonstration or the start's cold "
                         "solution (start, `ioc fit`'s)")
+    p.add_argument("--search-start", default="kkt", choices=("kkt", "base"),
+                   help="where the bilevel and single-level searches start: the KKT fit's weights (as in "
+                        "`ioc fit`) or the unscaled weight set alone (the searches on their own)")
     p.add_argument("--no-polish", action="store_true",
                    help="fit FDDP's gait as it is, without IPOPT's polish to a stationary point")
     p.add_argument("--json", action="store_true", help="print the result as JSON")

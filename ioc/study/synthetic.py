@@ -2,8 +2,11 @@
 
 The paper's weights (or another shipped set), each multiplied by a log-uniform factor in
 [0.3, 3] (fixed seed), generate a forward gait on the subject's problem; that gait is then the
-demonstration, and both fits start from the unscaled set. The torque weight
-is the normaliser, so its factor is drawn but fixed at the truth for both fits.
+demonstration. The KKT fit starts from the unscaled set; the bilevel and single-level searches
+start, as `ioc fit`'s bilevel does, from the KKT fit's weights (the bilevel from the unscaled set
+too, keeping the better), or with `search_start="base"` from the unscaled set alone, which tests
+the searches on their own. The torque weight is the normaliser, so its factor is drawn but fixed
+at the truth for every fit.
 
 FDDP alone leaves a full cycle short of its optimum (it stalls near stop 1e-3), and the KKT
 conditions hold only as well as the solve converged; so by default IPOPT (the same OCP in CasADi,
@@ -29,6 +32,9 @@ TH_STOP = 1e-9
 # stopped 48-980 % off, its loss 0.12 deg where converged solves at those weights are 0.30 deg
 # away: truncated solves hide the loss's rise. At 200 it recovered every weight within 0.1 %.
 INNER_ITERATIONS = 200
+# Where the bilevel and single-level searches start: the KKT fit's weights (`ioc fit`'s pipeline)
+# or the unscaled base set. From the base set alone, s07 seed 0's bilevel stopped 82-86 % off.
+SEARCH_STARTS = ("kkt", "base")
 
 
 def true_weights(seed: int = 0, base: str = "paper") -> CostWeights:
@@ -45,22 +51,26 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
                        max_iterations: int = 1000, progress: bool = False, polish: bool = True,
                        polish_iterations: int = 500, outer: str = "least-squares",
                        warm_start: str = "demonstration", inner_iterations: int | None = None,
-                       workers: int = 2) -> dict:
+                       workers: int = 2, search_start: str = "kkt") -> dict:
     """Simulate with known weights (FDDP, then IPOPT's polish), fit KKT, bilevel and single-level, compare with the truth."""
     from ioc.assets import load_weights
     from ioc.estimators.bilevel import BilevelIOC
     from ioc.estimators.demonstration import from_solution
-    from ioc.estimators.kkt import KKTResidualIOC
+    from ioc.estimators.kkt import FitError, KKTResidualIOC
     from ioc.estimators.single_level import SingleLevelIOC
     from ioc.simulation.simulate import build_simulation
 
     truth = true_weights(seed, base)
     start = load_weights(base)
     start = start.scaled({"a5_torque": truth.a5_torque / start.a5_torque})
+    if search_start not in SEARCH_STARTS:
+        raise FitError(f"unknown search start {search_start!r}: use one of {', '.join(SEARCH_STARTS)}")
     inner_iterations = INNER_ITERATIONS if inner_iterations is None else inner_iterations
-    bilevel = BilevelIOC(start=start, max_solves=max_solves, max_iterations=inner_iterations, th_stop=TH_STOP,
-                         warm_th_stop=TH_STOP, outer=outer, warm_start=warm_start, workers=workers, progress=progress)
-    bilevel.check_options()  # before minutes of forward solves
+    search = {"max_solves": max_solves, "max_iterations": inner_iterations, "th_stop": TH_STOP,
+              "warm_th_stop": TH_STOP, "outer": outer, "warm_start": warm_start, "workers": workers,
+              "progress": progress}
+    BilevelIOC(start=start, extra_starts=(start,) if search_start == "kkt" else (),
+               **search).check_options()  # before minutes of forward solves
     sim = build_simulation(subject_id, "normal", truth, max_iterations=max_iterations)
     sim.solver.th_stop = sim.solver.warm_th_stop = TH_STOP
     solution = sim.solve()
@@ -78,9 +88,10 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
         solution = ipopt if used else solution
     demonstration = from_solution(sim, solution, f"{subject_id} synthetic gait (seed {seed})")
     kkt = KKTResidualIOC(start=start).fit(demonstration)
-    bilevel.fit(demonstration)
-    # From the start's weights and the demonstration's own trajectory, as the bilevel's solves start.
-    single_level = SingleLevelIOC(start=start, th_stop=TH_STOP, progress=progress).fit(demonstration)
+    first, extra = (kkt.weights_, (start,)) if search_start == "kkt" else (start, ())
+    bilevel = BilevelIOC(start=first, extra_starts=extra, **search).fit(demonstration)
+    # From the demonstration's own trajectory, as the bilevel's solves start.
+    single_level = SingleLevelIOC(start=first, th_stop=TH_STOP, progress=progress).fit(demonstration)
     rows = {}
     reports = {"kkt": (kkt.weights_, kkt.identifiability_["weights"]), "bilevel": (bilevel.weights_, bilevel.identifiability_),
                "single_level": (single_level.weights_, single_level.identifiability_)}
@@ -96,6 +107,8 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
             "reason": solution.reason, "polish": polished,
             "iterations": solution.iterations, "weights": rows, "kkt_residual": kkt.residual_,
             "kkt_fit_time_s": kkt.fit_time_s_, "bilevel_loss": bilevel.loss_, "n_solves": bilevel.n_solves_,
+            "search_start": search_start, "bilevel_start_loss": bilevel.start_loss_,
             "bilevel_outer": outer, "bilevel_warm_start": warm_start, "bilevel_inner_iterations": inner_iterations,
-            "bilevel_fit_time_s": bilevel.fit_time_s_, "single_level_loss": single_level.loss_,
+            "bilevel_fit_time_s": bilevel.fit_time_s_, "single_level_start_loss": single_level.start_loss_,
+            "single_level_loss": single_level.loss_,
             "single_level_iterations": single_level.n_iterations_, "single_level_fit_time_s": single_level.fit_time_s_}

@@ -7,6 +7,7 @@ import sys
 
 from ioc.cli.common import add_command, print_json
 from ioc.cli.simulate import add_simulate_arguments, cmd_simulate
+from ioc.errors import IocError
 from ioc.mocap.subjects import get_subject
 
 
@@ -105,31 +106,57 @@ def _add_bench(subparsers: argparse._SubParsersAction) -> None:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from ioc.study.synthetic import validate_synthetic
+    import time
+    from pathlib import Path
 
-    report = validate_synthetic(get_subject(args.subject).id, seed=args.seed, base=args.weights,
-                                max_solves=args.max_solves, progress=not args.json, polish=not args.no_polish,
-                                outer=args.outer, warm_start=args.warm_start,
-                                inner_iterations=args.inner_iterations, workers=args.workers,
-                                search_start=args.search_start)
+    from ioc.study.synthetic import cached_validation
+
+    subjects = [get_subject(s).id for s in dict.fromkeys(args.subject)]  # an unknown id: exit 2 before any solve
+    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
+        raise IocError(f"--out {args.out} is a file: give a directory (created if missing)")
+    cases = [(subject, seed) for subject in subjects for seed in dict.fromkeys(args.seed)]
+    options = {"base": args.weights, "max_solves": args.max_solves, "polish": not args.no_polish, "outer": args.outer,
+               "warm_start": args.warm_start, "inner_iterations": args.inner_iterations, "workers": args.workers,
+               "search_start": args.search_start}
+    reports = []
+    for k, (subject, seed) in enumerate(cases, 1):
+        started = time.perf_counter()
+        print(f"[{k}/{len(cases)}] {subject} seed {seed}...", file=sys.stderr, flush=True)
+        report = cached_validation(subject, seed, use_cache=not args.no_cache, progress=not args.json, **options)
+        reports.append(report)
+        print(f"[{k}/{len(cases)}] {subject} seed {seed}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
+        if not args.json:
+            _print_case(report)
+    if len(reports) > 1 and not args.json:
+        from ioc.outputs.synthetic import case_rows, text_table
+
+        print(text_table(case_rows(reports)))
     if args.json:
-        print_json(report)
-    else:
-        status = "converged" if report["converged"] else f"NOT converged: {report['reason']}"
-        polish = report["polish"]
-        how = (f"FDDP then IPOPT ({polish['ipopt_status']}, {polish['iterations']} iterations, cost "
-               f"{polish['cost_fddp']:.6g} -> {polish['cost']:.6g})" if polish else "FDDP")
-        print(f"{report['subject']}: synthetic gait with known weights ({report['base']} x factors, seed "
-              f"{report['seed']}; solved by {how}: {status}); searches from the "
-              + ("KKT fit's weights" if report["search_start"] == "kkt" else f"unscaled {report['base']} weights"))
-        methods = (("kkt", "KKT"), ("bilevel", "bilevel"), ("single_level", "single-level"))
-        print(f"  {'weight':<16} {'true':>10}" + "".join(f" {label:>12} {'err %':>7}" for _, label in methods)
-              + "  identifiable (KKT, bilevel, single-level)")
-        for name, row in report["weights"].items():
-            print(f"  {name:<16} {row['true']:10.4g}"
-                  + "".join(f" {row[m]:12.4g} {100 * row[f'{m}_relative_error']:7.1f}" for m, _ in methods)
-                  + "  " + ", ".join("yes" if row[f"{m}_identifiable"] else f"no ({row[f'{m}_cause']})" for m, _ in methods))
-    return 0 if report["converged"] else 3
+        print_json(reports[0] if len(reports) == 1 else reports)
+    if args.out:
+        from ioc.outputs.synthetic import write_synthetic_outputs
+
+        written = write_synthetic_outputs(reports, Path(args.out))
+        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+    return 0 if all(r["converged"] for r in reports) else 3
+
+
+def _print_case(report: dict) -> None:
+    """One case: how its gait was solved, then true vs fitted weights per estimator."""
+    status = "converged" if report["converged"] else f"NOT converged: {report['reason']}"
+    polish = report["polish"]
+    how = (f"FDDP then IPOPT ({polish['ipopt_status']}, {polish['iterations']} iterations, cost "
+           f"{polish['cost_fddp']:.6g} -> {polish['cost']:.6g})" if polish else "FDDP")
+    print(f"{report['subject']}: synthetic gait with known weights ({report['base']} x factors, seed "
+          f"{report['seed']}; solved by {how}: {status}); searches from the "
+          + ("KKT fit's weights" if report["search_start"] == "kkt" else f"unscaled {report['base']} weights"))
+    methods = (("kkt", "KKT"), ("bilevel", "bilevel"), ("single_level", "single-level"))
+    print(f"  {'weight':<16} {'true':>10}" + "".join(f" {label:>12} {'err %':>7}" for _, label in methods)
+          + "  identifiable (KKT, bilevel, single-level)")
+    for name, row in report["weights"].items():
+        print(f"  {name:<16} {row['true']:10.4g}"
+              + "".join(f" {row[m]:12.4g} {100 * row[f'{m}_relative_error']:7.1f}" for m, _ in methods)
+              + "  " + ", ".join("yes" if row[f"{m}_identifiable"] else f"no ({row[f'{m}_cause']})" for m, _ in methods))
 
 
 def _add_validate(subparsers: argparse._SubParsersAction) -> None:
@@ -138,10 +165,12 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
         subparsers, "validate-synthetic", "recover known weights from a simulated gait (the three estimators)",
         "Simulate with the paper's weights each multiplied by a random factor in [0.3, 3] (fixed "
         "seed), fit the KKT, bilevel and single-level estimators to that gait, print true vs recovered weights.",
-        ("ioc dev validate-synthetic --subject s02 --seed 0",),
+        ("ioc dev validate-synthetic --subject s02 --seed 0",
+         "ioc dev validate-synthetic --subject s02 s07 s13 --seed 0 1 2 3 4 --out results/synthetic"),
     )
-    p.add_argument("--subject", default="s02", help="subject whose problem generates the gait")
-    p.add_argument("--seed", type=int, default=0, help="seed of the weights' random factors")
+    p.add_argument("--subject", nargs="+", default=["s02"],
+                   help="subjects whose problems generate the gaits (one case per subject and seed)")
+    p.add_argument("--seed", nargs="+", type=int, default=[0], help="seeds of the weights' random factors")
     p.add_argument("--weights", default="paper", choices=("paper", "paper-e6"),
                    help="the weight set the true weights are drawn around")
     p.add_argument("--max-solves", type=int, default=60, help="bilevel budget of forward solves")
@@ -159,5 +188,9 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
                         "`ioc fit`) or the unscaled weight set alone (the searches on their own)")
     p.add_argument("--no-polish", action="store_true",
                    help="fit FDDP's gait as it is, without IPOPT's polish to a stationary point")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--no-cache", action="store_true",
+                   help="recompute every case (by default a converged case's report is cached by its inputs)")
+    p.add_argument("--out", help="directory for synthetic_cases.csv, synthetic_weights.csv, synthetic.json and "
+                                 "the recovery figure")
+    p.add_argument("--json", action="store_true", help="print the report as JSON (a list for several cases)")
     p.set_defaults(func=_cmd_validate)

@@ -112,3 +112,34 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
             "bilevel_fit_time_s": bilevel.fit_time_s_, "single_level_start_loss": single_level.start_loss_,
             "single_level_loss": single_level.loss_,
             "single_level_iterations": single_level.n_iterations_, "single_level_fit_time_s": single_level.fit_time_s_}
+
+
+def cached_validation(subject_id: str, seed: int, use_cache: bool = True, **options) -> dict:
+    """validate_synthetic's report from the cache, or computed now (and cached when its gait converged).
+
+    options: validate_synthetic's keyword arguments except progress, which changes no number.
+    """
+    import hashlib
+    import json
+
+    import crocoddyl
+
+    from ioc.assets import weight_sets
+    from ioc.atomic import json_safe, write_file
+    from ioc.mocap.reference import ReferenceOptions, cache_key
+    from ioc.mocap.subjects import get_subject
+    from ioc.paths import cache_dir
+    from ioc.simulation.simulate import FORWARD_VERSION
+    from ioc.study.fit import FIT_VERSION
+
+    progress = options.pop("progress", False)
+    payload = [cache_key(get_subject(subject_id), "normal", ReferenceOptions()), seed, options, weight_sets(),
+               FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
+    key = hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:20]
+    path = cache_dir() / "synthetic" / f"{subject_id}_seed{seed}_{key}.json"
+    if use_cache and path.exists():
+        return json.loads(path.read_text())
+    report = json_safe(validate_synthetic(subject_id, seed=seed, progress=progress, **options))
+    if use_cache and report["converged"]:
+        write_file(path, lambda tmp: tmp.write_text(json.dumps(report)))
+    return report

@@ -21,6 +21,8 @@ fitted weights gave a cold-solved gait 12.3 degrees from the MoCap against 7.4.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from forward.weights import COST_NAMES, CostWeights
@@ -114,29 +116,36 @@ def validate_synthetic(subject_id: str = "s02", seed: int = 0, base: str = "pape
             "single_level_iterations": single_level.n_iterations_, "single_level_fit_time_s": single_level.fit_time_s_}
 
 
-def cached_validation(subject_id: str, seed: int, use_cache: bool = True, **options) -> dict:
-    """validate_synthetic's report from the cache, or computed now (and cached when its gait converged).
-
-    options: validate_synthetic's keyword arguments except progress, which changes no number.
-    """
+def validation_path(subject_id: str, seed: int, options: dict) -> Path:
+    """Where a case's report is cached: keyed by the subject's reference, the seed, the options and the code's versions."""
     import hashlib
     import json
 
     import crocoddyl
 
     from ioc.assets import weight_sets
-    from ioc.atomic import json_safe, write_file
     from ioc.mocap.reference import ReferenceOptions, cache_key
     from ioc.mocap.subjects import get_subject
     from ioc.paths import cache_dir
     from ioc.simulation.simulate import FORWARD_VERSION
     from ioc.study.fit import FIT_VERSION
 
-    progress = options.pop("progress", False)
     payload = [cache_key(get_subject(subject_id), "normal", ReferenceOptions()), seed, options, weight_sets(),
                FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
     key = hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:20]
-    path = cache_dir() / "synthetic" / f"{subject_id}_seed{seed}_{key}.json"
+    return cache_dir() / "synthetic" / f"{subject_id}_seed{seed}_{key}.json"
+
+
+def cached_validation(subject_id: str, seed: int, use_cache: bool = True, progress: bool = False, **options) -> dict:
+    """validate_synthetic's report from the cache, or computed now (and cached when its gait converged).
+
+    options: validate_synthetic's other keyword arguments (progress changes no number).
+    """
+    import json
+
+    from ioc.atomic import json_safe, write_file
+
+    path = validation_path(subject_id, seed, options)
     if use_cache and path.exists():
         return json.loads(path.read_text())
     report = json_safe(validate_synthetic(subject_id, seed=seed, progress=progress, **options))

@@ -45,6 +45,7 @@ def case_rows(reports: list[dict]) -> pd.DataFrame:
             row[f"{method}_max_error_identifiable"] = float(identified.relative_error.max()) if len(identified) else 0.0
             row[f"{method}_recovered"] = bool(report["converged"] and identified.within_tolerance.all())
         row["fit_time_s"] = sum(report.get(f"{m}_fit_time_s", 0.0) for m in METHODS)
+        row["code"] = report.get("code", "not recorded")
         rows.append(row)
     return pd.DataFrame(rows)
 

@@ -148,7 +148,10 @@ def cached_validation(subject_id: str, seed: int, use_cache: bool = True, progre
     path = validation_path(subject_id, seed, options)
     if use_cache and path.exists():
         return json.loads(path.read_text())
-    report = json_safe(validate_synthetic(subject_id, seed=seed, progress=progress, **options))
+    from ioc.provenance import code_version
+
+    report = {**json_safe(validate_synthetic(subject_id, seed=seed, progress=progress, **options)),
+              "code": code_version()}
     if use_cache and report["converged"]:
         write_file(path, lambda tmp: tmp.write_text(json.dumps(report)))
     return report

@@ -37,6 +37,8 @@ INNER_ITERATIONS = 200
 # Where the bilevel and single-level searches start: the KKT fit's weights (`ioc fit`'s pipeline)
 # or the unscaled base set. From the base set alone, s07 seed 0's bilevel stopped 82-86 % off.
 SEARCH_STARTS = ("kkt", "base")
+# Part of a cached case's key: bump it when what validate_synthetic computes changes.
+SYNTHETIC_VERSION = 1
 
 
 def true_weights(seed: int = 0, base: str = "paper") -> CostWeights:
@@ -131,7 +133,7 @@ def validation_path(subject_id: str, seed: int, options: dict) -> Path:
     from ioc.study.fit import FIT_VERSION
 
     payload = [cache_key(get_subject(subject_id), "normal", ReferenceOptions()), seed, options, weight_sets(),
-               FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
+               SYNTHETIC_VERSION, FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
     key = hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:20]
     return cache_dir() / "synthetic" / f"{subject_id}_seed{seed}_{key}.json"
 

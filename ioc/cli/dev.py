@@ -150,13 +150,14 @@ def _print_case(report: dict) -> None:
     print(f"{report['subject']}: synthetic gait with known weights ({report['base']} x factors, seed "
           f"{report['seed']}; solved by {how}: {status}); searches from the "
           + ("KKT fit's weights" if report["search_start"] == "kkt" else f"unscaled {report['base']} weights"))
-    methods = (("kkt", "KKT"), ("bilevel", "bilevel"), ("single_level", "single-level"))
-    print(f"  {'weight':<16} {'true':>10}" + "".join(f" {label:>12} {'err %':>7}" for _, label in methods)
-          + "  identifiable (KKT, bilevel, single-level)")
+    from ioc.outputs.synthetic import LABELS, METHODS
+
+    print(f"  {'weight':<16} {'true':>10}" + "".join(f" {LABELS[m]:>12} {'err %':>7}" for m in METHODS)
+          + "  identifiable (" + ", ".join(LABELS[m] for m in METHODS) + ")")
     for name, row in report["weights"].items():
         print(f"  {name:<16} {row['true']:10.4g}"
-              + "".join(f" {row[m]:12.4g} {100 * row[f'{m}_relative_error']:7.1f}" for m, _ in methods)
-              + "  " + ", ".join("yes" if row[f"{m}_identifiable"] else f"no ({row[f'{m}_cause']})" for m, _ in methods))
+              + "".join(f" {row[m]:12.4g} {100 * row[f'{m}_relative_error']:7.1f}" for m in METHODS)
+              + "  " + ", ".join("yes" if row[f"{m}_identifiable"] else f"no ({row[f'{m}_cause']})" for m in METHODS))
 
 
 def _add_validate(subparsers: argparse._SubParsersAction) -> None:

@@ -30,12 +30,11 @@ def weight_rows(reports: list[dict]) -> pd.DataFrame:
 
 def case_rows(reports: list[dict]) -> pd.DataFrame:
     """One row per case: convergence, and per estimator its identifiable weights, their largest error and whether all are recovered."""
-    weights = weight_rows(reports)
     rows = []
     for report in reports:
         row = {"subject": report["subject"], "seed": report["seed"], "converged": report["converged"],
                "polish": (report.get("polish") or {}).get("ipopt_status", "")}
-        case = weights[(weights.subject == report["subject"]) & (weights.seed == report["seed"])]
+        case = weight_rows([report])
         # The torque weight is held at the truth by every estimator: not a recovery.
         free = case[case.weight != "a5_torque"]
         for method in METHODS:

@@ -15,7 +15,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 from collections.abc import Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 
@@ -84,6 +84,15 @@ class SolverPool:
         """Every task's solution, in task order (on the workers when there are two tasks or more)."""
         if self.workers == 1 or len(tasks) < 2:
             return [self.solve(t) for t in tasks]
+        return list(self._started().map(_solve_in_worker, tasks))
+
+    def submit(self, task: SolveTask) -> Future:
+        """One solve on a worker, not waited for (workers > 1): its future solution."""
+        if self.workers == 1:
+            raise ValueError("submit needs worker processes: a pool of one solves in this process (use solve)")
+        return self._started().submit(_solve_in_worker, task)
+
+    def _started(self) -> ProcessPoolExecutor:
         if self._executor is None:
             with one_thread_environment():
                 self._executor = ProcessPoolExecutor(self.workers, multiprocessing.get_context("spawn"),
@@ -92,7 +101,7 @@ class SolverPool:
                                                                self.local.warm_th_stop))
                 # Spawned workers read the environment when they start: start them all inside the block.
                 list(self._executor.map(_ready, range(self.workers)))
-        return list(self._executor.map(_solve_in_worker, tasks))
+        return self._executor
 
     def close(self) -> None:
         """Stop the worker processes (the pool can still solve in this process)."""

@@ -309,10 +309,11 @@ def test_single_level_recovers_the_weights_of_an_exact_solution(exact) -> None:
 
 
 def test_the_nelder_mead_search_is_the_same_on_two_workers(exact) -> None:
-    """Solving the simplex side by side changes nothing the search sees."""
+    """Solving the simplex, and each point beside the search's guess of the next, changes nothing the search sees."""
     start = TRUE.scaled({"a1_com": 2.0, "a2_swing_foot": 0.6, "a3_clearance": 1.5, "a6_posture": 0.5})
     options = dict(start=start, extra_starts=(TRUE.scaled({"a1_com": 0.5}),), max_solves=14, max_iterations=10,
                    assess_identifiability=False, progress=False)
     one, two = BilevelIOC(**options).fit(exact), BilevelIOC(**options, workers=2).fit(exact)
     assert [(e.weights, e.loss) for e in one.history_] == [(e.weights, e.loss) for e in two.history_]
     assert one.weights_ == two.weights_ and one.loss_ == two.loss_
+    assert one.n_unused_guesses_ == 0  # one process guesses nothing: a guess would cost its whole solve

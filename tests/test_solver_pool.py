@@ -31,9 +31,13 @@ def test_workers_solve_exactly_as_this_process(s02_problem) -> None:
     tasks = [SolveTask(paper.scaled({"a1_com": f}), max_iterations=4) for f in (0.5, 2.0, 3.0)]
     with SolverPool(s02_problem, workers=1) as here, SolverPool(s02_problem, workers=2) as there:
         local, remote = here.map(tasks), there.map(tasks)
-    for a, b, task in zip(local, remote, tasks):
-        assert a.iterations == b.iterations == 4 and a.cost == b.cost and np.array_equal(a.xs, b.xs)
-        assert a.cost_terms == b.cost_terms
+        submitted = [there.submit(t) for t in tasks]
+        waited = [f.result() for f in submitted]
+        with pytest.raises(ValueError, match="submit needs worker processes"):
+            here.submit(tasks[0])
+    for a, b, c in zip(local, remote, waited):
+        assert a.iterations == b.iterations == c.iterations == 4 and a.cost == b.cost == c.cost
+        assert np.array_equal(a.xs, b.xs) and np.array_equal(a.xs, c.xs) and a.cost_terms == b.cost_terms
     # Different weights, different gaits: the tasks' weights reached the workers.
     assert len({s.cost for s in remote}) == 3
 

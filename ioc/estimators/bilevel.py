@@ -16,7 +16,9 @@ solve from it at the right weights stays there and at wrong ones moves away, so 
 measures what a converged one would, where a cold one measures mostly how far 60 iterations get.
 Because no solve starts from another, the independent ones (the starts, Nelder-Mead's first
 simplex, the identifiability solves) run side by side on `workers` processes
-(`forward.solver_pool`), and the search is the same solve for solve whatever their number.
+(`forward.solver_pool`), and so does each Nelder-Mead point with the point the search will most
+likely ask next (`ioc.estimators.nelder_mead`); the search is the same solve for solve whatever
+their number, the guesses it never asks for are counted apart (n_unused_guesses_).
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Callable
+from concurrent.futures import Future
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +37,7 @@ from forward.solution import Solution
 from forward.weights import COST_NAMES, CostWeights, PhaseWeights, Weights
 from ioc.estimators.demonstration import Demonstration, angle_residuals, gait_loss
 from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, verdict
+from ioc.estimators import nelder_mead
 from ioc.estimators.kkt import FitError, check_free_weights
 
 WARM_STARTS = ("start", "demonstration")
@@ -74,7 +78,9 @@ class BilevelIOC:
     With assess_identifiability, each free weight is then halved and doubled (2 more solves per
     weight, outside the budget): a weight is identifiable when either moves the loss by more than
     min_loss_change_deg (`ioc.estimators.identifiability`); a halved or doubled weight that lowers
-    the loss becomes the result (its changes are those around the weights it beat). workers:
+    the loss becomes the result (its changes are those around the weights it beat).
+    final_iterations: when given, the result's weights are also solved cold, from the standard
+    guess, with this budget (final_solution_), beside the identifiability solves. workers:
     processes for the independent solves (1: all in this process, on nthreads OpenMP threads).
     The search builds its own solvers on the demonstration's problem and gives the problem back
     with the weights it had. Starts that are PhaseWeights (all of them) make a per-phase search:
@@ -87,7 +93,8 @@ class BilevelIOC:
                  th_stop: float = TH_STOP, warm_th_stop: float = WARM_TH_STOP, step_decades: float = 0.5,
                  warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
                  assess_identifiability: bool = True, min_loss_change_deg: float = MIN_LOSS_CHANGE_DEG,
-                 nthreads: int = 2, workers: int = 1, progress: bool = True) -> None:
+                 final_iterations: int | None = None, nthreads: int = 2, workers: int = 1,
+                 progress: bool = True) -> None:
         self.start = start
         self.free = tuple(free)
         self.extra_starts = tuple(extra_starts)
@@ -101,6 +108,7 @@ class BilevelIOC:
         self.fd_step_decades = fd_step_decades
         self.assess_identifiability = assess_identifiability
         self.min_loss_change_deg = min_loss_change_deg
+        self.final_iterations = final_iterations
         self.nthreads = nthreads
         self.workers = workers
         self.progress = progress
@@ -122,14 +130,13 @@ class BilevelIOC:
                            f"{len(self.extra_starts) + 2}")
 
     def fit(self, demonstration: Demonstration) -> BilevelIOC:
-        """Search the weights; results in weights_, loss_, history_, n_solves_, solution_."""
-        from scipy.optimize import minimize
-
+        """Search the weights; results in weights_, loss_, history_, n_solves_, n_unused_guesses_, solution_."""
         self.check_options()
         started = time.perf_counter()
         self._pool = SolverPool(demonstration.problem, self.workers, self.max_iterations, self.th_stop, self.warm_th_stop,
                                 self.nthreads)
         self._known: dict[Weights, tuple[float, np.ndarray]] = {}
+        self._guessed: dict[Weights, Future] = {}  # solving, or solved, before the search asked for them
         self.history_: list[Evaluation] = []
         self._best: tuple[float, Solution | None, Weights | None] = (np.inf, None, None)
         self.demonstration_ = demonstration
@@ -150,19 +157,24 @@ class BilevelIOC:
             try:
                 if self.outer == "nelder-mead":
                     simplex = np.vstack([x0] + [x0 + self.step_decades * e for e in np.eye(len(x0))])
-                    # Nelder-Mead's first len(x0) + 1 solves are its simplex's vertices, known in advance.
-                    self._evaluate_all([weights_at(x) for x in simplex])
-                    minimize(lambda x: self._evaluate(weights_at(x))[0], x0, method="Nelder-Mead",
-                             options={"initial_simplex": simplex, "maxfev": self.max_solves, "xatol": 0.02,
-                                      "fatol": 0.01})
+                    nelder_mead.minimize(lambda x: self._evaluate(weights_at(x))[0], simplex, xatol=0.02, fatol=0.01,
+                                         prefetch=lambda points: self._prefetch([weights_at(x) for x in points]))
                 else:
                     self._least_squares(x0, weights_at)
             except _BudgetSpent:
                 pass
-            self.identifiability_ = self._sensitivity() if self.assess_identifiability else {}
+            best = self._best[2]
+            final = [SolveTask(best, None, self.final_iterations)] if self.final_iterations else []
+            self.identifiability_, solved = self._sensitivity(final) if self.assess_identifiability else ({}, [])
+            self.final_solution_ = None
+            if final:
+                # A halved or doubled weight that became the result is solved after the others.
+                self.final_solution_ = (solved[0] if solved and self._best[2] == best
+                                        else self._pool.solve(SolveTask(self._best[2], None, self.final_iterations)))
         finally:
             self._pool.close()  # the pool gives the problem back with the weights it had
-            del self._pool, self._known
+            self.n_unused_guesses_ = sum(not future.cancelled() for future in self._guessed.values())
+            del self._pool, self._known, self._guessed
             if self.progress and sys.stderr.isatty():
                 sys.stderr.write("\n")
         self.loss_, self.solution_, self.weights_ = self._best
@@ -219,18 +231,19 @@ class BilevelIOC:
         # xtol 1e-3 of |x| (log10 weights of order 1-5): steps under about 1 % of a weight.
         least_squares(residuals, x0, jac=jacobian, method="trf", xtol=1e-3, ftol=1e-4)
 
-    def _sensitivity(self) -> dict:
-        """Per free weight: the loss change when it is halved and doubled around the best weights."""
+    def _sensitivity(self, beside: list[SolveTask]) -> tuple[dict, list[Solution]]:
+        """Per free weight: the loss change when it is halved and doubled around the best weights; beside's solutions."""
         best_loss, _, best = self._best
         perturbed = [best.scaled({name: f}) for name in self.free for f in (0.5, 2.0)]
-        losses = iter(loss for loss, _ in self._evaluate_all(perturbed, spend=False))
+        results, solved = self._solve_with(perturbed, False, beside)
+        losses = iter(loss for loss, _ in results)
         acting = self.demonstration_.problem.terms_with_items()
         out = {}
         for name in self.free:
             half, double = next(losses) - best_loss, next(losses) - best_loss
             out[name] = {**verdict(max(abs(half), abs(double)), name in acting, self.min_loss_change_deg),
                          "loss_change_half": half, "loss_change_double": double}
-        return out
+        return out, solved
 
     def _evaluate(self, weights: Weights, spend: bool = True) -> tuple[float, np.ndarray]:
         """One inner solve from the search's fixed trajectory (the standard guess before it is set): loss, residuals."""
@@ -238,16 +251,41 @@ class BilevelIOC:
 
     def _evaluate_all(self, candidates: list[Weights], spend: bool = True) -> list[tuple[float, np.ndarray]]:
         """Inner solves of weights not solved yet (side by side), in order; a solve already made is not repeated."""
+        return self._solve_with(candidates, spend, [])[0]
+
+    def _solve_with(self, candidates: list[Weights], spend: bool,
+                    beside: list[SolveTask]) -> tuple[list[tuple[float, np.ndarray]], list[Solution]]:
+        """`_evaluate_all`, with other solves (`beside`) on the same workers at the same time: their solutions."""
         new = list(dict.fromkeys(w for w in candidates if w not in self._known))
         if spend and new and len(self.history_) >= self.max_solves:
             raise _BudgetSpent
         if spend:
             new = new[: self.max_solves - len(self.history_)]
-        for weights, solution in zip(new, self._pool.map([SolveTask(w, self._initial) for w in new])):
-            self._record(weights, solution)
+        unsolved = [w for w in new if w not in self._guessed]
+        # The long solves first, so that the short ones fill the other worker around them.
+        solutions = self._pool.map(list(beside) + [SolveTask(w, self._initial) for w in unsolved])
+        solved = dict(zip(unsolved, solutions[len(beside):]))
+        for weights in new:
+            self._record(weights, self._guessed.pop(weights).result() if weights in self._guessed else solved[weights])
         if any(w not in self._known for w in candidates):
             raise _BudgetSpent
-        return [self._known[w] for w in candidates]
+        return [self._known[w] for w in candidates], solutions[: len(beside)]
+
+    def _prefetch(self, candidates: list[Weights]) -> None:
+        """Start on the workers what the search is about to ask for (needed first, then guesses); recorded when asked for.
+
+        Nothing waits for a guess: the search goes on as soon as the point it needs is solved, and a
+        guess it then asks for has been solving beside it since. Guesses not started yet and no
+        longer guessed are cancelled.
+        """
+        if self.workers == 1:
+            return  # with nothing beside it, a guess would cost its whole solve
+        wanted = set(candidates)
+        for weights in [w for w, future in self._guessed.items() if w not in wanted and future.cancel()]:
+            del self._guessed[weights]
+        new = [w for w in dict.fromkeys(candidates) if w not in self._known and w not in self._guessed]
+        for weights in new[: self.max_solves - len(self.history_)]:  # no guess the budget could not ask for
+            self._guessed[weights] = self._pool.submit(SolveTask(weights, self._initial))
 
     def _record(self, weights: Weights, solution: Solution) -> None:
         residuals = angle_residuals(solution, self.demonstration_)

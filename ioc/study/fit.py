@@ -143,7 +143,7 @@ class SubjectFit:
             # The search's solves plus the final full solves (the paper's was solved before the search,
             # and a start that is the paper's weights is not solved again).
             out.update(n_solves=self.bilevel.n_solves_ + len(self.final_solved), bilevel_start_loss=self.bilevel.start_loss_,
-                       bilevel_loss=self.bilevel.loss_, bilevel_identifiability=self.bilevel.identifiability_,
+                       bilevel_loss=self.bilevel.loss_, bilevel_unused_guesses=self.bilevel.n_unused_guesses_, bilevel_identifiability=self.bilevel.identifiability_,
                        bilevel_history=[asdict(e) for e in self.bilevel.history_])
         if self.single_level is not None:
             sl = self.single_level
@@ -215,7 +215,8 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
         first, extra = (kkt.weights_, (paper_start,)) if kkt is not None else (paper, ())
         bilevel = BilevelIOC(start=first, extra_starts=extra, max_solves=options.max_solves,
                              max_iterations=options.inner_iterations, outer=options.outer,
-                             warm_start=options.warm_start, nthreads=nthreads, workers=workers, progress=progress)
+                             warm_start=options.warm_start, final_iterations=options.final_iterations,
+                             nthreads=nthreads, workers=workers, progress=progress)
         # Solves start from the MoCap reconstructed on the model's dynamics; the loss is against the MoCap.
         bilevel.fit(reconstruction.demonstration if options.warm_start == "demonstration" else demonstration)
         weights = bilevel.weights_
@@ -228,11 +229,14 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
         # can change, so the search's start and the paper's weights are judged the same way and
         # the best is kept: the fit is never worse than where it started, or than the paper.
         to_solve["start"] = bilevel.start_weights_
+    # The search solved its result so, beside its identifiability solves.
+    solved = {"fitted": bilevel.final_solution_} if bilevel is not None else {}
     final_started = time.perf_counter()
     with SolverPool(sim.problem, workers, options.final_iterations, nthreads=nthreads) as pool:
-        solutions = pool.map([SolveTask(w) for w in to_solve.values()])
+        unsolved = [name for name in to_solve if name not in solved]
+        solved.update(zip(unsolved, pool.map([SolveTask(to_solve[name]) for name in unsolved])))
     stage_times_s["final_solves"] = time.perf_counter() - final_started
-    candidates = {name: (to_solve[name], solution) for name, solution in zip(to_solve, solutions)}
+    candidates = {name: (to_solve[name], solved[name]) for name in to_solve}
     if bilevel is not None or single_level is not None:
         candidates["paper"] = (paper_start, paper_solution)
     if bilevel is not None:

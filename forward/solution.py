@@ -32,6 +32,7 @@ class Solution:
     dynamics_gap_max: float
     nq: int
     reason: str = ""  # why it did not converge, when it did not
+    finish: str = ""  # what converged it after FDDP stopped short (`forward.ipopt_finish`); empty: FDDP itself
 
     def mask(self, *kinds: str) -> np.ndarray:
         """Knots of the given kinds ("running", "impulse", "terminal")."""

@@ -206,3 +206,28 @@ def test_the_posture_profile_costs_the_same_in_both_backends(fddp) -> None:
     assert profile.position[dof["pelvis_rx"]] > 100 * profile.position[dof["left_knee_Z"]]
     assert profile.position[dof["middle_lumbar_X"]] > 100 * profile.position[dof["left_knee_Z"]]
     assert profile.position[dof["pelvis_tx"]] == 0.0 and np.all(profile.velocity[6:] > 0)
+
+
+def test_ipopt_finishes_an_fddp_solve_that_stopped_short(s02, fddp, tmp_path) -> None:
+    from forward.ipopt_finish import finish
+    from ioc.simulation.simulate import load_solution, save_solution
+
+    problem, optimum = fddp
+    paper = load_weights("paper")
+    short = GaitSolver(problem, max_iterations=3).solve(paper)
+    assert not short.converged
+    done = finish(problem, paper, short)
+    assert done.converged and done.reason == "" and done.finish.startswith("IPOPT Solve_Succeeded")
+    assert done.iterations > short.iterations
+    # The physics of a solution: the dynamics closed, the ground pushing, the cost down to FDDP's optimum.
+    assert done.dynamics_gap_max < 1e-8
+    stance = np.concatenate([f[done.mask("running"), 2] for f in done.forces_n.values()])
+    assert stance.min() > -1e-3
+    assert done.cost < short.cost and done.cost == pytest.approx(optimum.cost, rel=1e-4)
+    # A converged solve is left as it is; one IPOPT cannot converge keeps FDDP's gait and says both.
+    assert finish(problem, paper, optimum) is optimum
+    stuck = finish(problem, paper, short, max_iterations=1)
+    assert not stuck.converged and np.array_equal(stuck.xs, short.xs)
+    assert short.reason in stuck.reason and "IPOPT" in stuck.reason
+    save_solution(done, tmp_path / "done.npz")  # the cache keeps what finished it
+    assert load_solution(tmp_path / "done.npz").finish == done.finish

@@ -55,7 +55,7 @@ def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     out = tmp_path / "fit"
     cached = _cached_fits()
     res = _ioc("fit", "--subject", "s02", "--max-solves", "4", "--inner-iterations", "3",
-               "--max-iterations", "3", "--out", str(out), "--json")
+               "--max-iterations", "3", "--no-ipopt-finish", "--out", str(out), "--json")
     assert res.returncode == 3, res.stderr
     summary = json.loads(res.stdout)
     assert summary["converged"] is False and "iteration limit (3)" in summary["reason"]
@@ -89,7 +89,7 @@ def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weig
 
     options = FitOptions(method=method, max_solves=4, inner_iterations=3, final_iterations=3,
                          reconstruction_iterations=3, single_level_iterations=3, single_level_fddp_iterations=3,
-                         weights_per=weights_per)
+                         weights_per=weights_per, ipopt_finish=False)
     fit = fit_subject("s02", options=options)
     summary = fit.summary()
     _print_fit(summary)
@@ -131,7 +131,8 @@ def test_the_notebook_runs_end_to_end() -> None:
 
     nb = nbformat.read(REPO / "notebooks" / "learned_vs_hand_tuned.ipynb", as_version=4)
     options = {"method": "both", "max_solves": 4, "inner_iterations": 3, "final_iterations": 3,
-               "reconstruction_iterations": 3, "single_level_iterations": 2, "single_level_fddp_iterations": 3}
+               "reconstruction_iterations": 3, "single_level_iterations": 2, "single_level_fddp_iterations": 3,
+               "ipopt_finish": False}
     env = {"IOC_NOTEBOOK_SUBJECTS": "s02", "IOC_NOTEBOOK_OPTIONS": json.dumps(options)}
     saved = {k: os.environ.get(k) for k in env}
     os.environ.update(env)
@@ -155,7 +156,8 @@ def test_a_subject_that_cannot_be_fitted_is_a_cohort_row_with_its_reason(tmp_pat
     from ioc.study.cohort_fit import cohort_table
     from ioc.study.fit import FitOptions, fit_subject
 
-    short = FitOptions(max_solves=4, inner_iterations=3, final_iterations=3, reconstruction_iterations=3)
+    short = FitOptions(max_solves=4, inner_iterations=3, final_iterations=3, reconstruction_iterations=3,
+                       ipopt_finish=False)
     fitted = fit_subject("s02", options=short).summary()
     (tmp_path / "data" / "schreiber2019").mkdir(parents=True)
     csv = paths.data_dir() / "schreiber2019" / "participants.csv"

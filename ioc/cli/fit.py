@@ -16,12 +16,16 @@ def _options(args: argparse.Namespace):
     from ioc.study.fit import FitOptions
 
     return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
-                      final_iterations=args.max_iterations, weights_per=args.weights_per)
+                      final_iterations=args.max_iterations, weights_per=args.weights_per,
+                      ipopt_finish=args.ipopt_finish)
 
 
 def _print_fit(summary: dict) -> None:
     """Human-readable digest of one subject's fit."""
     status = "converged" if summary["converged"] else f"NOT converged ({summary['reason']})"
+    finished = [name for name, solve in summary.get("solves", {}).items() if solve.get("finish")]
+    if finished:
+        status += f" ({', '.join(finished)}: FDDP stopped short, IPOPT finished)"
     kkt = (summary.get("identifiability") or {}).get("weights", {})
     search = summary.get("bilevel_identifiability") or summary.get("single_level_identifiability") or {}
     kkt_weights = summary.get("kkt_weights") or {}
@@ -167,6 +171,10 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--inner-iterations", type=int, default=60, help="FDDP iterations per bilevel solve")
     p.add_argument("--max-iterations", type=int, default=1000,
                    help="FDDP iterations of the final solves with the fitted and the paper's weights")
+    p.add_argument("--no-ipopt-finish", dest="ipopt_finish", action="store_false",
+                   help="report a final solve whose FDDP stops short as it is, instead of solving on from "
+                        "there with IPOPT (the same OCP on the CasADi backend; about 2 min a solve, several "
+                        "GB of memory)")
     p.add_argument("--workers", type=int, default=2,
                    help="processes: one subject each with --cohort, else the fit's independent solves")
     p.add_argument("--out", help="directory for weights.json, tables and figures")

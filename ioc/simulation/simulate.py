@@ -86,56 +86,68 @@ def gait_problem(model: pin.Model, plan: PhasePlan, weights: Weights, mass_kg: f
                        posture=posture_profile(model), limits=limits or joint_limits(model, mass_kg))
 
 
-def solution_key(sim: Simulation, weights: Weights) -> str:
-    """Hash of everything a solution depends on."""
+def solution_key(sim: Simulation, weights: Weights, finish: bool = False) -> str:
+    """Hash of everything a solution depends on (with `finish`: IPOPT's finish where FDDP stops short)."""
     import crocoddyl
+
+    from forward.ipopt_finish import MAX_IPOPT_ITERATIONS
 
     problem = sim.problem
     # The admissible sets as the OCP reads them: bounds where the barriers start, the posture profile.
     admissible = [np.asarray(getattr(problem.admissible, f.name)).tolist() for f in fields(problem.admissible)]
     payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(problem.physical),
                problem.posture_final_factor, admissible, sim.solver.max_iterations, sim.solver.th_stop,
-               FORWARD_VERSION, crocoddyl.__version__]
+               FORWARD_VERSION, crocoddyl.__version__] + (["ipopt finish", MAX_IPOPT_ITERATIONS] if finish else [])
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
 def simulate(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
              max_iterations: int = 1000, use_cache: bool = True, progress: bool = False,
-             nthreads: int = 2) -> tuple[Simulation, Solution]:
+             nthreads: int = 2, finish: bool = False) -> tuple[Simulation, Solution]:
     """Solve the subject's cycle from the standard guess; a converged solution is cached."""
     sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads)
-    return sim, cached_solve(sim, weights, use_cache, progress)
+    return sim, cached_solve(sim, weights, use_cache, progress, finish)
 
 
-def cached_solve(sim: Simulation, weights: Weights, use_cache: bool = True, progress: bool = False) -> Solution:
-    """FDDP from the standard guess, or the cached solution of the same inputs; a converged one is cached."""
-    path = solution_path(sim, weights)
+def cached_solve(sim: Simulation, weights: Weights, use_cache: bool = True, progress: bool = False,
+                 finish: bool = False) -> Solution:
+    """FDDP from the standard guess (with `finish`, then IPOPT where it stops short), or the cached solution; a converged one is cached."""
+    path = solution_path(sim, weights, finish)
     if use_cache and path.exists():
         return load_solution(path)
     solution = sim.solve(weights, progress=progress)
+    if finish:
+        from forward.ipopt_finish import finish as ipopt_finish
+
+        solution = ipopt_finish(sim.problem, weights, solution)
     if solution.converged:
         save_solution(solution, path)
     return solution
 
 
-def cached_solves(sim: Simulation, weight_sets: list[Weights], workers: int = 1) -> list[Solution]:
+def cached_solves(sim: Simulation, weight_sets: list[Weights], workers: int = 1,
+                  finish: bool = False) -> list[Solution]:
     """`cached_solve` of several weight sets, the ones not cached solved side by side on `workers` processes."""
     from forward.solver_pool import SolverPool, SolveTask
 
-    paths = [solution_path(sim, w) for w in weight_sets]
+    paths = [solution_path(sim, w, finish) for w in weight_sets]
     missing = [i for i, p in enumerate(paths) if not p.exists()]
     with SolverPool(sim.problem, workers, sim.solver.max_iterations, sim.solver.th_stop, sim.solver.warm_th_stop,
                     sim.problem.problem.nthreads) as pool:
         solved = dict(zip(missing, pool.map([SolveTask(weight_sets[i]) for i in missing])))
+    if finish:
+        from forward.ipopt_finish import finish as ipopt_finish
+
+        solved = {i: ipopt_finish(sim.problem, weight_sets[i], s) for i, s in solved.items()}
     for i, solution in solved.items():
         if solution.converged:
             save_solution(solution, paths[i])
     return [solved[i] if i in solved else load_solution(p) for i, p in enumerate(paths)]
 
 
-def solution_path(sim: Simulation, weights: Weights) -> Path:
+def solution_path(sim: Simulation, weights: Weights, finish: bool = False) -> Path:
     """Where the cache keeps the solution of these weights on this simulation."""
-    key = solution_key(sim, weights)
+    key = solution_key(sim, weights, finish)
     return cache_dir() / "simulation" / f"{sim.reference.subject}_{sim.reference.trial}_{key[:20]}.npz"
 
 
@@ -186,7 +198,7 @@ def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 
 
 _ARRAYS = ("time_s", "xs", "us", "phase_index")
 _HEADER = ("kinds", "contacts", "cost_terms", "converged", "iterations", "stop", "solve_time_s",
-           "dynamics_gap_max", "reason", "nq")
+           "dynamics_gap_max", "reason", "nq", "finish")
 
 
 def save_solution(solution: Solution, path: Path) -> None:

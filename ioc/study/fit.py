@@ -49,6 +49,7 @@ class FitOptions:
     single_level_iterations: int = 25  # SQP iterations of the single-level fit
     single_level_fddp_iterations: int = 20  # FDDP steps on the gait per single-level iteration
     weights_per: str = "cycle"  # one set of weights, or one per contact phase (ioc.estimators.kkt.WEIGHTS_PER)
+    ipopt_finish: bool = True  # IPOPT finishes the final solves FDDP stops short of (forward.ipopt_finish)
 
     def __post_init__(self) -> None:
         from ioc.estimators.kkt import check_weights_per
@@ -156,7 +157,8 @@ class SubjectFit:
 
 def solve_status(solution: Solution) -> dict:
     """Whether a final solve converged, in how many iterations, and why not."""
-    return {"converged": bool(solution.converged), "iterations": solution.iterations, "reason": solution.reason}
+    return {"converged": bool(solution.converged), "iterations": solution.iterations, "reason": solution.reason,
+            "finish": solution.finish}
 
 
 def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | None = None,
@@ -184,7 +186,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     # The named weight sets are read once, here: the estimators are given weights, not names.
     paper = load_weights(PAPER)
     sim, paper_solution = simulate(subject_id, trial, paper, max_iterations=options.final_iterations,
-                                   nthreads=nthreads)
+                                   nthreads=nthreads, finish=options.ipopt_finish)
     stage_times_s = {"paper_solve": time.perf_counter() - started}
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
@@ -235,6 +237,10 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     with SolverPool(sim.problem, workers, options.final_iterations, nthreads=nthreads) as pool:
         unsolved = [name for name in to_solve if name not in solved]
         solved.update(zip(unsolved, pool.map([SolveTask(to_solve[name]) for name in unsolved])))
+    if options.ipopt_finish:
+        from forward.ipopt_finish import finish
+
+        solved = {name: finish(sim.problem, to_solve[name], solution) for name, solution in solved.items()}
     stage_times_s["final_solves"] = time.perf_counter() - final_started
     candidates = {name: (to_solve[name], solved[name]) for name in to_solve}
     if bilevel is not None or single_level is not None:
@@ -251,7 +257,8 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
                         single_level=single_level)
     if test_trial:
         test_started = time.perf_counter()
-        result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads, workers)
+        result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads, workers,
+                               options.ipopt_finish)
         stage_times_s["test_trial"] = time.perf_counter() - test_started
     result.stage_times_s = stage_times_s
     result.fit_time_s = time.perf_counter() - started
@@ -259,12 +266,12 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
 
 
 def transfer(subject_id: str, trial: str, weights: Weights, paper_weights: CostWeights, max_iterations: int,
-             nthreads: int, workers: int = 1) -> dict:
+             nthreads: int, workers: int = 1, finish: bool = False) -> dict:
     """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
     from ioc.simulation.simulate import build_simulation, cached_solves
 
     sim = build_simulation(subject_id, trial, paper_weights, max_iterations=max_iterations, nthreads=nthreads)
-    paper, fitted = cached_solves(sim, [paper_weights, weights], workers)
+    paper, fitted = cached_solves(sim, [paper_weights, weights], workers, finish)
     solves = {"test_fitted": solve_status(fitted), "test_paper": solve_status(paper)}
     return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],
             "rmse_deg_test_paper": sim.report(paper)["rmse_deg"], "test_converged": bool(fitted.converged),

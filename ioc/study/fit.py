@@ -144,7 +144,8 @@ class SubjectFit:
             # The search's solves plus the final full solves (the paper's was solved before the search,
             # and a start that is the paper's weights is not solved again).
             out.update(n_solves=self.bilevel.n_solves_ + len(self.final_solved), bilevel_start_loss=self.bilevel.start_loss_,
-                       bilevel_loss=self.bilevel.loss_, bilevel_unused_guesses=self.bilevel.n_unused_guesses_, bilevel_identifiability=self.bilevel.identifiability_,
+                       bilevel_loss=self.bilevel.loss_, bilevel_unused_guesses=self.bilevel.n_unused_guesses_,
+                       bilevel_identifiability=self.bilevel.identifiability_,
                        bilevel_history=[asdict(e) for e in self.bilevel.history_])
         if self.single_level is not None:
             sl = self.single_level
@@ -234,9 +235,10 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     # The search solved its result so, beside its identifiability solves.
     solved = {"fitted": bilevel.final_solution_} if bilevel is not None else {}
     final_started = time.perf_counter()
-    with SolverPool(sim.problem, workers, options.final_iterations, nthreads=nthreads) as pool:
-        unsolved = [name for name in to_solve if name not in solved]
-        solved.update(zip(unsolved, pool.map([SolveTask(to_solve[name]) for name in unsolved])))
+    unsolved = [name for name in to_solve if name not in solved]
+    if unsolved:  # no pool (its solver, its workers) for nothing to solve
+        with SolverPool(sim.problem, workers, options.final_iterations, nthreads=nthreads) as pool:
+            solved.update(zip(unsolved, pool.map([SolveTask(to_solve[name]) for name in unsolved])))
     if options.ipopt_finish:
         from forward.ipopt_finish import finish
 

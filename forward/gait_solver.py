@@ -13,6 +13,7 @@ from forward.cost_spec import term_of
 from forward.gait_problem import GaitProblem, interpolated_guess
 from forward.phase_plan import FOOT_POINTS
 from forward.solution import Solution
+from forward.threads import usable_threads
 from forward.weights import Weights
 
 
@@ -21,6 +22,18 @@ CONE_STAGES = (0.0, 0.01, 0.1, 1.0)
 # FDDP's stop tests (the squared norm of the control gradient) of a cold solve and of a warm one.
 TH_STOP = 1e-5
 WARM_TH_STOP = 1e-3
+
+
+class _Interruptible(crocoddyl.CallbackAbstract):
+    """An empty callback: Python runs a pending signal's handler only when it runs Python code, so
+    without one per iteration Ctrl-C would wait for the C++ solve to end (minutes); raised in here,
+    KeyboardInterrupt comes out of SolverFDDP.solve."""
+
+    def __call__(self, solver: crocoddyl.SolverAbstract) -> None:
+        pass
+
+
+_INTERRUPTIBLE = _Interruptible()
 
 
 class GaitSolver:
@@ -39,6 +52,7 @@ class GaitSolver:
         # 19-45 iterations against 60-110.
         self.th_stop = th_stop
         self.warm_th_stop = warm_th_stop
+        self.nthreads = nthreads  # at most: each solve takes fewer when the machine is busy (forward.threads)
         problem.problem.nthreads = nthreads
         self.fddp = crocoddyl.SolverFDDP(problem.problem)  # its th_stop is set by each run
 
@@ -59,6 +73,7 @@ class GaitSolver:
         """
         if weights is not None:
             self.problem.set_weights(weights)
+        self.problem.problem.nthreads = usable_threads(self.nthreads)
         if warm is not None:
             initial = warm.trajectory()
         if initial is not None:
@@ -89,7 +104,7 @@ class GaitSolver:
              callback: crocoddyl.CallbackAbstract | None, th_stop: float) -> Solution:
         xs, us = [np.asarray(x) for x in initial[0]], [np.asarray(u) for u in initial[1]]
         self.fddp.th_stop = th_stop
-        self.fddp.setCallbacks([callback] if callback else [])
+        self.fddp.setCallbacks([_INTERRUPTIBLE] + ([callback] if callback else []))
         start = time.perf_counter()
         converged = bool(self.fddp.solve(xs, us, max_iterations, feasible))
         return self._read(converged, time.perf_counter() - start, max_iterations)

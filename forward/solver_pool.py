@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import signal
 from collections.abc import Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
 from contextlib import contextmanager
@@ -103,17 +104,36 @@ class SolverPool:
                 list(self._executor.map(_ready, range(self.workers)))
         return self._executor
 
-    def close(self) -> None:
-        """Stop the worker processes (the pool can still solve in this process)."""
+    def close(self, wait: bool = True) -> None:
+        """Stop the worker processes, after their running solves or (wait=False) at once; the pool can still solve in this process."""
         if self._executor is not None:
-            self._executor.shutdown(cancel_futures=True)
+            if wait:
+                self._executor.shutdown(cancel_futures=True)
+            else:
+                stop_now(self._executor)
             self._executor = None
 
     def __enter__(self) -> SolverPool:
         return self
 
-    def __exit__(self, *exc: object) -> None:
-        self.close()
+    def __exit__(self, kind: type | None, *exc: object) -> None:
+        # Leaving on an error or Ctrl-C, the workers' solves are of no use: stop them now.
+        self.close(wait=kind is None)
+
+
+def stop_now(executor: ProcessPoolExecutor) -> None:
+    """Cancel an executor's pending tasks and terminate its worker processes (their running tasks are lost)."""
+    processes = list((executor._processes or {}).values())  # the executor has no public way to stop a running task
+    executor.shutdown(wait=False, cancel_futures=True)
+    for process in processes:
+        process.terminate()
+    for process in processes:
+        process.join(5)
+
+
+def ignore_interrupts() -> None:
+    """In a worker: leave Ctrl-C to the parent, which stops the workers (they would print tracebacks)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _run(solver: GaitSolver, task: SolveTask, default_iterations: int) -> Solution:
@@ -125,6 +145,7 @@ _WORKER: dict = {}
 
 
 def _start_worker(problem: GaitProblem, max_iterations: int, th_stop: float, warm_th_stop: float) -> None:
+    ignore_interrupts()
     _WORKER["solver"] = GaitSolver(problem, max_iterations, th_stop, warm_th_stop, nthreads=1)
     _WORKER["max_iterations"] = max_iterations
 

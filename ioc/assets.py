@@ -61,10 +61,18 @@ def load_weights(name_or_path: str) -> Weights:
     if path.suffix.lower() != ".json" and not path.exists():
         raise WeightsError(f"unknown weight set {name_or_path!r}: use one of {', '.join(sets)} "
                            "or the path of a JSON file with a1_com ... a6_posture")
+    if path.is_dir():
+        raise WeightsError(f"weights file {path} is a folder: give a JSON file of a1_com ... a6_posture "
+                           "(e.g. the weights.json that `ioc fit --out` writes)")
     try:
-        values = json.loads(path.read_text())
+        values = json.loads(path.read_text(encoding="utf-8"))
     except FileNotFoundError:
         raise WeightsError(f"weights file {path} does not exist") from None
+    except UnicodeDecodeError as error:
+        raise WeightsError(f"weights file {path} is not UTF-8 text (byte {error.start} is "
+                           f"{error.object[error.start:error.start + 1]!r}): give a JSON file") from None
+    except OSError as error:
+        raise WeightsError(f"weights file {path} cannot be read ({error.strerror or error})") from None
     except json.JSONDecodeError as error:
         raise WeightsError(f"weights file {path} is not valid JSON: {error}") from None
     if isinstance(values, dict) and isinstance(values.get("weights"), dict):

@@ -24,10 +24,13 @@ def data_dir() -> Path:
 
 
 def cache_dir() -> Path:
-    """Return the cache directory ($IOC_CACHE_DIR, else ~/.cache/gait-ioc), creating it."""
+    """Return the cache directory ($IOC_CACHE_DIR, else ~/.cache/gait-ioc), created when it can be."""
     override = os.environ.get("IOC_CACHE_DIR")
     path = Path(override).expanduser() if override else Path.home() / ".cache" / "gait-ioc"
-    path.mkdir(parents=True, exist_ok=True)
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        pass  # an unusable cache costs recomputation, not the result: ioc.storage.cache warns when it writes
     return path
 
 

@@ -42,8 +42,8 @@ def test_bad_input_is_refused_with_a_message(args, message) -> None:
     (("--outer", "newton"), "unknown outer method 'newton'"),
     (("--warm-start", "best"), "unknown warm_start 'best'"),
     (("--max-solves", "1"), "max_solves=1 leaves no room"),
-    (("--inner-iterations", "0"), "max_iterations=0"),
-    (("--workers", "0"), "workers=0"),
+    (("--inner-iterations", "0"), "argument --inner-iterations: 0 is out of range: give an integer >= 1"),
+    (("--workers", "0"), "argument --workers: 0 is out of range: give an integer >= 1"),
     (("--search-start", "truth"), "invalid choice: 'truth'"),
 ])
 def test_validate_synthetic_refuses_bad_options_before_solving(args, message) -> None:

@@ -129,3 +129,13 @@ def test_the_wheel_carries_every_shipped_file() -> None:
         shipped |= {p for pattern in patterns for p in folder.glob(pattern) if p.is_file()}
     expected = {p for d in ("data", "models", "ioc/docs") for p in (ROOT / d).rglob("*") if p.is_file()}
     assert not expected - shipped, sorted(str(p.relative_to(ROOT)) for p in expected - shipped)
+
+
+def test_every_package_reaches_the_wheel() -> None:
+    """A subpackage missing from pyproject's list installs without its modules (the editable install hides it)."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {".".join(p.parent.relative_to(ROOT).parts) for top in ("forward", "ioc")
+             for p in (ROOT / top).rglob("__init__.py")}
+    assert found <= listed, sorted(found - listed)

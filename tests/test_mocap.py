@@ -262,8 +262,9 @@ def test_missing_file(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("n_bytes", "message"),
     [
-        # Cut in the parameter section, ezc3d fails; cut in the frames, it reads what is left.
-        (600, r"ezc3d cannot parse it"),
+        # Cut in the parameter section (where ezc3d would loop forever) or in the frames: refused
+        # before ezc3d reads it.
+        (600, r"the header announces 9 parameter blocks from byte 512 but the file ends at 600 bytes"),
         (200_000, r"truncated c3d file, its header announces 172 frames but only 95"),
     ],
 )
@@ -277,7 +278,7 @@ def test_truncated_file(tmp_path: Path, n_bytes: int, message: str) -> None:
 def test_text_file_named_c3d(tmp_path: Path) -> None:
     path = tmp_path / "notes.c3d"
     path.write_text("subject,trial\ns02,normal\n")
-    with pytest.raises(DataFileError, match=r"notes\.c3d: ezc3d cannot parse it"):
+    with pytest.raises(DataFileError, match=r"notes\.c3d: it is 25 bytes long, shorter than the 512-byte header"):
         read_trial(path)
 
 

@@ -4,7 +4,13 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from ioc.errors import IocError
+from ioc.simulation import DT_RANGE_S
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -29,7 +35,52 @@ def add_command(subparsers: argparse._SubParsersAction, name: str, help: str, de
 
 def print_json(obj: object) -> None:
     """Machine output: one indented JSON document on stdout (NaN and inf as strings)."""
-    from ioc.atomic import json_safe
+    from ioc.storage.atomic import json_safe
 
     json.dump(json_safe(obj), sys.stdout, indent=2)
     sys.stdout.write("\n")
+
+
+def count(minimum: int = 1, maximum: int | None = None) -> Callable[[str], int]:
+    """An argparse type: an integer in [minimum, maximum], or a message saying the allowed range."""
+    allowed = f"an integer >= {minimum}" if maximum is None else f"an integer in [{minimum}, {maximum}]"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer: give {allowed}") from None
+        if value < minimum or (maximum is not None and value > maximum):
+            raise argparse.ArgumentTypeError(f"{value} is out of range: give {allowed}")
+        return value
+
+    return parse
+
+
+def interval(low: float, high: float, unit: str = "") -> Callable[[str], float]:
+    """An argparse type: a number in (low, high], or a message saying the allowed range."""
+    allowed = f"a number in ({low:g}, {high:g}]{' ' + unit if unit else ''}"
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number: give {allowed}") from None
+        if not (math.isfinite(value) and low < value <= high):
+            raise argparse.ArgumentTypeError(f"{text} is out of range: give {allowed}")
+        return value
+
+    return parse
+
+
+knot_length_s = interval(*DT_RANGE_S, unit="s")  # the --dt type
+
+
+def write_out(out: str, write: Callable[[Path], list[Path]]) -> None:
+    """Write --out once the result is printed: an output error then costs the files, never the result."""
+    try:
+        written = write(Path(out))
+    except OSError as exc:
+        raise IocError(f"could not write --out {out} ({exc.strerror or exc}): nothing was written there; "
+                       "the result is printed above") from None
+    print(f"wrote {len(written)} files to {out}", file=sys.stderr)

@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 import sys
 
-from ioc.cli.common import add_command, print_json
+from ioc.cli.common import add_command, print_json, write_out
 from ioc.errors import IocError
 from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, Subject, cohort, get_subject
 
@@ -94,22 +94,19 @@ def _print_reference_summary(summary: dict) -> None:
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from ioc.mocap.pipeline import build_reference
 
     print(f"building the reference of {args.subject} ({args.trial} trial)...", file=sys.stderr)
     ref = build_reference(args.subject, args.trial, use_cache=not args.no_cache)
     summary = ref.summary()
-    if args.out:
-        from ioc.outputs.reference import write_reference_outputs
-
-        written = write_reference_outputs(ref, Path(args.out))
-        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
     if args.json:
         print_json(summary)
     else:
         _print_reference_summary(summary)
+    if args.out:
+        from ioc.outputs.reference import write_reference_outputs
+
+        write_out(args.out, lambda out: write_reference_outputs(ref, out))
     return 0
 
 

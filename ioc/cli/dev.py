@@ -5,9 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ioc.cli.common import add_command, print_json
+from ioc.cli.common import add_command, count, print_json, write_out
 from ioc.cli.simulate import add_simulate_arguments, cmd_simulate
-from ioc.errors import IocError
 from ioc.mocap.subjects import get_subject
 
 
@@ -64,7 +63,7 @@ def _add_results(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--fit", nargs="+", default=[], metavar="DIR", help="directories written by `ioc fit --out`")
     p.add_argument("--bench", metavar="FILE", help="the JSON that `ioc dev bench --json` printed")
     p.add_argument("--out", default=str(results_page()), help="the page to write")
-    p.set_defaults(func=_cmd_results)
+    p.set_defaults(func=_cmd_results, out_is_file=True)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -107,13 +106,10 @@ def _add_bench(subparsers: argparse._SubParsersAction) -> None:
 
 def _cmd_validate(args: argparse.Namespace) -> int:
     import time
-    from pathlib import Path
 
     from ioc.study.synthetic import cached_validation
 
     subjects = [get_subject(s).id for s in dict.fromkeys(args.subject)]  # an unknown id: exit 2 before any solve
-    if args.out and Path(args.out).exists() and not Path(args.out).is_dir():
-        raise IocError(f"--out {args.out} is a file: give a directory (created if missing)")
     cases = [(subject, seed) for subject in subjects for seed in dict.fromkeys(args.seed)]
     options = {"base": args.weights, "max_solves": args.max_solves, "polish": not args.no_polish, "outer": args.outer,
                "warm_start": args.warm_start, "inner_iterations": args.inner_iterations, "workers": args.workers,
@@ -136,8 +132,7 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     if args.out:
         from ioc.outputs.synthetic import write_synthetic_outputs
 
-        written = write_synthetic_outputs(reports, Path(args.out))
-        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+        write_out(args.out, lambda out: write_synthetic_outputs(reports, out))
     return 0 if all(r["converged"] for r in reports) else 3
 
 
@@ -171,13 +166,13 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--subject", nargs="+", default=["s02"],
                    help="subjects whose problems generate the gaits (one case per subject and seed)")
-    p.add_argument("--seed", nargs="+", type=int, default=[0], help="seeds of the weights' random factors")
+    p.add_argument("--seed", nargs="+", type=count(0), default=[0], help="seeds of the weights' random factors")
     p.add_argument("--weights", default="paper", choices=("paper", "paper-e6"),
                    help="the weight set the true weights are drawn around")
-    p.add_argument("--max-solves", type=int, default=60, help="bilevel budget of forward solves")
-    p.add_argument("--inner-iterations", type=int,
+    p.add_argument("--max-solves", type=count(), default=60, help="bilevel budget of forward solves")
+    p.add_argument("--inner-iterations", type=count(),
                    help="FDDP iterations per bilevel solve (default 200: `ioc fit`'s 60 hide the loss's rise here)")
-    p.add_argument("--workers", type=int, default=2, help="processes for the bilevel's independent solves")
+    p.add_argument("--workers", type=count(), default=2, help="processes for the bilevel's independent solves")
     # No argparse choices: the lists live with the estimator, whose import would slow every command.
     p.add_argument("--outer", default="least-squares",
                    help="the bilevel's outer method, least-squares or nelder-mead (`ioc fit`'s)")

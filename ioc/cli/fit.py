@@ -7,7 +7,7 @@ import json
 import sys
 
 from forward.weights import COST_NAMES
-from ioc.cli.common import add_command, print_json
+from ioc.cli.common import add_command, count, print_json, write_out
 from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, cohort, get_subject
 from ioc.estimators.names import FIT_METHODS, WEIGHTS_PER
 
@@ -95,7 +95,6 @@ def _fit_one(subject_id: str, trial: str, options: dict, test_trial: str | None)
 
 def _cmd_fit(args: argparse.Namespace) -> int:
     from dataclasses import asdict
-    from pathlib import Path
 
     options = _options(args)
     if args.subject:
@@ -105,14 +104,13 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         print(f"fitting {subject} ({args.trial} trial), method {args.method}...", file=sys.stderr)
         fit = fit_subject(subject, args.trial, options, args.test_trial, progress=not args.json, workers=args.workers)
         summary = fit.summary()
+        print_json(summary) if args.json else _print_fit(summary)
         if args.out and summary["converged"]:
             from ioc.outputs.fit import write_fit_outputs
 
-            written = write_fit_outputs(fit, summary, Path(args.out))
-            print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
+            write_out(args.out, lambda out: write_fit_outputs(fit, summary, out))
         elif args.out:
             print(f"not writing {args.out}: a final solve did not converge ({summary['reason']})", file=sys.stderr)
-        print_json(summary) if args.json else _print_fit(summary)
         return 0 if summary["converged"] else 3
     from ioc.outputs.cohort import write_cohort
     from ioc.study.cohort_fit import cohort_table
@@ -127,18 +125,17 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     for s in summaries:
         if not s["converged"]:
             print(f"{s['subject']}: {s.get('error') or s['reason']}", file=sys.stderr)
-    if args.out and not unconverged:
-        written = write_cohort(summaries, table, {"cohort": args.cohort, **stats}, Path(args.out))
-        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
-    elif args.out:
-        print(f"not writing {args.out}: no converged fit for {', '.join(unconverged)}",
-              file=sys.stderr)
     if args.json:
         print_json({"cohort": args.cohort, "trial": args.trial, "method": args.method, **stats,
                      "subjects": table.to_dict(orient="records"), "fits": summaries})
     else:
         print(table.drop(columns="reason").to_string(index=False, float_format=lambda v: f"{v:.3g}"))
         print(json.dumps(stats, indent=2, default=float))
+    if args.out and not unconverged:
+        write_out(args.out, lambda out: write_cohort(summaries, table, {"cohort": args.cohort, **stats}, out))
+    elif args.out:
+        print(f"not writing {args.out}: no converged fit for {', '.join(unconverged)}",
+              file=sys.stderr)
     return 0 if not unconverged else 3
 
 
@@ -167,15 +164,15 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights-per", default="cycle", choices=WEIGHTS_PER,
                    help="one set of six weights for the cycle, or one per contact phase (KKT per phase; "
                         "the bilevel search then moves each term's level over the KKT's phase profile)")
-    p.add_argument("--max-solves", type=int, default=20, help="bilevel budget of forward solves")
-    p.add_argument("--inner-iterations", type=int, default=60, help="FDDP iterations per bilevel solve")
-    p.add_argument("--max-iterations", type=int, default=1000,
+    p.add_argument("--max-solves", type=count(), default=20, help="bilevel budget of forward solves")
+    p.add_argument("--inner-iterations", type=count(), default=60, help="FDDP iterations per bilevel solve")
+    p.add_argument("--max-iterations", type=count(), default=1000,
                    help="FDDP iterations of the final solves with the fitted and the paper's weights")
     p.add_argument("--no-ipopt-finish", dest="ipopt_finish", action="store_false",
                    help="report a final solve whose FDDP stops short as it is, instead of solving on from "
                         "there with IPOPT (the same OCP on the CasADi backend; about 2 min a solve, several "
                         "GB of memory)")
-    p.add_argument("--workers", type=int, default=2,
+    p.add_argument("--workers", type=count(), default=2,
                    help="processes: one subject each with --cohort, else the fit's independent solves")
     p.add_argument("--out", help="directory for weights.json, tables and figures")
     p.add_argument("--json", action="store_true", help="print the result as JSON")

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 from collections.abc import Sequence
 
+from forward.threads import ONE_THREAD_DEFAULT
 from ioc.cli.common import HelpFormatter
 from ioc.cli.data import add_reference, add_subjects
 from ioc.cli.dev import add_dev
@@ -58,7 +60,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the `ioc` command line and return its exit status."""
     args = build_parser().parse_args(argv)
+    for name, value in ONE_THREAD_DEFAULT.items():  # before any command loads the solvers
+        os.environ.setdefault(name, value)
+    previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
     try:
+        _check_locations(args)
         return args.func(args)
     except IocError as exc:
         print(f"error: {exc}", file=sys.stderr)
@@ -71,6 +77,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         # Python docs recommend for SIGPIPE.
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
+    finally:
+        signal.signal(signal.SIGTERM, previous_sigterm)
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    """SIGTERM ends a command as Ctrl-C does: solves stop, workers are stopped, nothing partial stays."""
+    raise KeyboardInterrupt
+
+
+def _check_locations(args: argparse.Namespace) -> None:
+    """Before any work: refuse an --out that cannot be written, warn when the cache cannot be."""
+    if getattr(args, "out", None) and not getattr(args, "out_is_file", False):
+        from ioc.storage.atomic import check_output_dir
+
+        check_output_dir(args.out)
+    if args.command != "subjects":
+        from ioc.storage.cache import cache_problem, warn
+
+        problem = cache_problem()
+        if problem:
+            warn(f"the cache folder {problem}: results are computed and printed but not cached "
+                 "(set IOC_CACHE_DIR to a writable folder)")
 
 
 if __name__ == "__main__":

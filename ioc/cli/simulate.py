@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ioc.cli.common import add_command, print_json
+from ioc.cli.common import add_command, count, knot_length_s, print_json, write_out
 from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, cohort, get_subject
 
 
@@ -41,8 +41,6 @@ def _print_simulation(report: dict) -> None:
 
 def cmd_simulate(args: argparse.Namespace) -> int:
     """Run `ioc simulate` (and `ioc dev simulate`)."""
-    from pathlib import Path
-
     from ioc.assets import load_weights
     from ioc.simulation.simulate import simulate
 
@@ -65,17 +63,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights,
               "weights": weights.as_dict(), "dt_s": args.dt,
               **sim.report(solution), **extras}
-    if args.out and solution.converged:
-        from ioc.outputs.simulation import write_simulation_outputs
-
-        written = write_simulation_outputs(sim, solution, report, Path(args.out))
-        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
-    elif args.out:
-        print(f"not writing {args.out}: the solve did not converge", file=sys.stderr)
     if args.json:
         print_json(report)
     else:
         _print_simulation(report)
+    if args.out and solution.converged:
+        from ioc.outputs.simulation import write_simulation_outputs
+
+        write_out(args.out, lambda out: write_simulation_outputs(sim, solution, report, out))
+    elif args.out:
+        print(f"not writing {args.out}: the solve did not converge", file=sys.stderr)
     return 0 if solution.converged else 3
 
 
@@ -101,8 +98,8 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--weights", default="paper",
                    help="paper | paper-e6 (models/cost_weights.json) or a JSON file of a1_com ... a6_posture "
                         "(or of one set per phase, as ioc fit --weights-per phase writes)")
-    p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds")
-    p.add_argument("--max-iterations", type=int, default=1000, help="iteration budget of the solver")
+    p.add_argument("--dt", type=knot_length_s, default=0.01, help="knot length in seconds")
+    p.add_argument("--max-iterations", type=count(), default=1000, help="iteration budget of the solver")
     p.add_argument("--backend", default="fddp", choices=("fddp", "casadi"),
                    help="Crocoddyl FDDP, or CasADi multiple shooting with IPOPT")
     p.add_argument("--constraints", default="soft", choices=("soft", "hard"),
@@ -114,8 +111,6 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from pathlib import Path
-
     from ioc.assets import load_weights
     from ioc.outputs.table_i import markdown_table, write_report
     from ioc.provenance import code_version
@@ -138,9 +133,6 @@ def _cmd_report(args: argparse.Namespace) -> int:
         "converged": converged,
         "subjects": [subject_row(r) for r in reports],
     }
-    if args.out:
-        written = write_report(reports, table, summary, Path(args.out))
-        print(f"wrote {len(written)} files to {args.out}", file=sys.stderr)
     if args.json:
         print_json(summary)
     else:
@@ -148,6 +140,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
         print(f"Table I difference (the paper's |mean sim - mean ref|) {summary['table_i_difference_deg']:.1f} deg; "
               f"mean over subjects of |ROM sim - ROM ref| {summary['mean_abs_rom_diff_deg']:.1f} deg; "
               f"converged {len(converged)}/{len(reports)}")
+    if args.out:
+        write_out(args.out, lambda out: write_report(reports, table, summary, out))
     return 0 if len(converged) == len(reports) else 3
 
 
@@ -164,9 +158,9 @@ def add_report(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--subjects", nargs="+", metavar="SUBJECT", help="these subjects instead of a cohort")
     p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
     p.add_argument("--weights", default="paper", help="weight set or JSON file (as for simulate)")
-    p.add_argument("--dt", type=float, default=0.01, help="knot length in seconds")
-    p.add_argument("--max-iterations", type=int, default=1000, help="FDDP iteration budget per subject")
-    p.add_argument("--workers", type=int, default=2, help="parallel processes (one thread each)")
+    p.add_argument("--dt", type=knot_length_s, default=0.01, help="knot length in seconds")
+    p.add_argument("--max-iterations", type=count(), default=1000, help="FDDP iteration budget per subject")
+    p.add_argument("--workers", type=count(), default=2, help="parallel processes (one thread each)")
     p.add_argument("--out", help="directory for table_i.csv/.md, subjects.csv, report.json and the figure")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.set_defaults(func=_cmd_report)

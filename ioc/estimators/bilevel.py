@@ -35,7 +35,7 @@ from forward.gait_solver import TH_STOP, WARM_TH_STOP
 from forward.solver_pool import SolverPool, SolveTask
 from forward.solution import Solution
 from forward.weights import COST_NAMES, CostWeights, PhaseWeights, Weights
-from ioc.estimators.demonstration import Demonstration, angle_residuals, gait_loss
+from ioc.estimators.demonstration import Demonstration, angle_residuals
 from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, verdict
 from ioc.estimators import nelder_mead
 from ioc.estimators.kkt import FitError, check_free_weights

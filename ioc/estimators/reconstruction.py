@@ -15,8 +15,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-import numpy as np
-
 from forward.weights import COST_NAMES, CostWeights
 from ioc.estimators.demonstration import Demonstration
 

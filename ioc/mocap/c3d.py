@@ -7,7 +7,6 @@ floor stays at z = 0. Everything is in SI units (m, N, N·m, s).
 
 from __future__ import annotations
 
-import struct
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -16,6 +15,7 @@ import ezc3d
 import numpy as np
 
 from ioc.errors import DataFileError
+from ioc.mocap.c3d_check import check_c3d, damaged
 
 PELVIS_MARKERS = ("L_IAS", "R_IAS", "L_IPS", "R_IPS")
 
@@ -23,9 +23,15 @@ PELVIS_MARKERS = ("L_IAS", "R_IAS", "L_IPS", "R_IPS")
 COP_MIN_FORCE_N = 10.0
 
 # Pelvis travel below which a trial counts as static and x is taken from the pelvis facing.
-_STATIC_TRAVEL_M = 0.2
+STATIC_TRAVEL_M = 0.2
 
 _LENGTH_UNITS = {"mm": 1e-3, "cm": 1e-2, "m": 1.0}
+
+# No capture volume reaches 100 m from the lab origin: a marker beyond it is noise in the data.
+_MAX_COORDINATE_M = 100.0
+
+# The pelvis sets the world frame; missing in more than half of a trial's frames, it cannot.
+_MIN_PELVIS_VISIBLE = 0.5
 
 # Vicon stores model outputs (angles, powers...) as POINTs: they are not markers.
 _MODEL_OUTPUT_GROUPS = ("ANGLES", "FORCES", "MOMENTS", "POWERS", "SCALARS", "REACTIONS")
@@ -82,6 +88,7 @@ def read_trial(path: Path, require_events: bool = True) -> Trial:
     params = c3d["parameters"]
     rate = float(params["POINT"]["RATE"]["value"][0])
     markers_lab = _read_markers(c3d, path)
+    markers_lab = _visible_markers(markers_lab, path)
     n_frames = c3d["data"]["points"].shape[2]
     wrenches_lab = _read_plates(c3d, path, n_frames)
 
@@ -123,33 +130,15 @@ def _open(path: Path) -> ezc3d.c3d:
     """Parse the file with ezc3d, turning every failure into a DataFileError."""
     if not path.is_file():
         raise DataFileError(f"{path}: no such c3d file; check the path or restore the data folder.")
+    # ezc3d hangs on some damaged files and silently stops at a truncation: check them first.
+    check_c3d(path)
     try:
-        c3d = ezc3d.c3d(str(path), extract_forceplat_data=True)
+        return ezc3d.c3d(str(path), extract_forceplat_data=True)
     except (RuntimeError, OSError, ValueError) as error:
         raise DataFileError(
-            f"{path}: ezc3d cannot parse it ({error}); it is not a valid c3d file or is "
-            "corrupt. Replace it with an intact copy of the original."
+            f"{path}: ezc3d cannot parse it ({error}); the file is damaged or is not a c3d file. "
+            "Re-export it from the capture software or replace it with an intact copy."
         ) from error
-    announced = _header_frame_count(path)
-    read = c3d["data"]["points"].shape[2]
-    if read < announced:
-        raise DataFileError(
-            f"{path}: truncated c3d file, its header announces {announced} frames but only "
-            f"{read} are present. Replace it with an intact copy of the original."
-        )
-    return c3d
-
-
-def _header_frame_count(path: Path) -> int:
-    """Frame count announced by the file header (ezc3d silently stops at a truncation)."""
-    with path.open("rb") as stream:
-        header = stream.read(512)
-        stream.seek((header[0] - 1) * 512 + 3)
-        processor = stream.read(1)
-    # Processor 86 (MIPS) stores big-endian words; Intel (84) and DEC (85) little-endian ones.
-    order = ">" if processor == bytes([86]) else "<"
-    first, last = struct.unpack(order + "HH", header[6:10])
-    return last - first + 1
 
 
 def _length_scale(params: Mapping, path: Path) -> float:
@@ -193,9 +182,38 @@ def _read_markers(c3d: ezc3d.c3d, path: Path) -> dict[str, np.ndarray]:
                 "keep one subject per file."
             )
         trajectory = xyz[:, index, :].T.copy()
+        _check_plausible(trajectory, missing[index], name, path)
         trajectory[missing[index]] = np.nan
         markers[name] = trajectory
     return markers
+
+
+def _check_plausible(trajectory: np.ndarray, missing: np.ndarray, name: str, path: Path) -> None:
+    """Refuse a marker that is not finite, or beyond any capture volume, in a frame not missing."""
+    # ezc3d's own NaNs only fill the frames that the file flags missing.
+    bad = ~missing & ~(np.abs(trajectory) <= _MAX_COORDINATE_M).all(axis=1)
+    if bad.any():
+        frame = int(np.argmax(bad))
+        x, y, z = trajectory[frame]
+        raise damaged(
+            path,
+            f"marker {name!r} is beyond any capture volume in {int(bad.sum())} of its {len(bad)} "
+            f"frames, first in frame {frame + 1} at ({x:.3g}, {y:.3g}, {z:.3g}) m",
+        )
+
+
+def _visible_markers(markers: dict[str, np.ndarray], path: Path) -> dict[str, np.ndarray]:
+    """The markers seen in at least one frame (one never seen, e.g. fallen off, counts as absent); a pelvis mostly unseen is refused."""
+    for name in PELVIS_MARKERS:
+        xyz = markers.get(name)
+        missing = 0 if xyz is None else int(np.isnan(xyz).any(axis=1).sum())
+        if missing > (1.0 - _MIN_PELVIS_VISIBLE) * (0 if xyz is None else len(xyz)):
+            raise damaged(
+                path,
+                f"pelvis marker {name!r} is missing in {missing} of its {len(xyz)} frames, too "
+                "many to find the vertical and the walking direction",
+            )
+    return {name: xyz for name, xyz in markers.items() if not np.isnan(xyz).any(axis=1).all()}
 
 
 def _read_plates(
@@ -306,7 +324,7 @@ def _walking_direction(markers: dict[str, np.ndarray], up: np.ndarray, path: Pat
     centre = pelvis.mean(axis=0)
     direction = centre[-1] - centre[0]
     direction -= (direction @ up) * up
-    if np.linalg.norm(direction) < _STATIC_TRAVEL_M:
+    if np.linalg.norm(direction) < STATIC_TRAVEL_M:
         direction = _pelvis_axes(pelvis)[1]
         direction -= (direction @ up) * up
     return direction / np.linalg.norm(direction)

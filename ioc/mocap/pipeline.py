@@ -10,21 +10,21 @@ import pinocchio as pin
 
 from forward.angles import angles_deg
 from forward.human_model import CONTACT_POINTS
-from ioc.errors import IocError, UnknownTrialError
+from ioc.storage.cache import entry_path, read_entry, write_entry
+from ioc.errors import DataFileError, IocError, UnknownTrialError
 from ioc.mocap.filtering import (
     butter_zero_lag,
     configuration_derivatives,
     filter_configurations,
     filter_plate,
 )
-from ioc.mocap.c3d import PELVIS_MARKERS, Trial, read_trial
+from ioc.mocap.c3d import PELVIS_MARKERS, STATIC_TRAVEL_M, Trial, read_trial
 from ioc.mocap.ik import MarkerIK, rigidity_outliers
 from ioc.mocap.inverse_dynamics import assign_plates, inverse_dynamics, plate_delay_s
 from ioc.mocap.phases import detect_cycle
 from ioc.mocap.reference import Reference, ReferenceOptions, cache_key, load_reference, save_reference
 from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel, calibrate
 from ioc.mocap.subjects import WALKING_TRIALS, Subject, get_subject
-from ioc.paths import cache_dir
 
 # Markers that ride on a segment they do not belong to (scapula on the thorax) cannot anchor the
 # rigidity check of their segment mates.
@@ -35,10 +35,26 @@ def calibrate_subject(subject: Subject) -> tuple[SubjectModel, Trial]:
     """Scale and calibrate the subject's model on its static trial."""
     path = subject.trial_path("static")
     static = read_trial(path, require_events=False)
+    _check_standing(subject, static)
     markers = {k: np.nanmean(v, axis=0) for k, v in static.markers.items()}
     sm = calibrate(subject.id, subject.height_m, subject.mass_kg, subject.gender, markers,
                    f"{subject.id} static trial {path.name}")
     return sm, static
+
+
+def _check_standing(subject: Subject, static: Trial) -> None:
+    """Refuse a static trial whose pelvis travels, such as a walking trial given in its place."""
+    # The calibration averages each marker over the trial: over a walk that is no posture at all.
+    centre = np.mean([static.marker(name) for name in PELVIS_MARKERS], axis=0)
+    centre = centre[np.isfinite(centre).all(axis=1)]  # read_trial keeps at least one such frame
+    travel = float(np.linalg.norm(centre - centre[0], axis=1).max())
+    if travel > STATIC_TRAVEL_M:
+        raise DataFileError(
+            f"subject {subject.id}: the static trial {static.path} is not a standing trial, its "
+            f"pelvis travels {travel:.2f} m (more than {STATIC_TRAVEL_M} m) over its "
+            f"{len(static.time_s)} frames. Give a trial of the subject standing still as its "
+            "static_trial in participants.csv."
+        )
 
 
 def _initial_pose(model: pin.Model, sm: SubjectModel, static: Trial, trial: Trial) -> np.ndarray:
@@ -126,10 +142,11 @@ def phase_targets(model: pin.Model, time_s: np.ndarray, q: np.ndarray, phases: l
 def compute_reference(subject: Subject, trial_name: str, options: ReferenceOptions,
                       progress: bool = False) -> Reference:
     """Run the whole pipeline for one subject and walking trial."""
-    sm, static = calibrate_subject(subject)
-    model = sm.build()
+    # The walking trial is read first so that a damaged file is refused before the calibration.
     path = subject.trial_path(trial_name)
     trial = read_trial(path)
+    sm, static = calibrate_subject(subject)
+    model = sm.build()
     tracked = track_markers(sm, model, static, trial, options)
     q = filter_configurations(model, tracked["q"], trial.rate_hz, options.cutoff_hz)
     v, a = configuration_derivatives(model, q, trial.rate_hz)
@@ -169,9 +186,10 @@ def build_reference(subject_id: str, trial: str = "normal", options: ReferenceOp
     if trial not in WALKING_TRIALS:
         raise UnknownTrialError(f"unknown walking trial {trial!r} for {subject_id}: use 'normal' or 'fast'")
     key = cache_key(subject, trial, options)
-    path = cache_dir() / "reference" / f"{subject.id}_{trial}_{key[:20]}.npz"
-    if use_cache and path.exists():
-        return load_reference(path)
+    path = entry_path("reference", f"{subject.id}_{trial}_{key[:20]}.npz")
+    cached = read_entry(path, load_reference) if use_cache else None
+    if cached is not None:
+        return cached
     ref = compute_reference(subject, trial, options, progress=progress)
-    save_reference(ref, path)
+    write_entry(path, lambda p: save_reference(ref, p))
     return ref

@@ -14,11 +14,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ioc.atomic import write_npz
+from ioc.storage.atomic import write_npz
 from ioc.mocap.subjects import Subject
 
-# Bump when the pipeline's numbers change, so stale cache entries are not read.
-PIPELINE_VERSION = 4
+# Bump when the pipeline's numbers or the files it accepts change, so stale cache entries are not read.
+PIPELINE_VERSION = 5
 
 
 @dataclass(frozen=True)

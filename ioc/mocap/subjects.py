@@ -63,8 +63,24 @@ class Subject:
         return path
 
 
+# Adult ranges wide enough for any participant: a value outside is a unit or typing error (cm, g).
+HEIGHT_RANGE_M = (1.0, 2.5)
+MASS_RANGE_KG = (25.0, 250.0)
+LEG_LENGTH_RANGE_M = (0.4, 1.4)
+
+
+def _check_ranges(subject: Subject) -> Subject:
+    for field, (low, high), unit in (("height_m", HEIGHT_RANGE_M, "m"), ("mass_kg", MASS_RANGE_KG, "kg"),
+                                     ("leg_length_right_m", LEG_LENGTH_RANGE_M, "m"),
+                                     ("leg_length_left_m", LEG_LENGTH_RANGE_M, "m")):
+        value = getattr(subject, field)
+        if not low <= value <= high:
+            raise ValueError(f"subject {subject.id}: {field} {value:g} is outside [{low:g}, {high:g}] {unit}")
+    return subject
+
+
 def _parse_row(row: dict[str, str]) -> Subject:
-    return Subject(
+    return _check_ranges(Subject(
         id=row["subject"],
         source_id=row["source_id"],
         sex=row["sex"],
@@ -78,7 +94,7 @@ def _parse_row(row: dict[str, str]) -> Subject:
         static_trial=row["static_trial"],
         normal_trial=row["normal_trial"],
         fast_trial=row["fast_trial"],
-    )
+    ))
 
 
 @cache
@@ -88,8 +104,10 @@ def _load(csv_path: Path) -> tuple[Subject, ...]:
             return tuple(_parse_row(row) for row in csv.DictReader(f))
     except FileNotFoundError:
         raise DataFileError(f"participants table {csv_path} is missing; {_RESTORE_HINT}") from None
-    except (KeyError, ValueError) as exc:
-        raise DataFileError(f"participants table {csv_path} is malformed ({exc!r})") from exc
+    except KeyError as exc:
+        raise DataFileError(f"participants table {csv_path} is malformed: it has no column {exc}") from None
+    except ValueError as exc:
+        raise DataFileError(f"participants table {csv_path} is malformed: {exc}") from None
 
 
 def load_subjects() -> list[Subject]:

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 
 from forward.weights import COST_NAMES
-from ioc.atomic import json_safe, write_directory
+from ioc.storage.atomic import json_safe, write_directory
 from ioc.outputs.reference import FLOAT_FORMAT
 
 

@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from forward.angles import angle_names, joint_angle_map
-from ioc.atomic import write_directory
+from ioc.storage.atomic import write_directory
 from ioc.mocap.reference import Reference
 
 G = 9.81

@@ -11,7 +11,7 @@ import json
 from pathlib import Path
 
 from forward.weights import weight_columns
-from ioc.atomic import write_file
+from ioc.storage.atomic import write_file
 from ioc.errors import IocError
 from ioc.mocap.subjects import COHORTS
 from ioc.provenance import code_version

@@ -9,7 +9,7 @@ import pandas as pd
 
 from forward.angles import angle_names, joint_angle_map
 from forward.solution import Solution
-from ioc.atomic import write_directory
+from ioc.storage.atomic import write_directory
 from ioc.simulation.evaluation import ROM_ANGLES, cycle_percent, reference_angles, simulated_angles
 from ioc.outputs.reference import FLOAT_FORMAT, SAGITTAL, SIDES, G, shade_spans
 

@@ -58,7 +58,7 @@ def text_table(cases: pd.DataFrame) -> str:
                         f" {'ok' if r[f'{m}_recovered'] else 'MISS':>4}" for m in METHODS)
         lines.append(f"  {r['subject'] + ' seed ' + str(r['seed']):<12} {'yes' if r['converged'] else 'NO':<10}{cells}")
     passed = {m: int(cases[f"{m}_recovered"].sum()) for m in METHODS}
-    lines.append(f"  recovered every identifiable weight: "
+    lines.append("  recovered every identifiable weight: "
                  + ", ".join(f"{LABELS[m]} {passed[m]}/{len(cases)}" for m in METHODS)
                  + " (tolerance " + ", ".join(f"{LABELS[m]} {100 * TOLERANCE[m]:.0f} %" for m in METHODS) + ")")
     return "\n".join(lines)
@@ -68,7 +68,7 @@ def write_synthetic_outputs(reports: list[dict], out_dir: Path) -> list[Path]:
     """synthetic_cases.csv, synthetic_weights.csv, synthetic.json and synthetic_recovery.png; all or nothing."""
     import json
 
-    from ioc.atomic import json_safe, write_directory
+    from ioc.storage.atomic import json_safe, write_directory
     from ioc.outputs.reference import FLOAT_FORMAT
 
     def fill(staging: Path) -> None:

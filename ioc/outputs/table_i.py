@@ -23,7 +23,7 @@ def markdown_table(table: pd.DataFrame) -> str:
 
 def write_report(reports: list[dict], table: pd.DataFrame, summary: dict, out_dir: Path) -> list[Path]:
     """table_i.csv, table_i.md, subjects.csv, report.json and the mean ± SD curves figure; all or nothing."""
-    from ioc.atomic import json_safe, write_directory
+    from ioc.storage.atomic import json_safe, write_directory
     from ioc.outputs.reference import FLOAT_FORMAT
 
     def fill(staging: Path) -> None:

@@ -13,8 +13,10 @@ import numpy as np
 
 from forward.solution import Solution
 from forward.weights import PhysicalWeights, Weights
-from ioc.atomic import write_npz
-from ioc.paths import cache_dir
+from ioc.storage.atomic import write_npz
+from ioc.storage.cache import entry_path, read_entry, read_json, write_entry, write_json
+from ioc.errors import IocError
+from ioc.simulation import DT_RANGE_S
 
 if TYPE_CHECKING:  # the solver stack is imported only when a simulation is built
     import pinocchio as pin
@@ -66,6 +68,7 @@ def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float 
     from ioc.mocap.subjects import get_subject
     from ioc.assets import joint_limits
 
+    check_solve_options(dt_s, max_iterations)
     reference = reference or build_reference(subject_id, trial)
     model = reference.model()
     limits = joint_limits(model, reference.body_mass_kg)
@@ -74,6 +77,15 @@ def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float 
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     key = cache_key(get_subject(subject_id), trial, ReferenceOptions())
     return Simulation(reference, model, plan, problem, solver, key)
+
+
+def check_solve_options(dt_s: float, max_iterations: int) -> None:
+    """Refuse a knot length outside (0, 50 ms] or an iteration budget below 1 (Crocoddyl would bend them)."""
+    low, high = DT_RANGE_S
+    if not low < dt_s <= high:
+        raise IocError(f"knot length {dt_s} s is out of range: give one in ({low:g}, {high:g}] s")
+    if int(max_iterations) != max_iterations or max_iterations < 1:
+        raise IocError(f"iteration budget {max_iterations} is out of range: give an integer >= 1")
 
 
 def gait_problem(model: pin.Model, plan: PhasePlan, weights: Weights, mass_kg: float,
@@ -113,15 +125,16 @@ def cached_solve(sim: Simulation, weights: Weights, use_cache: bool = True, prog
                  finish: bool = False) -> Solution:
     """FDDP from the standard guess (with `finish`, then IPOPT where it stops short), or the cached solution; a converged one is cached."""
     path = solution_path(sim, weights, finish)
-    if use_cache and path.exists():
-        return load_solution(path)
+    cached = read_entry(path, load_solution) if use_cache else None
+    if cached is not None:
+        return cached
     solution = sim.solve(weights, progress=progress)
     if finish:
         from forward.ipopt_finish import finish as ipopt_finish
 
         solution = ipopt_finish(sim.problem, weights, solution)
     if solution.converged:
-        save_solution(solution, path)
+        write_entry(path, lambda p: save_solution(solution, p))
     return solution
 
 
@@ -131,9 +144,10 @@ def cached_solves(sim: Simulation, weight_sets: list[Weights], workers: int = 1,
     from forward.solver_pool import SolverPool, SolveTask
 
     paths = [solution_path(sim, w, finish) for w in weight_sets]
-    missing = [i for i, p in enumerate(paths) if not p.exists()]
+    cached = {i: read_entry(p, load_solution) for i, p in enumerate(paths)}
+    missing = [i for i, solution in cached.items() if solution is None]
     with SolverPool(sim.problem, workers, sim.solver.max_iterations, sim.solver.th_stop, sim.solver.warm_th_stop,
-                    sim.problem.problem.nthreads) as pool:
+                    sim.solver.nthreads) as pool:
         solved = dict(zip(missing, pool.map([SolveTask(weight_sets[i]) for i in missing])))
     if finish:
         from forward.ipopt_finish import finish as ipopt_finish
@@ -141,14 +155,14 @@ def cached_solves(sim: Simulation, weight_sets: list[Weights], workers: int = 1,
         solved = {i: ipopt_finish(sim.problem, weight_sets[i], s) for i, s in solved.items()}
     for i, solution in solved.items():
         if solution.converged:
-            save_solution(solution, paths[i])
-    return [solved[i] if i in solved else load_solution(p) for i, p in enumerate(paths)]
+            write_entry(paths[i], lambda p, s=solution: save_solution(s, p))
+    return [solved.get(i) or cached[i] for i in range(len(paths))]
 
 
 def solution_path(sim: Simulation, weights: Weights, finish: bool = False) -> Path:
     """Where the cache keeps the solution of these weights on this simulation."""
     key = solution_key(sim, weights, finish)
-    return cache_dir() / "simulation" / f"{sim.reference.subject}_{sim.reference.trial}_{key[:20]}.npz"
+    return entry_path("simulation", f"{sim.reference.subject}_{sim.reference.trial}_{key[:20]}.npz")
 
 
 def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
@@ -176,10 +190,12 @@ def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 
         raise IocError(f"unknown IPOPT start {start!r}: use one of {', '.join(IPOPT_STARTS)}")
     sim = build_simulation(subject_id, trial, weights, dt_s, reference=reference)
     key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}-{start}"
-    path = cache_dir() / "simulation" / f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz"
+    path = entry_path("simulation", f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz")
     extras_path = path.with_suffix(".json")
-    if use_cache and path.exists() and extras_path.exists():
-        return sim, load_solution(path), json.loads(extras_path.read_text())
+    if use_cache:
+        cached, cached_extras = read_entry(path, load_solution), read_json(extras_path)
+        if cached is not None and cached_extras is not None:
+            return sim, cached, cached_extras
     warm = None if start == "guess" else cached_solve(sim, weights, use_cache)
     nlp = CasadiGaitProblem(sim.problem, constraints, max_iterations=max_iterations)
     result = nlp.solve(weights, warm=warm)
@@ -188,11 +204,8 @@ def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 
               "active_constraints": result.active_constraints}
     if warm is not None:
         extras.update(start_cost=warm.cost, start_converged=warm.converged)
-    if result.solution.converged:
-        from ioc.atomic import write_file
-
-        save_solution(result.solution, path)
-        write_file(extras_path, lambda tmp: tmp.write_text(json.dumps(extras)))
+    if result.solution.converged and write_entry(path, lambda p: save_solution(result.solution, p)):
+        write_json(extras_path, extras)
     return sim, result.solution, extras
 
 

@@ -297,14 +297,15 @@ def fit_key(subject_id: str, trial: str, options: FitOptions, test_trial: str | 
 def cached_fit_summary(subject_id: str, trial: str = "normal", options: FitOptions | None = None,
                        test_trial: str | None = None, nthreads: int = 1) -> dict:
     """A fit's summary from the cache, or fitted now (and cached when it converged)."""
-    from ioc.atomic import json_safe, write_file
-    from ioc.paths import cache_dir
+    from ioc.storage.atomic import json_safe
+    from ioc.storage.cache import entry_path, read_json, write_json
 
     options = options or FitOptions()
-    path = cache_dir() / "fit" / f"{subject_id}_{trial}_{fit_key(subject_id, trial, options, test_trial)[:20]}.json"
-    if path.exists():
-        return json.loads(path.read_text())
+    path = entry_path("fit", f"{subject_id}_{trial}_{fit_key(subject_id, trial, options, test_trial)[:20]}.json")
+    cached = read_json(path)
+    if cached is not None:
+        return cached
     summary = fit_subject(subject_id, trial, options, test_trial, nthreads).summary()
     if summary["converged"]:
-        write_file(path, lambda tmp: tmp.write_text(json.dumps(json_safe(summary))))
+        write_json(path, json_safe(summary))
     return summary

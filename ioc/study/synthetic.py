@@ -128,14 +128,14 @@ def validation_path(subject_id: str, seed: int, options: dict) -> Path:
     from ioc.assets import weight_sets
     from ioc.mocap.reference import ReferenceOptions, cache_key
     from ioc.mocap.subjects import get_subject
-    from ioc.paths import cache_dir
+    from ioc.storage.cache import entry_path
     from ioc.simulation.simulate import FORWARD_VERSION
     from ioc.study.fit import FIT_VERSION
 
     payload = [cache_key(get_subject(subject_id), "normal", ReferenceOptions()), seed, options, weight_sets(),
                SYNTHETIC_VERSION, FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
     key = hashlib.sha256(json.dumps(payload, sort_keys=True, default=str).encode()).hexdigest()[:20]
-    return cache_dir() / "synthetic" / f"{subject_id}_seed{seed}_{key}.json"
+    return entry_path("synthetic", f"{subject_id}_seed{seed}_{key}.json")
 
 
 def cached_validation(subject_id: str, seed: int, use_cache: bool = True, progress: bool = False, **options) -> dict:
@@ -143,17 +143,17 @@ def cached_validation(subject_id: str, seed: int, use_cache: bool = True, progre
 
     options: validate_synthetic's other keyword arguments (progress changes no number).
     """
-    import json
-
-    from ioc.atomic import json_safe, write_file
+    from ioc.storage.atomic import json_safe
+    from ioc.storage.cache import read_json, write_json
 
     path = validation_path(subject_id, seed, options)
-    if use_cache and path.exists():
-        return json.loads(path.read_text())
+    cached = read_json(path) if use_cache else None
+    if cached is not None:
+        return cached
     from ioc.provenance import code_version
 
     report = {**json_safe(validate_synthetic(subject_id, seed=seed, progress=progress, **options)),
               "code": code_version()}
     if use_cache and report["converged"]:
-        write_file(path, lambda tmp: tmp.write_text(json.dumps(report)))
+        write_json(path, report)
     return report

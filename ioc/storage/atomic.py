@@ -20,6 +20,7 @@ def write_directory(out_dir: Path, fill: Callable[[Path], None]) -> list[Path]:
     # Built next to out_dir (same file system) so that the final moves are renames.
     staging = Path(tempfile.mkdtemp(prefix=f".{out_dir.name}.", suffix=".partial", dir=out_dir.parent))
     try:
+        os.chmod(staging, 0o777 & ~current_umask())  # mkdtemp's 0700 would become out_dir's mode
         fill(staging)
         names = sorted(p.name for p in staging.iterdir())
         if out_dir.exists():
@@ -41,11 +42,40 @@ def write_file(path: Path, fill: Callable[[Path], None]) -> None:
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
     os.close(fd)
     try:
+        os.chmod(tmp, 0o666 & ~current_umask())  # mkstemp's 0600 would become the file's mode
         fill(Path(tmp))
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def current_umask() -> int:
+    """The process's umask (read by setting it, then restoring it at once)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def check_output_dir(out_dir: Path) -> None:
+    """Refuse, before any work, an output folder that cannot be made or written: a file, under a file, read-only."""
+    from ioc.errors import IocError
+
+    out_dir = Path(out_dir)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise IocError(f"--out {out_dir}: it is an existing file, not a folder; give a folder (new or existing)")
+    existing = out_dir
+    while not existing.exists():
+        existing = existing.parent
+    if not existing.is_dir():
+        raise IocError(f"--out {out_dir}: {existing} is a file, so no folder can be made under it; give another path")
+    # The staging folder is made beside out_dir and its files are then moved into out_dir.
+    for folder in (out_dir, out_dir.parent) if out_dir.is_dir() else (existing,):
+        try:
+            tempfile.TemporaryFile(dir=folder).close()
+        except OSError as exc:
+            raise IocError(f"--out {out_dir}: {folder} cannot be written ({exc.strerror or exc}); "
+                           "give a folder you can write to") from None
 
 
 def write_npz(path: Path, header: dict, arrays: dict) -> None:

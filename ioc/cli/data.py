@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 import sys
 
-from ioc.cli.common import add_command, print_json, write_out
+from ioc.cli.common import add_cluster_arguments, add_command, print_json, write_out
 from ioc.errors import IocError
 from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, Subject, cohort, get_subject
 
@@ -94,6 +94,11 @@ def _print_reference_summary(summary: dict) -> None:
 
 
 def _cmd_reference(args: argparse.Namespace) -> int:
+    trials = WALKING_TRIALS if args.trial == "both" else (args.trial,)
+    if args.cohort:
+        return _reference_cohort(args, trials)
+    if len(trials) > 1:
+        raise IocError("--trial both needs --cohort; for one subject give --trial normal or fast")
     from ioc.mocap.pipeline import build_reference
 
     print(f"building the reference of {args.subject} ({args.trial} trial)...", file=sys.stderr)
@@ -110,17 +115,47 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     return 0
 
 
+def _reference_cohort(args: argparse.Namespace, trials: tuple[str, ...]) -> int:
+    """`ioc reference --cohort`: every subject x trial as a Dask task; failed trials listed with their reason."""
+    from ioc.study.parallel import map_tasks
+    from ioc.study.references import reference_summary
+
+    if args.out:
+        raise IocError("--out writes one trial's tables and figures: give --subject, or leave out --out")
+    tasks = [(s.id, trial) for s in cohort(args.cohort) for trial in trials]
+    print(f"building {len(tasks)} references ({args.cohort}, {' and '.join(trials)})...", file=sys.stderr)
+    summaries = map_tasks(reference_summary, tasks, args.workers, args.scheduler, use_cache=not args.no_cache)
+    failed = [s for s in summaries if "error" in s]
+    if args.json:
+        print_json(summaries)
+    else:
+        for s in summaries:
+            if "error" in s:
+                print(f"{s['subject']} {s['trial']}: {s['error']}")
+            else:
+                print(f"{s['subject']} {s['trial']}: {s['cycle_frames']} frames in the cycle, marker RMS median "
+                      f"{s['marker_rms_mm']['median']:.1f} mm")
+        print(f"{len(summaries) - len(failed)}/{len(summaries)} references built")
+    return 2 if failed else 0
+
+
 def add_reference(subparsers: argparse._SubParsersAction) -> None:
     """Register `ioc reference`."""
     p = add_command(
         subparsers, "reference", "reconstruct a subject's walking trial on its scaled model",
         "Scale the model on the static trial, run the IK, detect the 8 contact phases of one gait "
         "cycle and the inverse dynamics (cached).",
-        ("ioc reference --subject s07 --out results/s07-reference",),
+        ("ioc reference --subject s07 --out results/s07-reference",
+         "ioc reference --cohort all --trial both --workers 2",
+         "ioc reference --cohort all --trial both --scheduler tcp://10.0.0.5:8786"),
     )
-    p.add_argument("--subject", required=True, help="subject id, e.g. s07")
-    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
-    p.add_argument("--out", help="directory for CSV tables and PNG figures")
-    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--subject", help="subject id, e.g. s07")
+    who.add_argument("--cohort", choices=COHORTS, help="every subject of a cohort, as Dask tasks")
+    p.add_argument("--trial", default="normal", choices=(*WALKING_TRIALS, "both"),
+                   help="walking trial (both: normal and fast, with --cohort)")
+    p.add_argument("--out", help="directory for CSV tables and PNG figures (one subject)")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON (with --cohort, a list)")
     p.add_argument("--no-cache", action="store_true", help="recompute even if cached")
+    add_cluster_arguments(p)
     p.set_defaults(func=_cmd_reference)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ioc.cli.common import add_command, count, print_json, write_out
+from ioc.cli.common import add_cluster_arguments, add_command, count, print_json, write_out
 from ioc.cli.simulate import add_simulate_arguments, cmd_simulate
 from ioc.mocap.subjects import get_subject
 
@@ -70,7 +70,7 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     from ioc.study.bench import run_bench
 
     rows = run_bench(args.subject, args.weights, solver=not args.no_solver, fit_subject_id=args.fit,
-                     casadi=args.casadi)
+                     casadi=args.casadi, cohort=args.cohort)
     if args.json:
         from ioc.provenance import code_version
 
@@ -100,6 +100,9 @@ def _add_bench(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--casadi", action="store_true",
                    help="also time IPOPT next to FDDP on the same knots (dt 20 ms, several minutes)")
     p.add_argument("--fit", metavar="SUBJECT", help="also time `ioc fit --subject SUBJECT` (about ten minutes)")
+    p.add_argument("--cohort", action="store_true",
+                   help="also time Dask: its cost per task against a reference task, and 4 references on 1 vs 2 "
+                        "local workers (about 2 minutes)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(func=_cmd_bench)
 
@@ -114,14 +117,21 @@ def _cmd_validate(args: argparse.Namespace) -> int:
     options = {"base": args.weights, "max_solves": args.max_solves, "polish": not args.no_polish, "outer": args.outer,
                "warm_start": args.warm_start, "inner_iterations": args.inner_iterations, "workers": args.workers,
                "search_start": args.search_start}
-    reports = []
-    for k, (subject, seed) in enumerate(cases, 1):
+    if len(cases) > 1:
+        from ioc.study.parallel import map_tasks
+
+        # One Dask task per case, each solving on one process (a task's process cannot start workers).
+        print(f"{len(cases)} cases on {args.scheduler or f'{args.workers} local processes'}...", file=sys.stderr)
+        reports = map_tasks(cached_validation, cases, args.workers, args.scheduler, use_cache=not args.no_cache,
+                            **{**options, "workers": 1})
+    else:
         started = time.perf_counter()
-        print(f"[{k}/{len(cases)}] {subject} seed {seed}...", file=sys.stderr, flush=True)
-        report = cached_validation(subject, seed, use_cache=not args.no_cache, progress=not args.json, **options)
-        reports.append(report)
-        print(f"[{k}/{len(cases)}] {subject} seed {seed}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
-        if not args.json:
+        subject, seed = cases[0]
+        print(f"{subject} seed {seed}...", file=sys.stderr, flush=True)
+        reports = [cached_validation(subject, seed, use_cache=not args.no_cache, progress=not args.json, **options)]
+        print(f"{subject} seed {seed}: {time.perf_counter() - started:.0f} s", file=sys.stderr)
+    if not args.json:
+        for report in reports:
             _print_case(report)
     if len(reports) > 1 and not args.json:
         from ioc.outputs.synthetic import case_rows, text_table
@@ -172,7 +182,9 @@ def _add_validate(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--max-solves", type=count(), default=60, help="bilevel budget of forward solves")
     p.add_argument("--inner-iterations", type=count(),
                    help="FDDP iterations per bilevel solve (default 200: `ioc fit`'s 60 hide the loss's rise here)")
-    p.add_argument("--workers", type=count(), default=2, help="processes for the bilevel's independent solves")
+    p.add_argument("--workers", type=count(), default=2,
+                   help="processes: one case each (Dask tasks) for several cases, else the bilevel's independent solves")
+    add_cluster_arguments(p, workers=False)
     # No argparse choices: the lists live with the estimator, whose import would slow every command.
     p.add_argument("--outer", default="least-squares",
                    help="the bilevel's outer method, least-squares or nelder-mead (`ioc fit`'s)")

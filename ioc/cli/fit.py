@@ -7,7 +7,7 @@ import json
 import sys
 
 from forward.weights import COST_NAMES
-from ioc.cli.common import add_command, count, print_json, write_out
+from ioc.cli.common import add_cluster_arguments, add_command, count, print_json, write_out
 from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, cohort, get_subject
 from ioc.estimators.names import FIT_METHODS, WEIGHTS_PER
 
@@ -117,9 +117,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
     from ioc.study.parallel import map_subjects
 
     subjects = [s.id for s in cohort(args.cohort)]
-    print(f"fitting {len(subjects)} subjects ({args.trial} trials) on {args.workers} processes...", file=sys.stderr)
-    summaries = map_subjects(_fit_one, subjects, args.workers, trial=args.trial, options=asdict(options),
-                             test_trial=args.test_trial)
+    where = args.scheduler or f"{args.workers} local processes"
+    print(f"fitting {len(subjects)} subjects ({args.trial} trials) on {where}...", file=sys.stderr)
+    summaries = map_subjects(_fit_one, subjects, args.workers, args.scheduler, trial=args.trial,
+                             options=asdict(options), test_trial=args.test_trial)
     table, stats = cohort_table(summaries)
     unconverged = [s["subject"] for s in summaries if not s["converged"]]
     for s in summaries:
@@ -174,6 +175,7 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
                         "GB of memory)")
     p.add_argument("--workers", type=count(), default=2,
                    help="processes: one subject each with --cohort, else the fit's independent solves")
+    add_cluster_arguments(p, workers=False)
     p.add_argument("--out", help="directory for weights.json, tables and figures")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_cmd_fit)

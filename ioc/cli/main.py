@@ -28,13 +28,19 @@ exit status:
   2    bad input: an unknown subject or weight set, an unreadable c3d or weights file, an
        invalid option (the message says which and what to do); nothing is written
   3    a solve did not converge: it is reported, but neither cached nor written to --out
-  130  interrupted (Ctrl-C)
+  130  interrupted (Ctrl-C or SIGTERM): nothing partial is left
 
 environment:
   IOC_DATA_DIR   the MoCap data root (participants.csv and the c3d folders);
                  default: the data shipped with the package
   IOC_CACHE_DIR  cached references, solutions and fits, keyed by their inputs;
                  default: ~/.cache/gait-ioc
+  DASK_SCHEDULER_ADDRESS
+                 the Dask scheduler of the batch commands (as --scheduler);
+                 default: a local cluster of --workers processes
+  OMP_NUM_THREADS
+                 OpenMP's default team; default here: 1 (the solvers set their
+                 own thread count, fewer on a busy machine)
 
 examples:
   ioc fit --subject s07                  fit the six weights to s07's normal walking

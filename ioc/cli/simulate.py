@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ioc.cli.common import add_command, count, knot_length_s, print_json, write_out
+from ioc.cli.common import add_cluster_arguments, add_command, count, knot_length_s, print_json, write_out
 from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, cohort, get_subject
 
 
@@ -120,7 +120,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
     subjects = [get_subject(s).id for s in args.subjects] if args.subjects else [s.id for s in cohort(args.cohort)]
     print(f"simulating {len(subjects)} subjects ({args.trial} trials) with weights "
           f"{args.weights} on {args.workers} processes...", file=sys.stderr)
-    reports = run_cohort(subjects, args.trial, weights, args.dt, args.max_iterations, args.workers)
+    reports = run_cohort(subjects, args.trial, weights, args.dt, args.max_iterations, args.workers,
+                         args.scheduler)
     table = table_i(reports)
     group = " ".join(subjects) if args.subjects else args.cohort
     title = f"Table I, {group} {args.trial} trials, weights {args.weights}"
@@ -160,7 +161,7 @@ def add_report(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", default="paper", help="weight set or JSON file (as for simulate)")
     p.add_argument("--dt", type=knot_length_s, default=0.01, help="knot length in seconds")
     p.add_argument("--max-iterations", type=count(), default=1000, help="FDDP iteration budget per subject")
-    p.add_argument("--workers", type=count(), default=2, help="parallel processes (one thread each)")
+    add_cluster_arguments(p)
     p.add_argument("--out", help="directory for table_i.csv/.md, subjects.csv, report.json and the figure")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     p.set_defaults(func=_cmd_report)

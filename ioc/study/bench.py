@@ -14,7 +14,7 @@ if TYPE_CHECKING:
 
 
 def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = True,
-              fit_subject_id: str | None = None, casadi: bool = False) -> list[dict]:
+              fit_subject_id: str | None = None, casadi: bool = False, cohort: bool = False) -> list[dict]:
     """Rows {what, value, unit}: the reference pipeline's steps, the forward solver's, the IOC fits'."""
     from ioc.assets import load_weights
 
@@ -27,7 +27,43 @@ def run_bench(subject_id: str = "s02", weights: str = "paper", solver: bool = Tr
         rows += backend_rows(subject_id, weights, named)
     if fit_subject_id:
         rows += fit_rows(fit_subject_id)
+    if cohort:
+        rows += cohort_rows()
     return rows
+
+
+def _no_op(i: int) -> int:
+    return i
+
+
+def cohort_rows(subject_ids: tuple[str, ...] = ("s01", "s02", "s03", "s04"), n_empty: int = 200) -> list[dict]:
+    """Dask's cost per task (empty tasks) against a reference task, and references on 1 vs 2 local workers."""
+    from ioc.study.parallel import dask_client, map_tasks
+    from ioc.study.references import reference_summary
+
+    with dask_client(2) as client:
+        client.gather(client.map(_no_op, range(10)))  # the workers' first task imports what tasks need
+        start = time.perf_counter()
+        client.gather(client.map(_no_op, range(n_empty)))
+        per_task = (time.perf_counter() - start) / n_empty
+    start = time.perf_counter()
+    reference_summary(subject_ids[0], "normal", use_cache=False)
+    task = time.perf_counter() - start
+    walls = {}
+    for workers in (1, 2):
+        start = time.perf_counter()
+        map_tasks(reference_summary, [(s, "normal") for s in subject_ids], workers, use_cache=False)
+        walls[workers] = time.perf_counter() - start
+    n = len(subject_ids)
+    return [
+        {"what": f"Dask per-task overhead ({n_empty} empty tasks, 2 local workers)", "value": 1000 * per_task,
+         "unit": "ms"},
+        {"what": f"one reference task ({subject_ids[0]} normal, no cache)", "value": task, "unit": "s"},
+        {"what": "overhead / reference task", "value": 100 * per_task / task, "unit": "%"},
+        {"what": f"{n} references on 1 local worker (cluster start included)", "value": walls[1], "unit": "s"},
+        {"what": f"{n} references on 2 local workers (cluster start included)", "value": walls[2], "unit": "s"},
+        {"what": "speed-up, 2 workers against 1", "value": walls[1] / walls[2], "unit": "ratio"},
+    ]
 
 
 def kkt_rows(sim: Simulation, forward: Solution, weights: CostWeights) -> list[dict]:

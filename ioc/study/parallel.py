@@ -1,13 +1,26 @@
-"""Per-subject work over a process pool (one OpenMP thread per worker) with a progress bar."""
+"""Per-subject work as Dask distributed tasks: on a cluster given by its address, or a local one.
+
+One task per subject (and trial); the scheduler reruns a task whose worker dies (on another
+worker, from its start: a task is a pure function of its inputs, so the result is the same).
+Results are returned in subject order whatever the order they finish in. Each task caches its own
+result as it finishes (`ioc.storage.cache`), so a rerun after an interruption computes only what
+is missing.
+"""
 
 from __future__ import annotations
 
-import multiprocessing
+import logging
+import os
+import signal
 import sys
-from collections.abc import Callable
-from concurrent.futures import ProcessPoolExecutor, as_completed
+import threading
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 
-from forward.solver_pool import ignore_interrupts, one_thread_environment, stop_now
+from ioc.errors import IocError
+
+SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
+CONNECT_TIMEOUT_S = 10
 
 
 def progress_bar(done: int, total: int, label: str) -> None:
@@ -20,20 +33,67 @@ def progress_bar(done: int, total: int, label: str) -> None:
     sys.stderr.flush()
 
 
-def map_subjects(func: Callable[..., dict], subject_ids: list[str], workers: int = 2, **kwargs) -> list[dict]:
-    """func(subject_id, **kwargs) for every subject, `workers` processes at a time, in subject order."""
-    results = {}
-    progress_bar(0, len(subject_ids), "")
-    # Each worker's OpenMP runtime starts with one thread (forward.solver_pool.ONE_THREAD).
-    pool = ProcessPoolExecutor(workers, multiprocessing.get_context("spawn"), initializer=ignore_interrupts)
+@contextmanager
+def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[object]:
+    """A distributed.Client: of the scheduler at `scheduler` (or $DASK_SCHEDULER_ADDRESS), else of a
+    LocalCluster of `workers` single-thread processes that lives as long as the block."""
+    from distributed import Client, LocalCluster
+
+    address = scheduler or os.environ.get(SCHEDULER_ENV)
+    if address:
+        try:
+            client = Client(address, timeout=CONNECT_TIMEOUT_S)
+        except OSError as exc:
+            raise IocError(f"no Dask scheduler answers at {address} ({exc}): start one (`dask scheduler`) "
+                           f"or leave out --scheduler and ${SCHEDULER_ENV} to run on this machine") from None
+        with client:
+            yield client
+        return
+    with _workers_ignoring_ctrl_c():
+        # Single-thread workers: Dask's nanny starts each with OMP_NUM_THREADS=1 (its pre-spawn environment).
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR)
+    with cluster, Client(cluster) as client:
+        yield client
+
+
+@contextmanager
+def _workers_ignoring_ctrl_c() -> Iterator[None]:
+    """Processes started in the block inherit an ignored SIGINT: Ctrl-C reaches the whole process group,
+    and a worker would print a traceback; the client stops the workers itself."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
-        with one_thread_environment():  # the workers start at the submissions, reading the environment
-            futures = {pool.submit(func, s, **kwargs): s for s in subject_ids}
-        for future in as_completed(futures):
-            results[futures[future]] = future.result()
-            progress_bar(len(results), len(subject_ids), futures[future])
-    except BaseException:
-        stop_now(pool)  # Ctrl-C or a failed subject: the others' solves would only delay the exit
-        raise
-    pool.shutdown()
-    return [results[s] for s in subject_ids]
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: int = 2,
+              scheduler: str | None = None, **kwargs) -> list[dict]:
+    """func(*task, **kwargs) for every task (e.g. (subject,) or (subject, trial)) on Dask, in task order."""
+    from distributed import as_completed
+
+    results: dict[tuple[str, ...], dict] = {}
+    with dask_client(workers, scheduler) as client:
+        if scheduler or os.environ.get(SCHEDULER_ENV):
+            print(f"  Dask dashboard: {client.dashboard_link}", file=sys.stderr)
+        progress_bar(0, len(tasks), "")
+        # pure=False: a task reads the data and cache folders, which its arguments do not name.
+        futures = {client.submit(func, *task, pure=False, **kwargs): task for task in tasks}
+        try:
+            for future in as_completed(futures):
+                results[futures[future]] = future.result()
+                progress_bar(len(results), len(tasks), " ".join(futures[future]))
+        except BaseException:
+            client.cancel(list(futures))  # Ctrl-C or a failed task: the rest would only delay the exit
+            raise
+    return [results[task] for task in tasks]
+
+
+def map_subjects(func: Callable[..., dict], subject_ids: list[str], workers: int = 2,
+                 scheduler: str | None = None, **kwargs) -> list[dict]:
+    """func(subject_id, **kwargs) for every subject (map_tasks of one-subject tasks), in subject order."""
+    return map_tasks(func, [(s,) for s in subject_ids], workers, scheduler, **kwargs)

@@ -41,12 +41,12 @@ def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_i
 
 
 def run_cohort(subject_ids: list[str], trial: str, weights: CostWeights, dt_s: float = 0.01,
-               max_iterations: int = 1000, workers: int = 2) -> list[dict]:
-    """Simulate every subject, `workers` processes at a time, in subject order."""
+               max_iterations: int = 1000, workers: int = 2, scheduler: str | None = None) -> list[dict]:
+    """Simulate every subject as a Dask task (a local cluster of `workers`, or `scheduler`'s), in subject order."""
     from ioc.study.parallel import map_subjects
 
-    return map_subjects(_simulate_one, subject_ids, workers, trial=trial, weights=weights.as_dict(), dt_s=dt_s,
-                        max_iterations=max_iterations)
+    return map_subjects(_simulate_one, subject_ids, workers, scheduler, trial=trial, weights=weights.as_dict(),
+                        dt_s=dt_s, max_iterations=max_iterations)
 
 
 def subject_row(report: dict) -> dict:

@@ -213,28 +213,50 @@ def _fuzz_cases() -> list[tuple[str, str, bytes]]:
     return cases
 
 
+# Runs `ioc`'s main() on each damaged file in one process (the CLI's imports once, not 69 times),
+# one JSON line per case. SIGALRM is left at its default action: a case that hangs (in C++, where
+# no Python handler would run) kills the process, and the lines printed so far tell which one.
+_FUZZ_DRIVER = """
+import contextlib, importlib.util, io, json, signal, sys, traceback
+from pathlib import Path
+spec = importlib.util.spec_from_file_location("damage", sys.argv[1])
+damage = importlib.util.module_from_spec(spec)
+spec.loader.exec_module(damage)
+from ioc.cli.main import main
+data = Path(sys.argv[2])
+for trial, case, raw in damage._fuzz_cases():
+    target = data / damage.S02_FILES[trial].relative_to(damage.DATA)
+    target.write_bytes(raw)
+    walk = "fast" if trial == "fast" else "normal"
+    err = io.StringIO()
+    signal.alarm(60)
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        try:
+            code = main(["reference", "--subject", "s02", "--trial", walk, "--no-cache"])
+        except BaseException:
+            code, _ = -1, traceback.print_exc()
+    signal.alarm(0)
+    target.write_bytes(damage.S02_FILES[trial].read_bytes())
+    print(json.dumps({"file": target.name, "case": case, "exit": code, "stderr": err.getvalue()}), flush=True)
+"""
+
+
 @pytest.mark.slow
 def test_fuzz_the_cli_with_damaged_files(tmp_path: Path) -> None:
-    """`ioc reference` on each damaged s02 file: done (0) or refused naming the file (2), fast."""
+    """`ioc reference` on each damaged s02 file: done (0) or refused naming the file (2), never a hang or traceback."""
     data = _s02_data_copy(tmp_path)
     env = {**os.environ, "IOC_DATA_DIR": str(data), "IOC_CACHE_DIR": str(tmp_path / "cache")}
+    done = subprocess.run([sys.executable, "-c", _FUZZ_DRIVER, __file__, str(data)], capture_output=True, text=True,
+                          env=env, timeout=600)
+    results = [json.loads(line) for line in done.stdout.splitlines()]
+    assert done.returncode == 0 and len(results) == len(_fuzz_cases()), (done.returncode, results[-1:], done.stderr)
     exits = []
-    for trial, case, raw in _fuzz_cases():
-        target = data / S02_FILES[trial].relative_to(DATA)
-        target.write_bytes(raw)
-        walk = "fast" if trial == "fast" else "normal"
-        start = time.perf_counter()
-        done = subprocess.run(
-            [sys.executable, "-m", "ioc", "reference", "--subject", "s02", "--trial", walk,
-             "--no-cache"], capture_output=True, text=True, env=env, timeout=60,
-        )  # fmt: skip
-        seconds = time.perf_counter() - start
-        target.write_bytes(S02_FILES[trial].read_bytes())
-        where = f"{target.name}, {case}: exit {done.returncode} in {seconds:.1f} s\n{done.stderr}"
-        assert done.returncode in (0, 2) and "Traceback" not in done.stderr, where
-        if done.returncode == 2:
-            assert target.name in done.stderr, where
-        if case.startswith("cut"):
-            assert done.returncode == 2 and "damaged" in done.stderr, where
-        exits.append(done.returncode)
+    for r in results:
+        where = f"{r['file']}, {r['case']}: exit {r['exit']}\n{r['stderr']}"
+        assert r["exit"] in (0, 2) and "Traceback" not in r["stderr"], where
+        if r["exit"] == 2:
+            assert r["file"] in r["stderr"], where
+        if r["case"].startswith("cut"):
+            assert r["exit"] == 2 and "damaged" in r["stderr"], where
+        exits.append(r["exit"])
     print(f"fuzz: {exits.count(0)} exit 0, {exits.count(2)} exit 2")

@@ -13,11 +13,8 @@ solve, so the results do not depend on the number of workers or on which one ran
 from __future__ import annotations
 
 import multiprocessing
-import os
-import signal
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from concurrent.futures import Future, ProcessPoolExecutor
-from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -25,11 +22,8 @@ import numpy as np
 from forward.gait_problem import GaitProblem
 from forward.gait_solver import TH_STOP, WARM_TH_STOP, GaitSolver
 from forward.solution import Solution
+from forward.threads import worker_start
 from forward.weights import Weights
-
-# Each worker's OpenMP runtime must start with one thread: two processes whose idle OpenMP
-# threads spin on 2 cores ran 50x slower (measured: 224 s instead of 4 s for 30 iterations).
-ONE_THREAD = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 
 Trajectory = tuple[list[np.ndarray], list[np.ndarray]]
 
@@ -41,21 +35,6 @@ class SolveTask:
     weights: Weights
     initial: Trajectory | None = None
     max_iterations: int | None = None  # None: the pool's
-
-
-@contextmanager
-def one_thread_environment() -> Iterator[None]:
-    """Set ONE_THREAD in os.environ for processes started inside the block, then restore it."""
-    saved = {k: os.environ.get(k) for k in ONE_THREAD}
-    os.environ.update(ONE_THREAD)
-    try:
-        yield
-    finally:
-        for key, value in saved.items():
-            if value is None:
-                os.environ.pop(key, None)
-            else:
-                os.environ[key] = value
 
 
 class SolverPool:
@@ -95,7 +74,7 @@ class SolverPool:
 
     def _started(self) -> ProcessPoolExecutor:
         if self._executor is None:
-            with one_thread_environment():
+            with worker_start():
                 self._executor = ProcessPoolExecutor(self.workers, multiprocessing.get_context("spawn"),
                                                      initializer=_start_worker,
                                                      initargs=(self.problem, self.max_iterations, self.local.th_stop,
@@ -131,11 +110,6 @@ def stop_now(executor: ProcessPoolExecutor) -> None:
         process.join(5)
 
 
-def ignore_interrupts() -> None:
-    """In a worker: leave Ctrl-C to the parent, which stops the workers (they would print tracebacks)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 def _run(solver: GaitSolver, task: SolveTask, default_iterations: int) -> Solution:
     solver.max_iterations = task.max_iterations or default_iterations
     return solver.solve(task.weights, initial=task.initial)
@@ -145,7 +119,6 @@ _WORKER: dict = {}
 
 
 def _start_worker(problem: GaitProblem, max_iterations: int, th_stop: float, warm_th_stop: float) -> None:
-    ignore_interrupts()
     _WORKER["solver"] = GaitSolver(problem, max_iterations, th_stop, warm_th_stop, nthreads=1)
     _WORKER["max_iterations"] = max_iterations
 

@@ -86,13 +86,13 @@ def write_out(out: str, write: Callable[[Path], list[Path]]) -> None:
     print(f"wrote {len(written)} files to {out}", file=sys.stderr)
 
 
-def add_cluster_arguments(p: argparse.ArgumentParser, workers_help: str = "", workers: bool = True) -> None:
+def add_cluster_arguments(p: argparse.ArgumentParser, workers: bool = True) -> None:
     """--workers (unless the command has its own) and --scheduler: where a batch command's Dask tasks run."""
     from forward.threads import cores
 
     if workers:
         p.add_argument("--workers", type=count(), default=cores(),
-                       help=workers_help or "local Dask worker processes, one thread each (without --scheduler)")
+                       help="local Dask worker processes, one thread each (without --scheduler)")
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="a running Dask scheduler, e.g. tcp://10.0.0.5:8786 (default: $DASK_SCHEDULER_ADDRESS, "
                         "else a local cluster of --workers processes)")

@@ -13,7 +13,7 @@ import signal
 import sys
 from collections.abc import Sequence
 
-from forward.threads import ONE_THREAD_DEFAULT
+from forward.threads import OPENMP_ONE_THREAD
 from ioc.cli.common import HelpFormatter
 from ioc.cli.data import add_reference, add_subjects
 from ioc.cli.dev import add_dev
@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the `ioc` command line and return its exit status."""
     args = build_parser().parse_args(argv)
-    for name, value in ONE_THREAD_DEFAULT.items():  # before any command loads the solvers
+    for name, value in OPENMP_ONE_THREAD.items():  # before any command loads the solvers
         os.environ.setdefault(name, value)
     previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
     try:

@@ -69,6 +69,11 @@ class Trial:
     events: list[GaitEvent]  # sorted, on the same clock as time_s
     world_from_lab: np.ndarray  # (3, 3) rotation: world = world_from_lab @ lab
 
+    def pelvis_travel_m(self) -> float:
+        """The largest distance of the pelvis centre from where it is in the first frame it is seen."""
+        centre = _pelvis(self.markers, self.path).mean(axis=0)
+        return float(np.linalg.norm(centre - centre[0], axis=1).max())
+
     def marker(self, name: str) -> np.ndarray:
         """Return the (T, 3) trajectory of one marker, or raise DataFileError if it is absent."""
         try:

@@ -45,9 +45,7 @@ def calibrate_subject(subject: Subject) -> tuple[SubjectModel, Trial]:
 def _check_standing(subject: Subject, static: Trial) -> None:
     """Refuse a static trial whose pelvis travels, such as a walking trial given in its place."""
     # The calibration averages each marker over the trial: over a walk that is no posture at all.
-    centre = np.mean([static.marker(name) for name in PELVIS_MARKERS], axis=0)
-    centre = centre[np.isfinite(centre).all(axis=1)]  # read_trial keeps at least one such frame
-    travel = float(np.linalg.norm(centre - centre[0], axis=1).max())
+    travel = static.pelvis_travel_m()
     if travel > STATIC_TRAVEL_M:
         raise DataFileError(
             f"subject {subject.id}: the static trial {static.path} is not a standing trial, its "

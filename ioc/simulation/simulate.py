@@ -156,7 +156,7 @@ def cached_solves(sim: Simulation, weight_sets: list[Weights], workers: int = 1,
     for i, solution in solved.items():
         if solution.converged:
             write_entry(paths[i], lambda p, s=solution: save_solution(s, p))
-    return [solved.get(i) or cached[i] for i in range(len(paths))]
+    return [solved[i] if i in solved else cached[i] for i in range(len(paths))]
 
 
 def solution_path(sim: Simulation, weights: Weights, finish: bool = False) -> Path:

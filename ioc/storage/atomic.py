@@ -71,11 +71,18 @@ def check_output_dir(out_dir: Path) -> None:
         raise IocError(f"--out {out_dir}: {existing} is a file, so no folder can be made under it; give another path")
     # The staging folder is made beside out_dir and its files are then moved into out_dir.
     for folder in (out_dir, out_dir.parent) if out_dir.is_dir() else (existing,):
-        try:
-            tempfile.TemporaryFile(dir=folder).close()
-        except OSError as exc:
-            raise IocError(f"--out {out_dir}: {folder} cannot be written ({exc.strerror or exc}); "
-                           "give a folder you can write to") from None
+        problem = unwritable(folder)
+        if problem:
+            raise IocError(f"--out {out_dir}: {problem}; give a folder you can write to")
+
+
+def unwritable(folder: Path) -> str | None:
+    """Why no file can be made in folder, or None: a real probe (permission bits say nothing for root or a read-only mount)."""
+    try:
+        tempfile.TemporaryFile(dir=folder).close()
+    except OSError as exc:
+        return f"{folder} cannot be written ({exc.strerror or exc})"
+    return None
 
 
 def write_npz(path: Path, header: dict, arrays: dict) -> None:

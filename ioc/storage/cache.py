@@ -8,7 +8,6 @@ written costs the next run its time, never this run its result.
 from __future__ import annotations
 
 import json
-import os
 import sys
 import time
 import zipfile
@@ -16,7 +15,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TypeVar
 
-from ioc.storage.atomic import write_file
+from ioc.storage.atomic import unwritable, write_file
 from ioc.paths import cache_dir
 
 T = TypeVar("T")
@@ -71,20 +70,17 @@ def write_json(path: Path, obj: object) -> bool:
     return write_entry(path, lambda p: write_file(p, lambda tmp: tmp.write_text(json.dumps(obj), encoding="utf-8")))
 
 
-def remove_stale_partials(folder: Path, age_s: float = STALE_PARTIAL_S) -> list[Path]:
+def remove_stale_partials(folder: Path, age_s: float = STALE_PARTIAL_S) -> None:
     """Remove the temporary files of writes that ended without renaming them, older than age_s."""
-    removed = []
     if not folder.is_dir():
-        return removed
+        return
     now = time.time()
     for partial in folder.glob(".*.partial"):
         try:
             if partial.is_file() and now - partial.stat().st_mtime > age_s:
                 partial.unlink()
-                removed.append(partial)
         except OSError:
             pass  # removed by another run meanwhile, or not ours to remove
-    return removed
 
 
 def cache_problem() -> str | None:
@@ -92,9 +88,7 @@ def cache_problem() -> str | None:
     folder = cache_dir()
     if not folder.is_dir():
         return f"{folder} is not a folder and cannot be made one"
-    if not os.access(folder, os.W_OK | os.X_OK):
-        return f"{folder} is not writable"
-    return None
+    return unwritable(folder)
 
 
 def warn(message: str) -> None:

@@ -11,12 +11,11 @@ from __future__ import annotations
 
 import logging
 import os
-import signal
 import sys
-import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
+from forward.threads import worker_start
 from ioc.errors import IocError
 
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
@@ -47,28 +46,14 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[obje
             raise IocError(f"no Dask scheduler answers at {address} ({exc}): start one (`dask scheduler`) "
                            f"or leave out --scheduler and ${SCHEDULER_ENV} to run on this machine") from None
         with client:
+            print(f"  Dask dashboard: {client.dashboard_link}", file=sys.stderr)
             yield client
         return
-    with _workers_ignoring_ctrl_c():
-        # Single-thread workers: Dask's nanny starts each with OMP_NUM_THREADS=1 (its pre-spawn environment).
+    with worker_start():
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=logging.ERROR)
     with cluster, Client(cluster) as client:
         yield client
-
-
-@contextmanager
-def _workers_ignoring_ctrl_c() -> Iterator[None]:
-    """Processes started in the block inherit an ignored SIGINT: Ctrl-C reaches the whole process group,
-    and a worker would print a traceback; the client stops the workers itself."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGINT, previous)
 
 
 def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: int = 2,
@@ -78,8 +63,6 @@ def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: 
 
     results: dict[tuple[str, ...], dict] = {}
     with dask_client(workers, scheduler) as client:
-        if scheduler or os.environ.get(SCHEDULER_ENV):
-            print(f"  Dask dashboard: {client.dashboard_link}", file=sys.stderr)
         progress_bar(0, len(tasks), "")
         # pure=False: a task reads the data and cache folders, which its arguments do not name.
         futures = {client.submit(func, *task, pure=False, **kwargs): task for task in tasks}

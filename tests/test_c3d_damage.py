@@ -193,9 +193,9 @@ def test_a_walking_trial_given_as_static_is_refused(tmp_path: Path, monkeypatch)
     with pytest.raises(DataFileError) as refused:
         build_reference("s02", "normal", use_cache=False)
     assert str(refused.value) == (
-        f"subject s02: the static trial {static} is not a standing trial, its pelvis travels "
-        "2.04 m (more than 0.2 m) over its 172 frames. Give a trial of the subject standing still "
-        "as its static_trial in participants.csv."
+        f"subject s02: the static trial {static} is not a standing trial: its pelvis travels 204 cm "
+        "(more than 5 cm) over its 172 frames. The calibration averages each marker over the static "
+        "trial; give a trial of the subject standing still as its static_trial."
     )
 
 

@@ -186,7 +186,7 @@ def test_static_trial() -> None:
     assert np.allclose(trial.world_from_lab[2], [0, 0, 1])
     assert 0.9 < _pelvis_centre(trial)[0, 2] < 1.1
     assert trial.marker("L_FCC")[0, 2] < 0.05 and trial.marker("CV7")[0, 2] > 1.3
-    message = r"2014004_ST\.c3d.*no foot strike.*require_events=False"
+    message = r"2014004_ST\.c3d.*no foot strike.*--events detect"
     with pytest.raises(DataFileError, match=message):
         read_trial(S02_STATIC)
 

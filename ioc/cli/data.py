@@ -7,7 +7,9 @@ import dataclasses
 import sys
 
 from ioc.cli.common import add_cluster_arguments, add_command, print_json, write_out
+from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
 from ioc.errors import IocError
+from ioc.mocap import EVENT_SOURCES
 from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, Subject, cohort, get_subject
 
 
@@ -17,7 +19,7 @@ def _format_table(subjects: list[Subject]) -> str:
         (
             s.id,
             s.sex,
-            str(s.age_y),
+            "" if s.age_y is None else str(s.age_y),
             f"{s.height_m:.2f}",
             f"{s.mass_kg:.1f}",
             s.cohort,
@@ -65,7 +67,15 @@ def add_subjects(subparsers: argparse._SubParsersAction) -> None:
         "--cohort", choices=COHORTS, help="list one cohort (paper9: s01..s09, extra: s10..s18)"
     )
     p.add_argument("--json", action="store_true", help="print a JSON list to stdout")
+    add_data_argument(p)
     p.set_defaults(func=_cmd_subjects)
+
+
+def _event_sources(events: list[dict]) -> str:
+    """How many events came from where, e.g. '7 marked in the c3d' or '3 from the plates, 8 from the markers'."""
+    words = {"c3d": "marked in the c3d", "plate": "from the plates", "kinematics": "from the markers"}
+    counts = {source: sum(e["source"] == source for e in events) for source in words}
+    return ", ".join(f"{n} {words[source]}" for source, n in counts.items() if n) or "none"
 
 
 def _print_reference_summary(summary: dict) -> None:
@@ -78,6 +88,7 @@ def _print_reference_summary(summary: dict) -> None:
         f" IK {summary['ik_ms_per_frame']:.1f} ms/frame",
         f"  stance fraction r {summary['stance_fraction']['r']:.3f} l {summary['stance_fraction']['l']:.3f}"
         f" (events: r {summary['events_stance_fraction']['r']:.3f} l {summary['events_stance_fraction']['l']:.3f})",
+        f"  gait events: {_event_sources(summary['events'])}",
         f"  pelvis residual force RMS {summary['residual_force_rms_n']:.1f} N"
         f" ({100 * summary['residual_force_rms_n'] / summary['body_weight_n']:.1f} % of body weight),"
         f" moment RMS {summary['residual_moment_rms_nm']:.1f} N·m;"
@@ -100,9 +111,11 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     if len(trials) > 1:
         raise IocError("--trial both needs --cohort; for one subject give --trial normal or fast")
     from ioc.mocap.pipeline import build_reference
+    from ioc.mocap.reference import ReferenceOptions
 
     print(f"building the reference of {args.subject} ({args.trial} trial)...", file=sys.stderr)
-    ref = build_reference(args.subject, args.trial, use_cache=not args.no_cache)
+    ref = build_reference(args.subject, args.trial, ReferenceOptions(events=args.events),
+                          use_cache=not args.no_cache)
     summary = ref.summary()
     if args.json:
         print_json(summary)
@@ -124,7 +137,8 @@ def _reference_cohort(args: argparse.Namespace, trials: tuple[str, ...]) -> int:
         raise IocError("--out writes one trial's tables and figures: give --subject, or leave out --out")
     tasks = [(s.id, trial) for s in cohort(args.cohort) for trial in trials]
     print(f"building {len(tasks)} references ({args.cohort}, {' and '.join(trials)})...", file=sys.stderr)
-    summaries = map_tasks(reference_summary, tasks, args.workers, args.scheduler, use_cache=not args.no_cache)
+    summaries = map_tasks(reference_summary, tasks, args.workers, args.scheduler, use_cache=not args.no_cache,
+                          events=args.events)
     failed = [s for s in summaries if "error" in s]
     if args.json:
         print_json(summaries)
@@ -152,10 +166,14 @@ def add_reference(subparsers: argparse._SubParsersAction) -> None:
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--subject", help="subject id, e.g. s07")
     who.add_argument("--cohort", choices=COHORTS, help="every subject of a cohort, as Dask tasks")
+    add_own_trial_arguments(p, who)
     p.add_argument("--trial", default="normal", choices=(*WALKING_TRIALS, "both"),
                    help="walking trial (both: normal and fast, with --cohort)")
     p.add_argument("--out", help="directory for CSV tables and PNG figures (one subject)")
     p.add_argument("--json", action="store_true", help="print the summary as JSON (with --cohort, a list)")
+    p.add_argument("--events", default="auto", choices=EVENT_SOURCES,
+                   help="gait events: the c3d's marked ones, detected from the plates and markers, or auto "
+                        "(the c3d's if it has any, else detected)")
     p.add_argument("--no-cache", action="store_true", help="recompute even if cached")
     add_cluster_arguments(p)
     p.set_defaults(func=_cmd_reference)

@@ -7,7 +7,8 @@ import sys
 
 from ioc.cli.common import add_cluster_arguments, add_command, count, print_json, write_out
 from ioc.cli.simulate import add_simulate_arguments, cmd_simulate
-from ioc.mocap.subjects import get_subject
+from ioc.cli.study_data import add_data_argument
+from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, get_subject
 
 
 def add_dev(subparsers: argparse._SubParsersAction) -> None:
@@ -18,7 +19,7 @@ def add_dev(subparsers: argparse._SubParsersAction) -> None:
         ("ioc dev bench", "ioc dev results --report results/paper9 --fit results/s07-fit"),
     )
     dev = p.add_subparsers(dest="dev_command", metavar="<command>", required=True)
-    for add in (_add_bench, _add_validate, _add_simulate, _add_results):
+    for add in (_add_bench, _add_events, _add_validate, _add_simulate, _add_results):
         add(dev)
 
 
@@ -105,6 +106,45 @@ def _add_bench(subparsers: argparse._SubParsersAction) -> None:
                         "local workers (about 2 minutes)")
     p.add_argument("--json", action="store_true", help="print the rows as JSON")
     p.set_defaults(func=_cmd_bench)
+
+
+def _cmd_events(args: argparse.Namespace) -> int:
+    from ioc.mocap.subjects import cohort
+    from ioc.study.event_check import error_summary, event_errors
+
+    trials = WALKING_TRIALS if args.trial == "both" else (args.trial,)
+    errors = event_errors(cohort(args.cohort), trials)
+    summary = error_summary(errors)
+    if args.json:
+        print_json(summary.to_dict(orient="records"))
+    else:
+        print(summary.to_string(index=False, float_format=lambda x: f"{x:.1f}"))
+    if args.out:
+        from ioc.storage.atomic import write_directory
+
+        def fill(staging):
+            errors.to_csv(staging / "event_errors.csv", index=False, float_format="%.4f")
+            summary.to_csv(staging / "event_summary.csv", index=False, float_format="%.2f")
+
+        write_out(args.out, lambda out: write_directory(out, fill))
+    return 0
+
+
+def _add_events(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc dev events`."""
+    p = add_command(
+        subparsers, "events", "detected gait events against the c3d's marked ones",
+        "Detect each trial's foot strikes and foot offs from its force plates and markers, as the "
+        "reference does for a c3d without events (--events detect), and compare each with the event "
+        "marked in the c3d: error in ms by kind and source (plate or kinematics).",
+        ("ioc dev events", "ioc dev events --cohort paper9 --trial normal --out results/events"),
+    )
+    p.add_argument("--cohort", default="all", choices=COHORTS, help="the subjects whose trials are checked")
+    p.add_argument("--trial", default="both", choices=(*WALKING_TRIALS, "both"), help="walking trials checked")
+    p.add_argument("--out", help="directory for event_errors.csv (one row per marked event) and event_summary.csv")
+    p.add_argument("--json", action="store_true", help="print the summary as JSON")
+    add_data_argument(p)
+    p.set_defaults(func=_cmd_events)
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:

@@ -19,7 +19,9 @@ from ioc.cli.data import add_reference, add_subjects
 from ioc.cli.dev import add_dev
 from ioc.cli.fit import add_fit
 from ioc.cli.simulate import add_report, add_simulate
+from ioc.cli.study_data import select_data
 from ioc.errors import IocError
+from ioc.mocap.subjects import STUDY_ENV
 from ioc.provenance import package_version
 
 EPILOG = """\
@@ -33,6 +35,7 @@ exit status:
 environment:
   IOC_DATA_DIR   the MoCap data root (participants.csv and the c3d folders);
                  default: the data shipped with the package
+  IOC_STUDY_DIR  a study folder, as --data DIR
   IOC_CACHE_DIR  cached references, solutions and fits, keyed by their inputs;
                  default: ~/.cache/gait-ioc
   DASK_SCHEDULER_ADDRESS
@@ -69,6 +72,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     for name, value in OPENMP_ONE_THREAD.items():  # before any command loads the solvers
         os.environ.setdefault(name, value)
     previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
+    # --data and --c3d select the study through the environment (so workers inherit it): a call
+    # of main() from Python leaves it as it found it.
+    previous_study = os.environ.get(STUDY_ENV)
     try:
         _check_locations(args)
         return args.func(args)
@@ -85,6 +91,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 1
     finally:
         signal.signal(signal.SIGTERM, previous_sigterm)
+        if previous_study is None:
+            os.environ.pop(STUDY_ENV, None)
+        else:
+            os.environ[STUDY_ENV] = previous_study
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -93,7 +103,7 @@ def _interrupt(signum: int, frame: object) -> None:
 
 
 def _check_locations(args: argparse.Namespace) -> None:
-    """Before any work: refuse an --out that cannot be written, warn when the cache cannot be."""
+    """Before any work: refuse an --out that cannot be written, warn when the cache cannot be, select the data."""
     if getattr(args, "out", None) and not getattr(args, "out_is_file", False):
         from ioc.storage.atomic import check_output_dir
 
@@ -105,6 +115,7 @@ def _check_locations(args: argparse.Namespace) -> None:
         if problem:
             warn(f"the cache folder {problem}: results are computed and printed but not cached "
                  "(set IOC_CACHE_DIR to a writable folder)")
+    select_data(args)
 
 
 if __name__ == "__main__":

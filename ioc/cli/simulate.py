@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from ioc.cli.common import add_cluster_arguments, add_command, count, knot_length_s, print_json, write_out
+from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
 from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, cohort, get_subject
 
 
@@ -93,7 +94,9 @@ def add_simulate(subparsers: argparse._SubParsersAction) -> None:
 
 def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `ioc simulate` (shared with `ioc dev simulate`)."""
-    p.add_argument("--subject", required=True, help="subject id, e.g. s02")
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--subject", help="subject id, e.g. s02")
+    add_own_trial_arguments(p, who)
     p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
     p.add_argument("--weights", default="paper",
                    help="paper | paper-e6 (models/cost_weights.json) or a JSON file of a1_com ... a6_posture "
@@ -164,4 +167,5 @@ def add_report(subparsers: argparse._SubParsersAction) -> None:
     add_cluster_arguments(p)
     p.add_argument("--out", help="directory for table_i.csv/.md, subjects.csv, report.json and the figure")
     p.add_argument("--json", action="store_true", help="print the table as JSON")
+    add_data_argument(p)
     p.set_defaults(func=_cmd_report)

@@ -16,6 +16,7 @@ import numpy as np
 
 from ioc.errors import DataFileError
 from ioc.mocap.c3d_check import check_c3d, damaged
+from ioc.mocap.marker_map import MarkerMap, relabel
 
 PELVIS_MARKERS = ("L_IAS", "R_IAS", "L_IPS", "R_IPS")
 
@@ -44,6 +45,7 @@ class GaitEvent:
     time_s: float
     side: str
     kind: str
+    source: str = "c3d"  # 'c3d' (marked in the file), 'plate' or 'kinematics' (detected)
 
 
 @dataclass
@@ -86,13 +88,13 @@ class Trial:
             ) from None
 
 
-def read_trial(path: Path, require_events: bool = True) -> Trial:
-    """Read a c3d file into a Trial in the world frame (see the module docstring)."""
+def read_trial(path: Path, require_events: bool = True, marker_map: MarkerMap | None = None) -> Trial:
+    """Read a c3d file into a Trial in the world frame (see the module docstring), markers by the map's names."""
     path = Path(path)
     c3d = _open(path)
     params = c3d["parameters"]
     rate = float(params["POINT"]["RATE"]["value"][0])
-    markers_lab = _read_markers(c3d, path)
+    markers_lab = relabel(_read_markers(c3d, path), marker_map, path)
     markers_lab = _visible_markers(markers_lab, path)
     n_frames = c3d["data"]["points"].shape[2]
     wrenches_lab = _read_plates(c3d, path, n_frames)
@@ -116,8 +118,8 @@ def read_trial(path: Path, require_events: bool = True) -> Trial:
         raise DataFileError(
             f"{path}: no foot strike / foot off events (the c3d EVENT group is missing or holds "
             "no 'Foot Strike'/'Foot Off' event with a Left/Right context). Mark the gait "
-            "events in the capture software and re-export, or pass require_events=False for a "
-            "static trial."
+            "events in the capture software and re-export, or detect them from the plates and "
+            "markers (--events detect)."
         )
     return Trial(
         path=path,

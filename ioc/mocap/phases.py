@@ -147,11 +147,14 @@ def _cycle_events(events: Sequence[GaitEvent], time_s: np.ndarray, source: str) 
             break
     else:
         found = ", ".join(f"{event.side} {event.kind} {event.time_s:.3f} s" for event in events) or "none"
+        marked = all(event.source == "c3d" for event in events)
+        remedy = ("Re-mark the foot strikes and foot offs in the c3d, detect them (--events detect)"
+                  if marked else "Mark the foot strikes and foot offs in the c3d (--events c3d)")
         raise PhaseDetectionError(
-            f"{source}: the c3d events do not contain a full gait cycle; it needs 7 consecutive "
-            "events strike A, off B, strike B, off A, strike A, off B, strike B (A, B the two "
-            f"sides) and has {len(events)}: {found}. Re-mark the foot strikes and foot offs in "
-            "the c3d, or use a trial that covers a whole cycle."
+            f"{source}: the {'c3d' if marked else 'detected'} events do not contain a full gait "
+            "cycle; it needs 7 consecutive events strike A, off B, strike B, off A, strike A, off "
+            f"B, strike B (A, B the two sides) and has {len(events)}: {found}. {remedy}, or use a "
+            "trial that covers a whole cycle."
         )
     if window[0].time_s <= time_s[0] or window[-1].time_s >= time_s[-1]:
         raise PhaseDetectionError(
@@ -237,13 +240,13 @@ def _check_order(marks: list[tuple[str, float, GaitEvent | None]], source: str) 
         if t < next_t:
             continue
         origin = ", ".join(
-            f"{label} from the {'heel/toe point heights' if ev is None else 'c3d events'}"
+            f"{label} from the {'heel/toe point heights' if ev is None else ev.source + ' events'}"
             for label, ev in ((name, event), (next_name, next_event))
         )
         raise PhaseDetectionError(
             f"{source}: {name} at {t:.3f} s is not before {next_name} at {next_t:.3f} s ({origin}), "
             "but the 8-phase model needs the order " + " < ".join(m[0] for m in marks) + ". Check "
-            "the c3d events and the foot markers around these times (gaps, a flat-foot landing), "
+            "the gait events and the foot markers around these times (gaps, a flat-foot landing), "
             "adjust heel_tolerance_m / toe_tolerance_m, or leave the trial out."
         )
 
@@ -276,7 +279,7 @@ def _boundary(
     return {
         "event": name,
         "time_s": time,
-        "source": "heel/toe point" if event is None else "c3d event",
+        "source": "heel/toe point" if event is None else f"{event.source} event",
         "plate_onset_s": plate_s,
         "plate_diff_s": None if plate_s is None else plate_s - time,
     }
@@ -297,14 +300,14 @@ def _plate_time(
                 continue
             t = _crossing(time_s, fz, frame, PLATE_THRESHOLD_N)
             carrier = frame + 1 if event.kind == "strike" else frame  # the loaded frame
-            reach = _distance_to_segment(plate.cop_m[carrier, :2], heel[carrier], toe[carrier])
+            reach = distance_to_segment(plate.cop_m[carrier, :2], heel[carrier], toe[carrier])
             if abs(t - event.time_s) <= PLATE_MATCH_S and reach <= PLATE_REACH_M:
                 if best is None or abs(t - event.time_s) < abs(best - event.time_s):
                     best = t
     return best
 
 
-def _distance_to_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
+def distance_to_segment(point: np.ndarray, start: np.ndarray, end: np.ndarray) -> float:
     """Distance from a point to the segment [start, end] (NaN if any is NaN)."""
     direction = end - start
     along = np.clip((point - start) @ direction / (direction @ direction), 0.0, 1.0)

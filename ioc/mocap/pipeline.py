@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 import pinocchio as pin
@@ -18,13 +18,18 @@ from ioc.mocap.filtering import (
     filter_configurations,
     filter_plate,
 )
-from ioc.mocap.c3d import PELVIS_MARKERS, STATIC_TRAVEL_M, Trial, read_trial
+from ioc.mocap.c3d import PELVIS_MARKERS, Trial, read_trial
+from ioc.mocap.events import detect_events
 from ioc.mocap.ik import MarkerIK, rigidity_outliers
 from ioc.mocap.inverse_dynamics import assign_plates, inverse_dynamics, plate_delay_s
 from ioc.mocap.phases import detect_cycle
 from ioc.mocap.reference import Reference, ReferenceOptions, cache_key, load_reference, save_reference
 from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel, calibrate
 from ioc.mocap.subjects import WALKING_TRIALS, Subject, get_subject
+
+# A standing subject sways a centimetre or two; a static trial beyond these is walking or moving.
+STANDING_TRAVEL_M = 0.05
+STANDING_MOTION_M = 0.10
 
 # Markers that ride on a segment they do not belong to (scapula on the thorax) cannot anchor the
 # rigidity check of their segment mates.
@@ -34,7 +39,8 @@ _ANCHOR_MIN_WEIGHT = 0.5
 def calibrate_subject(subject: Subject) -> tuple[SubjectModel, Trial]:
     """Scale and calibrate the subject's model on its static trial."""
     path = subject.trial_path("static")
-    static = read_trial(path, require_events=False)
+    static = read_trial(path, require_events=False, marker_map=subject.marker_map)
+    _check_mapped(subject, static)
     _check_standing(subject, static)
     markers = {k: np.nanmean(v, axis=0) for k, v in static.markers.items()}
     sm = calibrate(subject.id, subject.height_m, subject.mass_kg, subject.gender, markers,
@@ -42,16 +48,34 @@ def calibrate_subject(subject: Subject) -> tuple[SubjectModel, Trial]:
     return sm, static
 
 
-def _check_standing(subject: Subject, static: Trial) -> None:
-    """Refuse a static trial whose pelvis travels, such as a walking trial given in its place."""
-    # The calibration averages each marker over the trial: over a walk that is no posture at all.
-    travel = static.pelvis_travel_m()
-    if travel > STATIC_TRAVEL_M:
+def _check_mapped(subject: Subject, static: Trial) -> None:
+    """Refuse a marker map whose labels the static trial lacks: those markers could not be calibrated."""
+    if subject.marker_map is None:
+        return
+    missing = {name: label for name, label in subject.marker_map.items() if name not in static.markers}
+    if missing:
         raise DataFileError(
-            f"subject {subject.id}: the static trial {static.path} is not a standing trial, its "
-            f"pelvis travels {travel:.2f} m (more than {STATIC_TRAVEL_M} m) over its "
-            f"{len(static.time_s)} frames. Give a trial of the subject standing still as its "
-            "static_trial in participants.csv."
+            f"subject {subject.id}: the marker map's labels "
+            f"{', '.join(f'{label!r} ({name})' for name, label in missing.items())} are not in the "
+            f"static trial {static.path}. Correct the labels in the map, or leave those markers out of it."
+        )
+
+
+def _check_standing(subject: Subject, static: Trial) -> None:
+    """Refuse a static trial in which the subject walks or moves: the calibration averages its frames."""
+    travel = static.pelvis_travel_m()
+    excursions = {name: float(np.nanmax(np.linalg.norm(xyz - np.nanmedian(xyz, axis=0), axis=1)))
+                  for name, xyz in static.markers.items()}
+    moving = max(excursions, key=excursions.get)
+    if travel > STANDING_TRAVEL_M or excursions[moving] > STANDING_MOTION_M:
+        what = (f"its pelvis travels {100 * travel:.0f} cm (more than {100 * STANDING_TRAVEL_M:.0f} cm)"
+                if travel > STANDING_TRAVEL_M else
+                f"marker {moving!r} moves {100 * excursions[moving]:.0f} cm from its median position (more "
+                f"than {100 * STANDING_MOTION_M:.0f} cm)")
+        raise DataFileError(
+            f"subject {subject.id}: the static trial {static.path} is not a standing trial: {what} "
+            f"over its {len(static.time_s)} frames. The calibration averages each marker over the "
+            "static trial; give a trial of the subject standing still as its static_trial."
         )
 
 
@@ -64,6 +88,13 @@ def _initial_pose(model: pin.Model, sm: SubjectModel, static: Trial, trial: Tria
         raise IocError(f"{trial.path.name}: the pelvis markers are missing in the first frame")
     q[:3] += first - standing
     return q
+
+
+def gait_events(trial: Trial, events: str) -> Trial:
+    """The trial with the gait events its options ask for: marked, detected, or marked if any."""
+    if events == "detect" or (events == "auto" and not trial.events):
+        return replace(trial, events=detect_events(trial))
+    return trial
 
 
 def track_markers(sm: SubjectModel, model: pin.Model, static: Trial, trial: Trial,
@@ -142,7 +173,8 @@ def compute_reference(subject: Subject, trial_name: str, options: ReferenceOptio
     """Run the whole pipeline for one subject and walking trial."""
     # The walking trial is read first so that a damaged file is refused before the calibration.
     path = subject.trial_path(trial_name)
-    trial = read_trial(path)
+    trial = read_trial(path, require_events=options.events == "c3d", marker_map=subject.marker_map)
+    trial = gait_events(trial, options.events)
     sm, static = calibrate_subject(subject)
     model = sm.build()
     tracked = track_markers(sm, model, static, trial, options)
@@ -162,6 +194,7 @@ def compute_reference(subject: Subject, trial_name: str, options: ReferenceOptio
     dyn = inverse_dynamics(model, q, v, a, loads, contact)
     cycle_dict = asdict(cycle)
     cycle_dict["phases"] = phase_targets(model, trial.time_s, q, cycle.phases)
+    cycle_dict["events"] = [asdict(event) for event in trial.events]
     grf = {side: {"force_n": ld.force_n, "cop_m": ld.cop_m, "free_moment_nm": ld.free_moment_nm,
                   "measured": ld.measured} for side, ld in dyn.loads.items()}
     return Reference(

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ioc.mocap import EVENT_SOURCES
 from ioc.storage.atomic import write_npz
 from ioc.mocap.subjects import Subject
 
@@ -30,6 +31,13 @@ class ReferenceOptions:
     ik_tolerance_rad: float = 1e-5
     ik_max_iterations: int = 20
     sync_plates: bool = True  # estimate and undo the plates' lag behind the markers
+    # 'c3d': the file's marked events; 'detect': found from plates and markers (ioc.mocap.events);
+    # 'auto': the file's when it has them, else detected.
+    events: str = "auto"
+
+    def __post_init__(self) -> None:
+        if self.events not in EVENT_SOURCES:
+            raise ValueError(f"events={self.events!r}: use one of {', '.join(EVENT_SOURCES)}")
 
 
 @dataclass
@@ -113,6 +121,7 @@ class Reference:
                 {"name": p["name"], "start_s": p["start_s"], "end_s": p["end_s"], "contacts": p["contacts"]}
                 for p in self.phases
             ],
+            "events": self.cycle.get("events", []),  # time_s, side, kind, source (c3d, plate, kinematics)
             "stance_fraction": self.cycle["stance_fraction"],
             "events_stance_fraction": self.cycle["events_stance_fraction"],
             "rom_deg": {n: float(np.ptp(self.angles_deg[n][cyc])) for n in TABLE_I},

@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 from dataclasses import asdict, dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
@@ -24,7 +23,7 @@ import pinocchio as pin
 from forward.human_model import SEGMENT_JOINT, ModelParameters, build_human_model
 from ioc.errors import IocError
 from ioc.mocap.ik import AxisTargets, MarkerIK, PointTargets
-from ioc.paths import models_dir
+from ioc.mocap.marker_map import marker_set
 
 SIDES = (("right", "R"), ("left", "L"))
 # Joints that no marker of this set observes: held at their neutral value.
@@ -35,12 +34,6 @@ _FLOOR_Z_M = 0.0
 
 class SparseMarkerSetError(IocError):
     """The markers of a trial cannot determine a segment."""
-
-
-@lru_cache(maxsize=1)
-def marker_set() -> dict[str, dict]:
-    """The marker set: marker -> {segment, weight} (models/marker_set.json)."""
-    return json.loads((models_dir() / "marker_set.json").read_text())["markers"]
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

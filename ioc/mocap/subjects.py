@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import os
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -17,9 +18,22 @@ COHORTS = ("paper9", "extra", "all")
 _RESTORE_HINT = "restore data/ from the repository (git checkout -- data) or set IOC_DATA_DIR"
 
 
+# Set by `--data DIR` (and by `--c3d`, to a one-trial study it writes): a study folder in place
+# of the shipped dataset, inherited by the worker processes.
+STUDY_ENV = "IOC_STUDY_DIR"
+MARKER_MAP_FILE = "marker_map.json"
+
+
 def dataset_dir() -> Path:
-    """Return the folder of the Schreiber 2019 dataset inside the data directory."""
-    return data_dir() / "schreiber2019"
+    """Return the study folder: $IOC_STUDY_DIR (`--data`), else the shipped Schreiber 2019 dataset."""
+    study = os.environ.get(STUDY_ENV)
+    return Path(study) if study else data_dir() / "schreiber2019"
+
+
+def _missing_hint() -> str:
+    if os.environ.get(STUDY_ENV):
+        return f"check the file names in {dataset_dir() / 'participants.csv'}"
+    return _RESTORE_HINT
 
 
 @dataclass(frozen=True)
@@ -29,16 +43,17 @@ class Subject:
     id: str
     source_id: str
     sex: str  # 'M' or 'W', as in the dataset
-    age_y: int
+    age_y: int | None
     height_m: float
     mass_kg: float
     bmi: float
-    leg_length_right_m: float
-    leg_length_left_m: float
+    leg_length_right_m: float | None
+    leg_length_left_m: float | None
     cohort: str
     static_trial: str
     normal_trial: str
-    fast_trial: str
+    fast_trial: str  # '' when the study has no fast trial of this subject
+    marker_map: dict[str, str] | None = None  # the study's marker_map.json (None: labels as in the set)
 
     @property
     def gender(self) -> str:
@@ -54,13 +69,21 @@ class Subject:
         return getattr(self, f"{trial}_trial")
 
     def trial_path(self, trial: str) -> Path:
-        """Return the path of a trial's c3d file, checking that it exists."""
-        path = dataset_dir() / "c3d" / self.source_id / self.trial_file(trial)
-        if not path.is_file():
-            raise DataFileError(
-                f"subject {self.id}: {trial} trial file {path} is missing; {_RESTORE_HINT}"
+        """Return the path of a trial's c3d file (in c3d/<source_id>/, else beside participants.csv), checking that it exists."""
+        name = self.trial_file(trial)
+        if not name:
+            raise UnknownTrialError(
+                f"subject {self.id} has no {trial} trial: its {trial}_trial in "
+                f"{dataset_dir() / 'participants.csv'} is empty"
             )
-        return path
+        candidates = (dataset_dir() / "c3d" / self.source_id / name, dataset_dir() / name)
+        for path in candidates:
+            if path.is_file():
+                return path
+        raise DataFileError(
+            f"subject {self.id}: {trial} trial file {name} is missing (looked for "
+            f"{' and '.join(str(p) for p in candidates)}); {_missing_hint()}"
+        )
 
 
 # Adult ranges wide enough for any participant: a value outside is a unit or typing error (cm, g).
@@ -74,36 +97,49 @@ def _check_ranges(subject: Subject) -> Subject:
                                      ("leg_length_right_m", LEG_LENGTH_RANGE_M, "m"),
                                      ("leg_length_left_m", LEG_LENGTH_RANGE_M, "m")):
         value = getattr(subject, field)
-        if not low <= value <= high:
+        if value is not None and not low <= value <= high:
             raise ValueError(f"subject {subject.id}: {field} {value:g} is outside [{low:g}, {high:g}] {unit}")
     return subject
 
 
-def _parse_row(row: dict[str, str]) -> Subject:
+def _optional(text: str, kind: type) -> int | float | None:
+    """A column a study may leave empty (age, leg lengths)."""
+    return kind(text) if text.strip() else None
+
+
+def _parse_row(row: dict[str, str], marker_map: dict[str, str] | None) -> Subject:
+    height_m, mass_kg = float(row["height_m"]), float(row["mass_kg"])
+    if row["sex"] not in ("M", "W"):
+        raise ValueError(f"subject {row['subject']}: sex {row['sex']!r} is neither M nor W")
     return _check_ranges(Subject(
         id=row["subject"],
         source_id=row["source_id"],
         sex=row["sex"],
-        age_y=int(row["age_y"]),
-        height_m=float(row["height_m"]),
-        mass_kg=float(row["mass_kg"]),
-        bmi=float(row["bmi"]),
-        leg_length_right_m=float(row["leg_length_right_m"]),
-        leg_length_left_m=float(row["leg_length_left_m"]),
+        age_y=_optional(row["age_y"], int),
+        height_m=height_m,
+        mass_kg=mass_kg,
+        bmi=float(row["bmi"]) if row["bmi"].strip() else mass_kg / height_m**2,
+        leg_length_right_m=_optional(row["leg_length_right_m"], float),
+        leg_length_left_m=_optional(row["leg_length_left_m"], float),
         cohort=row["cohort"],
         static_trial=row["static_trial"],
         normal_trial=row["normal_trial"],
         fast_trial=row["fast_trial"],
+        marker_map=marker_map,
     ))
 
 
 @cache
 def _load(csv_path: Path) -> tuple[Subject, ...]:
+    from ioc.mocap.marker_map import read_marker_map
+
+    map_path = csv_path.parent / MARKER_MAP_FILE
+    marker_map = read_marker_map(map_path) if map_path.is_file() else None
     try:
         with csv_path.open(newline="", encoding="utf-8") as f:
-            return tuple(_parse_row(row) for row in csv.DictReader(f))
+            return tuple(_parse_row(row, marker_map) for row in csv.DictReader(f))
     except FileNotFoundError:
-        raise DataFileError(f"participants table {csv_path} is missing; {_RESTORE_HINT}") from None
+        raise DataFileError(f"participants table {csv_path} is missing; {_missing_hint()}") from None
     except KeyError as exc:
         raise DataFileError(f"participants table {csv_path} is malformed: it has no column {exc}") from None
     except ValueError as exc:

@@ -1,0 +1,74 @@
+"""Which data a command reads: the shipped dataset, a study folder (--data) or one own trial (--c3d)."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+from pathlib import Path
+
+from ioc.errors import IocError
+
+_OWN_TRIAL = ("static", "height", "mass", "sex")
+
+
+def add_data_argument(p: argparse.ArgumentParser) -> None:
+    """--data DIR: a study folder with its participants.csv instead of the shipped dataset."""
+    p.add_argument("--data", metavar="DIR",
+                   help="a study folder: participants.csv (the shipped one's columns), its c3d files (beside it or "
+                        "in c3d/<source_id>/) and an optional marker_map.json (default: the shipped dataset)")
+
+
+def add_own_trial_arguments(p: argparse.ArgumentParser, who: argparse._MutuallyExclusiveGroup) -> None:
+    """--c3d (beside --subject in `who`) and the options that describe an own trial."""
+    who.add_argument("--c3d", metavar="WALK.c3d", help="your own walking trial instead of a subject (with --static, "
+                                                       "--height, --mass, --sex)")
+    own = p.add_argument_group("your own trial (with --c3d)")
+    own.add_argument("--static", metavar="STATIC.c3d", help="the subject standing still, for the scaling")
+    own.add_argument("--height", type=float, metavar="M", help="the subject's height in metres")
+    own.add_argument("--mass", type=float, metavar="KG", help="the subject's mass in kilograms")
+    own.add_argument("--sex", choices=("m", "f"), help="the subject's sex (selects the model's mass distribution)")
+    own.add_argument("--marker-map", metavar="MAP.json",
+                     help="a JSON object from this toolkit's marker names to your files' labels (default: your "
+                          "labels are the toolkit's; maps in models/marker_maps/)")
+    own.add_argument("--trial-name", metavar="NAME",
+                     help="the name the trial goes by in outputs and the cache (default: the c3d file's name)")
+    add_data_argument(p)
+
+
+def select_data(args: argparse.Namespace) -> None:
+    """Before any work: point the toolkit at --data, or turn --c3d into a one-trial study and its subject."""
+    from ioc.mocap.subjects import STUDY_ENV
+
+    if getattr(args, "data", None):
+        os.environ[STUDY_ENV] = str(_study_folder(Path(args.data).expanduser().resolve()))
+    if not getattr(args, "c3d", None):
+        given = [f"--{name.replace('_', '-')}" for name in (*_OWN_TRIAL, "marker_map", "trial_name")
+                 if getattr(args, name, None) is not None]
+        if given:
+            raise IocError(f"{', '.join(given)} describe an own trial: give it with --c3d WALK.c3d")
+        return
+    missing = [f"--{name}" for name in _OWN_TRIAL if getattr(args, name) is None]
+    if missing:
+        raise IocError(f"--c3d needs {', '.join(missing)} too: the static trial scales the model, "
+                       "height, mass and sex set its segments' masses")
+    if args.data:
+        raise IocError("give --c3d or --data, not both: --c3d is a study of its own")
+    if getattr(args, "trial", "normal") != "normal":
+        raise IocError("--c3d is the trial itself: leave out --trial")
+    from ioc.mocap.own_trial import trial_name, write_trial_study
+
+    args.subject = trial_name(Path(args.c3d), args.trial_name)
+    study = write_trial_study(Path(args.c3d), Path(args.static), args.height, args.mass, args.sex,
+                              Path(args.marker_map) if args.marker_map else None, args.subject)
+    os.environ[STUDY_ENV] = str(study)
+    print(f"own trial {args.c3d} as subject {args.subject} (study folder {study})", file=sys.stderr)
+
+
+def _study_folder(folder: Path) -> Path:
+    """The folder holding participants.csv: DIR itself, or the shipped layout's DIR/schreiber2019."""
+    for candidate in (folder, folder / "schreiber2019"):
+        if (candidate / "participants.csv").is_file():
+            return candidate
+    raise IocError(f"--data {folder}: no participants.csv in it; a study folder holds participants.csv "
+                   "(columns as in the shipped data/schreiber2019/participants.csv) and its c3d files")

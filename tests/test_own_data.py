@@ -118,9 +118,9 @@ def test_a_study_folder_is_listed_and_its_map_used(own_trial, tmp_path: Path, ca
      r"'R_KNEE' is not a marker of this toolkit's set"),
     ("label not in the files", lambda m: {**m, "R_FLE": "RKNE"},
      r"the marker map's labels 'RKNE' \(R_FLE\) are not in the static trial"),
-    ("segment without its landmarks", lambda m: {k: v for k, v in m.items() if k != "R_FME"},
-     r"leaves segment 'right_thigh' without R_FME: the calibration needs R_FLE, R_FME on it for the knee "
-     r"centre and axis, and the map gives it R_FTC, R_FLE"),
+    ("segment without its landmarks", lambda m: {k: v for k, v in m.items() if k != "R_FLE"},
+     r"leaves segment 'right_thigh' without R_FLE: the calibration needs R_FLE on it for the knee "
+     r"centre, and the map gives it R_FTC, R_FME"),
     ("one label twice", lambda m: {**m, "R_FME": m["R_FLE"]}, r"is given to both 'R_FLE' and 'R_FME'"),
 ])
 def test_a_bad_marker_map_is_refused(own_trial, tmp_path: Path, capsys, case, edit, message) -> None:
@@ -159,8 +159,14 @@ def test_bad_anthropometrics_are_refused(own_trial, capsys, change, message) -> 
     (["reference", "--data", "/nonexistent-study", "--subject", "p01"], "--data /nonexistent-study: no participants.csv"),
 ])
 def test_own_trial_options_without_their_trial(argv, message, capsys) -> None:
+    """Options that only make sense with --c3d, and a study folder that is none."""
     code, _, err = _run(argv, capsys)
     assert code == 2 and message in err, err
+
+
+def test_an_unknown_map_name_lists_the_shipped_ones(own_trial, capsys) -> None:
+    code, _, err = _run(["reference", *own_trial["options"], "--marker-map", "vicon"], capsys)
+    assert code == 2 and "marker map vicon: no such file, nor a shipped map (shipped: plug_in_gait, schreiber2019)" in err
 
 
 def test_c3d_and_data_or_fast_trial_are_refused(own_trial, tmp_path: Path, capsys) -> None:
@@ -202,6 +208,58 @@ def test_the_shipped_identity_map_covers_the_marker_set() -> None:
     from ioc.paths import models_dir
 
     assert read_marker_map(models_dir() / "marker_maps" / "schreiber2019.json") == {m: m for m in marker_set()}
+
+
+def test_a_plug_in_gait_subset_gives_a_reference(tmp_path: Path, capsys, monkeypatch) -> None:
+    """s05 with only the 27 markers Plug-in Gait shares with the set, under their Plug-in Gait labels."""
+    from ioc.paths import models_dir
+
+    pig_map = models_dir() / "marker_maps" / "plug_in_gait.json"
+    pig = json.loads(pig_map.read_text())
+    subject = get_subject(SUBJECT)
+    files = {}
+    for trial in ("static", "normal"):
+        c3d = ezc3d.c3d(str(subject.trial_path(trial)))
+        labels = c3d["parameters"]["POINT"]["LABELS"]["value"]
+        c3d["parameters"]["POINT"]["LABELS"]["value"] = [
+            pig.get(label.split(":")[-1].strip(), f"UNMAPPED{i}") for i, label in enumerate(labels)]
+        files[trial] = tmp_path / f"{trial}.c3d"
+        c3d.write(str(files[trial]))
+    monkeypatch.delenv(STUDY_ENV, raising=False)
+    code, out, err = _run(["reference", "--subject", SUBJECT, "--json"], capsys)
+    full = json.loads(out)
+    code, out, err = _run(["reference", "--c3d", str(files["normal"]), "--static", str(files["static"]),
+                           "--height", str(subject.height_m), "--mass", str(subject.mass_kg), "--sex",
+                           subject.gender, "--marker-map", "plug_in_gait", "--json"], capsys)
+    assert code == 0, err
+    sparse = json.loads(out)
+    assert sparse["absent_markers"] == [] and code == 0
+    assert sparse["marker_rms_mm"]["median"] < 10.0
+    # Measured: 3.9 deg at most (hip rotation, ankle dorsiflexion), hip and knee flexion within 1.2 deg.
+    for angle, rom in full["rom_deg"].items():
+        assert sparse["rom_deg"][angle] == pytest.approx(rom, abs=5.0), angle
+        if angle.startswith(("hip", "knee")) and angle.endswith("_flexion"):
+            assert sparse["rom_deg"][angle] == pytest.approx(rom, abs=1.5), angle
+
+
+def test_estimated_medial_landmarks_land_near_the_real_ones() -> None:
+    from ioc.mocap.c3d import read_trial
+    from ioc.mocap.scaling import estimated_landmarks
+    from ioc.mocap.subjects import load_subjects
+
+    errors = {"FME": [], "TAM": [], "HME": []}
+    for subject in load_subjects():
+        static = read_trial(subject.trial_path("static"), require_events=False)
+        markers = {k: np.nanmean(v, axis=0) for k, v in static.markers.items()}
+        sparse = {k: v for k, v in markers.items() if k[2:] not in ("FME", "TAM", "HME", "FM1", "FM5", "HM5")}
+        estimated = estimated_landmarks(sparse, subject.height_m, subject.id)
+        assert set(estimated) == {f"{s}_{m}" for s in "RL" for m in ("FME", "TAM", "HME", "FM1", "FM5", "HM5")}
+        for name in errors:
+            errors[name] += [np.linalg.norm(estimated[f"{s}_{name}"] - markers[f"{s}_{name}"]) for s in "RL"]
+    # Measured means over the 36 sides: 22, 20 and 21 mm (the distance between the twins: 135, 95, 85 mm).
+    for name, mean_m in (("FME", 0.025), ("TAM", 0.025), ("HME", 0.025)):
+        assert np.mean(errors[name]) < mean_m, name
+    assert estimated_landmarks(markers, 1.8, "full") == {}
 
 
 @pytest.mark.slow

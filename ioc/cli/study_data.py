@@ -28,9 +28,9 @@ def add_own_trial_arguments(p: argparse.ArgumentParser, who: argparse._MutuallyE
     own.add_argument("--height", type=float, metavar="M", help="the subject's height in metres")
     own.add_argument("--mass", type=float, metavar="KG", help="the subject's mass in kilograms")
     own.add_argument("--sex", choices=("m", "f"), help="the subject's sex (selects the model's mass distribution)")
-    own.add_argument("--marker-map", metavar="MAP.json",
-                     help="a JSON object from this toolkit's marker names to your files' labels (default: your "
-                          "labels are the toolkit's; maps in models/marker_maps/)")
+    own.add_argument("--marker-map", metavar="MAP",
+                     help="a JSON file mapping this toolkit's marker names to your files' labels, or a shipped map: "
+                          "plug_in_gait, schreiber2019 (default: your labels are the toolkit's)")
     own.add_argument("--trial-name", metavar="NAME",
                      help="the name the trial goes by in outputs and the cache (default: the c3d file's name)")
     add_data_argument(p)
@@ -59,8 +59,10 @@ def select_data(args: argparse.Namespace) -> None:
     from ioc.mocap.own_trial import trial_name, write_trial_study
 
     args.subject = trial_name(Path(args.c3d), args.trial_name)
+    from ioc.mocap.marker_map import marker_map_path
+
     study = write_trial_study(Path(args.c3d), Path(args.static), args.height, args.mass, args.sex,
-                              Path(args.marker_map) if args.marker_map else None, args.subject)
+                              marker_map_path(args.marker_map) if args.marker_map else None, args.subject)
     os.environ[STUDY_ENV] = str(study)
     print(f"own trial {args.c3d} as subject {args.subject} (study folder {study})", file=sys.stderr)
 

@@ -17,7 +17,9 @@ from ioc.paths import models_dir
 MarkerMap = dict[str, str]  # toolkit marker -> file label
 
 # What the scaling and the static pose (ioc.mocap.scaling) read, per segment and why: a marker
-# set or map without one of these cannot calibrate the model. The other markers only help the IK.
+# set or map without one of these cannot calibrate the model. The medial twins (FME, TAM, HME)
+# and the fifth metatarsal and metacarpal heads are used when present and estimated when not
+# (scaling.estimated_landmarks); the other markers only help the IK.
 STATIC_LANDMARKS: dict[str, tuple[tuple[str, ...], str]] = {
     "pelvis": (("R_IAS", "L_IAS", "R_IPS", "L_IPS"), "the pelvic frame and the hip centres"),
     "thorax": (("CV7", "SJN", "SXS", "TV10"), "the thorax axes and the cervical joint"),
@@ -25,13 +27,13 @@ STATIC_LANDMARKS: dict[str, tuple[tuple[str, ...], str]] = {
         f"{side}_{segment}": (tuple(f"{s}_{m}" for m in markers), why)
         for side, s in (("right", "R"), ("left", "L"))
         for segment, markers, why in (
-            ("thigh", ("FLE", "FME"), "the knee centre and axis"),
-            ("shank", ("FAL", "TAM"), "the ankle centre and axis"),
-            ("foot", ("FCC", "FM1", "FM5"), "the heel and toe contact points and the foot's direction"),
+            ("thigh", ("FLE",), "the knee centre"),
+            ("shank", ("FAL",), "the ankle centre"),
+            ("foot", ("FCC", "FM2"), "the heel and toe contact points, the foot's direction and the gait events"),
             ("clavicle", ("SAE",), "the shoulder centre"),
-            ("upperarm", ("HLE", "HME"), "the elbow centre and axis"),
+            ("upperarm", ("HLE",), "the elbow centre"),
             ("forearm", ("RSP", "UHE"), "the wrist centre and the forearm's axis"),
-            ("hand", ("HM2", "HM5"), "the hand's axis"),
+            ("hand", ("HM2",), "the hand's axis"),
         )
     },
 }
@@ -41,6 +43,18 @@ STATIC_LANDMARKS: dict[str, tuple[tuple[str, ...], str]] = {
 def marker_set() -> dict[str, dict]:
     """The marker set: marker -> {segment, weight} (models/marker_set.json)."""
     return json.loads((models_dir() / "marker_set.json").read_text())["markers"]
+
+
+def marker_map_path(given: str) -> Path:
+    """A marker map file: the path given, or the shipped map of that name (e.g. 'plug_in_gait')."""
+    path = Path(given).expanduser()
+    shipped = models_dir() / "marker_maps" / f"{given}.json"
+    if not path.is_file() and shipped.is_file():
+        return shipped
+    if not path.is_file():
+        names = sorted(p.stem for p in (models_dir() / "marker_maps").glob("*.json"))
+        raise DataFileError(f"marker map {given}: no such file, nor a shipped map (shipped: {', '.join(names)})")
+    return path
 
 
 def read_marker_map(path: Path) -> MarkerMap:

@@ -243,10 +243,68 @@ class SubjectModel:
         return cls.from_dict(json.loads(Path(path).read_text()))
 
 
+# Distance of each medial landmark from its lateral twin, per metre of height: the means over the
+# 36 sides of the shipped static trials (SD in brackets, in mm at 1.75 m).
+KNEE_WIDTH_PER_HEIGHT = 0.0769  # FLE-FME (13.6)
+ANKLE_WIDTH_PER_HEIGHT = 0.0541  # FAL-TAM (3.6)
+ELBOW_WIDTH_PER_HEIGHT = 0.0485  # HLE-HME (10.8)
+# Under 10 degrees of elbow flexion the arm's plane is too ill-defined to give the elbow's axis.
+_BENT_ARM_SIN = np.sin(np.radians(10.0))
+
+
+def estimated_landmarks(markers: dict[str, np.ndarray], height_m: float, source: str) -> dict[str, np.ndarray]:
+    """Medial landmarks a sparse marker set (e.g. Plug-in Gait) lacks, placed from their lateral twins.
+
+    Each is its lateral twin moved medially by the width above along an estimate of the joint's
+    medio-lateral axis, made perpendicular to the segment: for the knee, the mean of the pelvis's
+    and the foot's (across the heel-to-second-metatarsal line) medio-lateral axes; for the ankle,
+    the foot's; for the elbow, the normal of the shoulder-elbow-wrist plane, or the thorax's axis
+    when the arm hangs straight. On the 36 sides of the shipped static trials these axes are 5.6,
+    8.4 and 11.9 degrees from the epicondyle and malleolus axes on average. Without the first and
+    fifth metatarsal heads the second stands for their midpoint; without the fifth metacarpal
+    head the second alone gives the hand's axis.
+    """
+    lm = _Landmarks(markers, source)
+    out: dict[str, np.ndarray] = {}
+    hips = hip_centres(lm)
+    _, pelvis, _, _ = pelvic_frame(lm)
+    _, thorax_right = thorax_axes(lm)
+
+    def medial(lateral_name: str, proximal: np.ndarray, axis: np.ndarray, width: float) -> np.ndarray:
+        lateral = lm(lateral_name, "")
+        along = _unit(lateral - proximal)
+        axis = _unit(axis - np.dot(axis, along) * along)
+        return lateral - width * height_m * axis
+
+    for side, s in SIDES:
+        outward = -pelvis[:, 1] if side == "right" else pelvis[:, 1]
+        heel, toe = lm(f"{s}_FCC", f"{side}_foot"), lm(f"{s}_FM2", f"{side}_foot")
+        foot = _unit(np.cross((toe - heel) * [1.0, 1.0, 0.0], [0.0, 0.0, 1.0]))
+        foot *= np.sign(np.dot(foot, outward))
+        if f"{s}_FME" not in lm.markers:
+            out[f"{s}_FME"] = medial(f"{s}_FLE", hips[side], outward + foot, KNEE_WIDTH_PER_HEIGHT)
+        if f"{s}_TAM" not in lm.markers:
+            out[f"{s}_TAM"] = medial(f"{s}_FAL", lm(f"{s}_FLE", f"{side}_thigh"), foot, ANKLE_WIDTH_PER_HEIGHT)
+        if f"{s}_FM1" not in lm.markers or f"{s}_FM5" not in lm.markers:
+            out[f"{s}_FM1"] = out[f"{s}_FM5"] = toe
+        if f"{s}_HME" not in lm.markers:
+            shoulder, elbow = lm(f"{s}_SAE", f"{side}_clavicle"), lm(f"{s}_HLE", f"{side}_upperarm")
+            wrist = _mid(lm(f"{s}_RSP", f"{side}_forearm"), lm(f"{s}_UHE", f"{side}_forearm"))
+            outward_arm = thorax_right if side == "right" else -thorax_right
+            normal = np.cross(elbow - shoulder, wrist - elbow)
+            bent = np.linalg.norm(normal) > _BENT_ARM_SIN * np.linalg.norm(elbow - shoulder) * np.linalg.norm(wrist - elbow)
+            axis = normal * np.sign(np.dot(normal, outward_arm)) if bent else outward_arm
+            out[f"{s}_HME"] = medial(f"{s}_HLE", shoulder, axis, ELBOW_WIDTH_PER_HEIGHT)
+        if f"{s}_HM5" not in lm.markers:
+            out[f"{s}_HM5"] = lm(f"{s}_HM2", f"{side}_hand")
+    return out
+
+
 def calibrate(subject: str, height_m: float, mass_kg: float, gender: str,
               static_markers: dict[str, np.ndarray], source: str) -> SubjectModel:
     """Scale the model to the static trial's markers and calibrate every marker's offset."""
-    lm = _Landmarks(static_markers, source)
+    estimated = estimated_landmarks(static_markers, height_m, source)
+    lm = _Landmarks({**static_markers, **estimated}, source)
     params = scale_parameters(height_m, mass_kg, gender, lm)
     model = build_human_model(params)
     points, centre_targets, axes, axis_targets = _static_targets(model, lm)
@@ -257,7 +315,7 @@ def calibrate(subject: str, height_m: float, mass_kg: float, gender: str,
     pin.forwardKinematics(model, data, q)
     markers = {}
     for name, spec in marker_set().items():
-        if name not in lm.markers:
+        if name not in lm.markers or name in estimated:
             continue
         oMi = data.oMi[model.getJointId(SEGMENT_JOINT[spec["segment"]])]
         markers[name] = {

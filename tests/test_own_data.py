@@ -109,6 +109,10 @@ def test_a_study_folder_is_listed_and_its_map_used(own_trial, tmp_path: Path, ca
     monkeypatch.setenv(STUDY_ENV, str(study))
     assert get_subject("p01").marker_map == own_trial["map"]
     monkeypatch.delenv(STUDY_ENV)
+    code, out, err = _run(["subjects", "--data", str(study), "--cohort", "own", "--json"], capsys)
+    assert code == 0 and [row["id"] for row in json.loads(out)] == ["p01"]
+    code, out, err = _run(["subjects", "--data", str(study), "--cohort", "paper9"], capsys)
+    assert code == 2 and "unknown cohort 'paper9': the cohorts of" in err and "are all, own" in err
     code, out, err = _run(["reference", "--data", str(study), "--subject", "p01", "--trial", "fast"], capsys)
     assert code == 2 and "subject p01 has no fast trial" in err
 

@@ -29,7 +29,7 @@ def test_cohorts():
     assert [s.id for s in cohort("paper9")] == EXPECTED_IDS[:9]
     assert [s.id for s in cohort("extra")] == EXPECTED_IDS[9:]
     assert len(cohort("all")) == 18
-    with pytest.raises(IocError, match="valid cohorts are paper9, extra, all"):
+    with pytest.raises(IocError, match=r"unknown cohort 'nobody': the cohorts of .*participants.csv are all, paper9, extra"):
         cohort("nobody")
 
 

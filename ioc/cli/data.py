@@ -10,7 +10,7 @@ from ioc.cli.common import add_cluster_arguments, add_command, print_json, write
 from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
 from ioc.errors import IocError
 from ioc.mocap import EVENT_SOURCES
-from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, Subject, cohort, get_subject
+from ioc.mocap.subjects import WALKING_TRIALS, Subject, cohort, get_subject
 
 
 def _format_table(subjects: list[Subject]) -> str:
@@ -64,7 +64,8 @@ def add_subjects(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("subjects", nargs="*", metavar="SUBJECT", help="subject ids (default: all)")
     p.add_argument(
-        "--cohort", choices=COHORTS, help="list one cohort (paper9: s01..s09, extra: s10..s18)"
+        "--cohort", metavar="COHORT", help="list one cohort (paper9: s01..s09, extra: s10..s18; with --data, a "
+                                           "cohort of its participants.csv)"
     )
     p.add_argument("--json", action="store_true", help="print a JSON list to stdout")
     add_data_argument(p)
@@ -165,7 +166,7 @@ def add_reference(subparsers: argparse._SubParsersAction) -> None:
     )
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--subject", help="subject id, e.g. s07")
-    who.add_argument("--cohort", choices=COHORTS, help="every subject of a cohort, as Dask tasks")
+    who.add_argument("--cohort", metavar="COHORT", help="every subject of a cohort, as Dask tasks (paper9, extra, all; with --data, all or a cohort of its participants.csv)")
     add_own_trial_arguments(p, who)
     p.add_argument("--trial", default="normal", choices=(*WALKING_TRIALS, "both"),
                    help="walking trial (both: normal and fast, with --cohort)")

@@ -8,7 +8,7 @@ import sys
 from ioc.cli.common import add_cluster_arguments, add_command, count, print_json, write_out
 from ioc.cli.simulate import add_simulate_arguments, cmd_simulate
 from ioc.cli.study_data import add_data_argument
-from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, get_subject
+from ioc.mocap.subjects import WALKING_TRIALS, get_subject
 
 
 def add_dev(subparsers: argparse._SubParsersAction) -> None:
@@ -139,7 +139,7 @@ def _add_events(subparsers: argparse._SubParsersAction) -> None:
         "marked in the c3d: error in ms by kind and source (plate or kinematics).",
         ("ioc dev events", "ioc dev events --cohort paper9 --trial normal --out results/events"),
     )
-    p.add_argument("--cohort", default="all", choices=COHORTS, help="the subjects whose trials are checked")
+    p.add_argument("--cohort", default="all", metavar="COHORT", help="the subjects whose trials are checked")
     p.add_argument("--trial", default="both", choices=(*WALKING_TRIALS, "both"), help="walking trials checked")
     p.add_argument("--out", help="directory for event_errors.csv (one row per marked event) and event_summary.csv")
     p.add_argument("--json", action="store_true", help="print the summary as JSON")

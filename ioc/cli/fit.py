@@ -9,7 +9,7 @@ import sys
 from forward.weights import COST_NAMES
 from ioc.cli.common import add_cluster_arguments, add_command, count, print_json, write_out
 from ioc.cli.study_data import add_own_trial_arguments
-from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, cohort, get_subject
+from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
 from ioc.estimators.names import FIT_METHODS, WEIGHTS_PER
 
 
@@ -157,7 +157,7 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     )
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--subject", help="subject id, e.g. s07")
-    who.add_argument("--cohort", choices=COHORTS, help="fit every subject of a cohort, in parallel")
+    who.add_argument("--cohort", metavar="COHORT", help="fit every subject of a cohort, in parallel (paper9, extra, all; with --data, all or a cohort of its participants.csv)")
     add_own_trial_arguments(p, who)
     p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="the walking trial fitted")
     p.add_argument("--method", default="both", choices=FIT_METHODS,

@@ -7,7 +7,7 @@ import sys
 
 from ioc.cli.common import add_cluster_arguments, add_command, count, knot_length_s, print_json, write_out
 from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
-from ioc.mocap.subjects import COHORTS, WALKING_TRIALS, cohort, get_subject
+from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
 
 
 def _print_simulation(report: dict) -> None:
@@ -158,7 +158,7 @@ def add_report(subparsers: argparse._SubParsersAction) -> None:
         "subject's physical checks. Exit status 3 if a subject's solve does not converge.",
         ("ioc report --cohort paper9 --out results/paper9", "ioc report --subjects s02 s07 --trial fast"),
     )
-    p.add_argument("--cohort", default="paper9", choices=COHORTS, help="the subjects to simulate")
+    p.add_argument("--cohort", default="paper9", metavar="COHORT", help="the subjects to simulate (paper9, extra, all; with --data, all or a cohort of its participants.csv)")
     p.add_argument("--subjects", nargs="+", metavar="SUBJECT", help="these subjects instead of a cohort")
     p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
     p.add_argument("--weights", default="paper", help="weight set or JSON file (as for simulate)")

@@ -170,8 +170,10 @@ def get_subject(subject_id: str) -> Subject:
 
 
 def cohort(name: str) -> list[Subject]:
-    """Return the subjects of a cohort: 'paper9' (s01..s09), 'extra' (s10..s18) or 'all'."""
-    if name not in COHORTS:
-        raise IocError(f"unknown cohort {name!r}: valid cohorts are {', '.join(COHORTS)}")
+    """Return the subjects of a cohort: 'all', or those whose cohort column is name ('paper9': s01..s09, 'extra': s10..s18)."""
     subjects = load_subjects()
+    names = ["all", *dict.fromkeys(s.cohort for s in subjects if s.cohort)]
+    if name not in names:
+        raise IocError(f"unknown cohort {name!r}: the cohorts of {dataset_dir() / 'participants.csv'} are "
+                       f"{', '.join(names)}")
     return subjects if name == "all" else [s for s in subjects if s.cohort == name]

@@ -1,7 +1,7 @@
 """Foot strikes and foot offs of a walking trial whose c3d has none marked.
 
 Foot strikes come from the force plates where a foot lands on one: the vertical force crossing
-`PLATE_STRIKE_N` upwards with the centre of pressure under that foot's heel-toe line. Elsewhere,
+`PLATE_THRESHOLD_N` upwards with the centre of pressure under that foot's heel-toe line. Elsewhere,
 and for every foot off, they come from the foot markers relative to the sacrum along the walking
 direction (Zeni, Richards & Higginson 2008): a strike at the heel's most forward excursion, a
 foot off at the toe's most backward one, each corrected by the lag its extremum has behind the
@@ -9,7 +9,7 @@ marked events of the 36 shipped trials (`ioc dev events` measures it).
 
 Foot offs are not taken from the plates: in the shipped trials a plate's unloading leads the
 marked foot off by 19 ms on average and by up to 92 ms (a foot rolling off the plate's edge,
-the plates' signals zeroed below 50 N), against 10 ms and 51 ms for the kinematics.
+the plates' signals zeroed below 50 N), against 7 ms and 41 ms for the kinematics.
 """
 
 from __future__ import annotations
@@ -20,14 +20,10 @@ from scipy.signal import find_peaks
 from ioc.errors import DataFileError
 from ioc.mocap.c3d import GaitEvent, Trial
 from ioc.mocap.filtering import butter_zero_lag
-from ioc.mocap.phases import distance_to_segment
+from ioc.mocap.phases import PLATE_REACH_M, PLATE_THRESHOLD_N, crossing, distance_to_segment
 
-# Above any plate noise and below the 50 N the shipped plates are zeroed under: the crossing
-# marks the loading within a frame (3 ms after the marked strikes on average, 24 ms at most).
-PLATE_STRIKE_N = 20.0
-# Horizontal distance of the centre of pressure from a foot's heel-toe line within which the
-# plate carries that foot.
-PLATE_REACH_M = 0.10
+# A strike is the plate's loading through phases.PLATE_THRESHOLD_N (3 ms after the marked
+# strikes on average, 24 ms at most), its centre of pressure within phases.PLATE_REACH_M of the foot.
 # A plate strike and a kinematic strike of the same foot closer than this are the same strike.
 SAME_EVENT_S = 0.2
 # The extremum of Zeni's signals precedes the marked event by these, on the 36 shipped trials.
@@ -97,14 +93,13 @@ def _extrema(trial: Trial, signal: np.ndarray) -> list[float]:
 
 
 def _plate_strikes(trial: Trial, markers: dict[str, np.ndarray]) -> list[GaitEvent]:
-    """Upward crossings of PLATE_STRIKE_N whose centre of pressure lies under a foot."""
-    dt = 1.0 / trial.rate_hz
+    """Upward crossings of PLATE_THRESHOLD_N whose centre of pressure lies under a foot."""
     strikes = []
     for plate in trial.plates:
         fz = plate.force_n[:, 2]
-        loaded = fz > PLATE_STRIKE_N
+        loaded = fz > PLATE_THRESHOLD_N
         for frame in np.flatnonzero(~loaded[:-1] & loaded[1:]):
-            time = trial.time_s[frame] + (PLATE_STRIKE_N - fz[frame]) / (fz[frame + 1] - fz[frame]) * dt
+            time = crossing(trial.time_s, fz, frame, PLATE_THRESHOLD_N)
             cop = plate.cop_m[frame + 1, :2]
             for side, prefix in _SIDES:
                 heel = markers[HEEL.format(side=prefix)][frame + 1, :2]

@@ -206,7 +206,7 @@ def _first_down(
     # The level is a percentile of these frames, so some of them are down.
     before = frames[int(np.argmax(down))] - 1
     if z[before] > threshold:
-        return max(start_s, _crossing(time_s, z, before, threshold))
+        return max(start_s, crossing(time_s, z, before, threshold))
     # Already within the tolerance at the strike but still landing: the middle of what is left of
     # the descent, rather than the strike itself, which would make the phase vanish.
     level = threshold - tolerance_m
@@ -214,7 +214,7 @@ def _first_down(
     below = np.flatnonzero(z[frames] <= halfway)
     if below.size == 0 or below[0] == 0:
         return start_s  # a flat-foot landing: the order check reports it
-    return _crossing(time_s, z, frames[below[0]] - 1, halfway)
+    return crossing(time_s, z, frames[below[0]] - 1, halfway)
 
 
 def _last_up(
@@ -225,10 +225,10 @@ def _last_up(
     last = frames[len(down) - 1 - int(np.argmax(down[::-1]))]
     if last + 1 == len(z) or z[last + 1] <= threshold:
         return stop_s  # still down at the toe off: the order check reports it
-    return min(stop_s, _crossing(time_s, z, last, threshold))
+    return min(stop_s, crossing(time_s, z, last, threshold))
 
 
-def _crossing(time_s: np.ndarray, signal: np.ndarray, frame: int, level: float) -> float:
+def crossing(time_s: np.ndarray, signal: np.ndarray, frame: int, level: float) -> float:
     """Sub-frame time where the signal crosses level between frame and frame + 1 (linear)."""
     fraction = (level - signal[frame]) / (signal[frame + 1] - signal[frame])
     return float(time_s[frame] + fraction * (time_s[frame + 1] - time_s[frame]))
@@ -298,7 +298,7 @@ def _plate_time(
         for frame in np.flatnonzero(loaded[1:] != loaded[:-1]):
             if loaded[frame + 1] != (event.kind == "strike"):
                 continue
-            t = _crossing(time_s, fz, frame, PLATE_THRESHOLD_N)
+            t = crossing(time_s, fz, frame, PLATE_THRESHOLD_N)
             carrier = frame + 1 if event.kind == "strike" else frame  # the loaded frame
             reach = distance_to_segment(plate.cop_m[carrier, :2], heel[carrier], toe[carrier])
             if abs(t - event.time_s) <= PLATE_MATCH_S and reach <= PLATE_REACH_M:

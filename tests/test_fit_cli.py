@@ -27,7 +27,7 @@ def _cached_fits() -> set[Path]:
     (("--subject", "s99"), "unknown subject 's99'"),
     (("--subject", "s02", "--method", "newton"), "invalid choice: 'newton'"),
     (("--subject", "s02", "--cohort", "paper9"), "not allowed with argument"),
-    ((), "one of the arguments --subject --cohort --c3d is required"),
+    ((), "one of the arguments --subject --cohort --c3d --trc is required"),
     (("--subject", "s02", "--test-trial", "normal"), "a test trial must be one the fit never sees"),
     (("--subject", "s02", "--method", "single_level"), "invalid choice: 'single_level'"),
     (("--subject", "s02", "--weights-per", "phases"), "invalid choice: 'phases' (choose from 'cycle', 'phase')"),

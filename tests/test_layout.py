@@ -77,7 +77,7 @@ def test_the_forward_problem_never_imports_the_inverse_one() -> None:
 
 
 # ioc's subpackages in import order: each may import those before it, never one after it.
-LAYERS = ("ioc.mocap", "ioc.simulation", "ioc.estimators", "ioc.study", "ioc.outputs", "ioc.cli")
+LAYERS = ("ioc.osim", "ioc.mocap", "ioc.simulation", "ioc.estimators", "ioc.study", "ioc.outputs", "ioc.cli")
 
 
 def _layer(module: str) -> int | None:

@@ -74,7 +74,7 @@ def add_subjects(subparsers: argparse._SubParsersAction) -> None:
 
 def _event_sources(events: list[dict]) -> str:
     """How many events came from where, e.g. '7 marked in the c3d' or '3 from the plates, 8 from the markers'."""
-    words = {"c3d": "marked in the c3d", "plate": "from the plates", "kinematics": "from the markers"}
+    words = {"c3d": "marked in the c3d", "file": "from the events file", "plate": "from the plates", "kinematics": "from the markers"}
     counts = {source: sum(e["source"] == source for e in events) for source in words}
     return ", ".join(f"{n} {words[source]}" for source, n in counts.items() if n) or "none"
 

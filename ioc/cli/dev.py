@@ -19,7 +19,7 @@ def add_dev(subparsers: argparse._SubParsersAction) -> None:
         ("ioc dev bench", "ioc dev results --report results/paper9 --fit results/s07-fit"),
     )
     dev = p.add_subparsers(dest="dev_command", metavar="<command>", required=True)
-    for add in (_add_bench, _add_events, _add_validate, _add_simulate, _add_results):
+    for add in (_add_bench, _add_events, _add_opensim_check, _add_validate, _add_simulate, _add_results):
         add(dev)
 
 
@@ -145,6 +145,64 @@ def _add_events(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--json", action="store_true", help="print the summary as JSON")
     add_data_argument(p)
     p.set_defaults(func=_cmd_events)
+
+
+def _cmd_opensim_check(args: argparse.Namespace) -> int:
+    import json
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    from ioc.mocap.pipeline import build_reference
+    from ioc.mocap.reference import ReferenceOptions
+    from ioc.osim.isolated import call, check_available
+    from ioc.outputs.opensim import write_export
+    from ioc.storage.atomic import write_directory
+    from ioc.study import opensim_check as check
+
+    check_available()
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="ioc-opensim-check-") as scratch:
+        for subject in args.subjects:
+            print(f"{subject}: exporting, then OpenSim's IK and ID on the files...", file=sys.stderr)
+            ref = build_reference(get_subject(subject).id, args.trial)
+            folder = Path(args.out) / subject if args.out else Path(scratch) / subject
+            write_directory(folder, lambda staging: call(write_export, subject, args.trial, ReferenceOptions(), staging))
+            model, ik, dyn = (call(f, folder, subject, args.trial)
+                              for f in (check.model_agreement, check.ik_agreement, check.id_agreement))
+            read_back = subprocess.run([sys.executable, "-m", "ioc", *check.read_back_command(folder), "--json"],
+                                       capture_output=True, text=True, check=True)
+            trip = check.round_trip(ref.summary(), json.loads(read_back.stdout))
+            rows.append({"subject": subject, "model": model, "ik": {k: v for k, v in ik.items() if k != "rms_deg"},
+                         "id": {k: v for k, v in dyn.items() if k != "percent_of_range"}, "round_trip": trip})
+    if args.json:
+        print_json(rows)
+        return 0
+    for r in rows:
+        m, ik, dyn, trip = r["model"], r["ik"], r["id"], r["round_trip"]
+        print(f"{r['subject']}: mass error {m['total_mass_error_kg']:.1e} kg (bodies {m['body_mass_error_kg']:.1e} kg), "
+              f"centres of mass {m['centre_error_m']:.1e} m, markers {1e3 * m['marker_error_m']:.1e} mm\n"
+              f"  IK: lower-limb max RMS {ik['lower_limb_max_rms_deg']:.2f} deg ({ik['worst_lower_limb']}), "
+              f"median {ik['median_rms_deg']:.2f} deg, marker RMS within {1e3 * ik['marker_rms_difference_m']:.2f} mm\n"
+              f"  ID: worst {dyn['max_percent']:.2f} % of its range ({dyn['worst']})\n"
+              f"  .trc/.mot read back: ROM within {trip['max_rom_difference_deg']:.1e} deg")
+    return 0
+
+
+def _add_opensim_check(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc dev opensim-check`."""
+    p = add_command(
+        subparsers, "opensim-check", "OpenSim as the judge of ioc export: its model, IK, ID and the read-back",
+        "Export each subject's reference as OpenSim files, then compare with ours: the model's masses, "
+        "centres of mass and markers; OpenSim's InverseKinematicsTool and InverseDynamicsTool run on the "
+        "files; and `ioc reference --trc` on them against the c3d's reference. Needs gait-ioc[opensim].",
+        ("ioc dev opensim-check", "ioc dev opensim-check --subjects s07 --out results/opensim"),
+    )
+    p.add_argument("--subjects", nargs="+", default=["s07", "s13"], metavar="SUBJECT", help="subjects checked")
+    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
+    p.add_argument("--out", help="keep each subject's files and OpenSim's results in DIR/<subject>")
+    p.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    p.set_defaults(func=_cmd_opensim_check)
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:

@@ -17,6 +17,7 @@ from forward.threads import OPENMP_ONE_THREAD
 from ioc.cli.common import HelpFormatter
 from ioc.cli.data import add_reference, add_subjects
 from ioc.cli.dev import add_dev
+from ioc.cli.export import add_export
 from ioc.cli.fit import add_fit
 from ioc.cli.simulate import add_report, add_simulate
 from ioc.cli.study_data import select_data
@@ -49,6 +50,7 @@ examples:
   ioc fit --subject s07                  fit the six weights to s07's normal walking
   ioc simulate --subject s02 --out r/    the paper's gait for s02, tables and figures
   ioc report --cohort paper9             Table I over the paper's nine subjects
+  ioc export --subject s07 --out s07/    s07's model, trial and moments as OpenSim files
 """
 
 
@@ -61,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {package_version() or 'unknown (not installed)'}")
     subparsers = parser.add_subparsers(dest="command", metavar="<command>", required=True)
-    for add in (add_subjects, add_reference, add_simulate, add_report, add_fit, add_dev):
+    for add in (add_subjects, add_reference, add_simulate, add_report, add_fit, add_export, add_dev):
         add(subparsers)
     return parser
 

@@ -45,7 +45,7 @@ class GaitEvent:
     time_s: float
     side: str
     kind: str
-    source: str = "c3d"  # 'c3d' (marked in the file), 'plate' or 'kinematics' (detected)
+    source: str = "c3d"  # 'c3d' (marked in the c3d), 'file' (an events file), 'plate' or 'kinematics' (detected)
 
 
 @dataclass
@@ -89,27 +89,18 @@ class Trial:
 
 
 def read_trial(path: Path, require_events: bool = True, marker_map: MarkerMap | None = None) -> Trial:
-    """Read a c3d file into a Trial in the world frame (see the module docstring), markers by the map's names."""
+    """Read a c3d file (or an OpenSim .trc, see `ioc.mocap.opensim_trial`) into a Trial in the world frame, markers by the map's names."""
     path = Path(path)
     c3d = _open(path)
     params = c3d["parameters"]
     rate = float(params["POINT"]["RATE"]["value"][0])
     markers_lab = relabel(_read_markers(c3d, path), marker_map, path)
-    markers_lab = _visible_markers(markers_lab, path)
+    markers_lab = visible_markers(markers_lab, path)
     n_frames = c3d["data"]["points"].shape[2]
     wrenches_lab = _read_plates(c3d, path, n_frames)
 
-    up = _up_from_pelvis(markers_lab, path)
-    forward = _walking_direction(markers_lab, up, path)
-    world_from_lab = np.vstack([forward, np.cross(up, forward), up])
-
+    world_from_lab = world_frame(markers_lab, path)
     markers = {name: xyz @ world_from_lab.T for name, xyz in markers_lab.items()}
-    pelvis_z = np.nanmean(np.stack([markers[m][:, 2] for m in PELVIS_MARKERS]))
-    if pelvis_z <= 0.0:
-        raise DataFileError(
-            f"{path}: the pelvis markers are below the floor (mean height {pelvis_z:.2f} m) in "
-            "the frame they define; check that their L_/R_ labels are not swapped."
-        )
     plates = [_plate_in_world(*wrench, world_from_lab) for wrench in wrenches_lab]
 
     first_frame_time_s = _first_frame(c3d) / rate
@@ -131,6 +122,20 @@ def read_trial(path: Path, require_events: bool = True, marker_map: MarkerMap | 
         events=events,
         world_from_lab=world_from_lab,
     )
+
+
+def world_frame(markers_lab: dict[str, np.ndarray], path: Path) -> np.ndarray:
+    """The rotation world_from_lab: x along the walking direction, z up (from the pelvis markers)."""
+    up = _up_from_pelvis(markers_lab, path)
+    forward = _walking_direction(markers_lab, up, path)
+    world_from_lab = np.vstack([forward, np.cross(up, forward), up])
+    pelvis_z = np.nanmean(np.stack([markers_lab[m] @ world_from_lab[2] for m in PELVIS_MARKERS]))
+    if pelvis_z <= 0.0:
+        raise DataFileError(
+            f"{path}: the pelvis markers are below the floor (mean height {pelvis_z:.2f} m) in "
+            "the frame they define; check that their L_/R_ labels are not swapped."
+        )
+    return world_from_lab
 
 
 def _open(path: Path) -> ezc3d.c3d:
@@ -209,7 +214,7 @@ def _check_plausible(trajectory: np.ndarray, missing: np.ndarray, name: str, pat
         )
 
 
-def _visible_markers(markers: dict[str, np.ndarray], path: Path) -> dict[str, np.ndarray]:
+def visible_markers(markers: dict[str, np.ndarray], path: Path) -> dict[str, np.ndarray]:
     """The markers seen in at least one frame (one never seen, e.g. fallen off, counts as absent); a pelvis mostly unseen is refused."""
     for name in PELVIS_MARKERS:
         xyz = markers.get(name)

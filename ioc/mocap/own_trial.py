@@ -45,17 +45,29 @@ def trial_name(walk: Path, name: str | None) -> str:
 
 
 def write_trial_study(walk: Path, static: Path, height_m: float, mass_kg: float, sex: str,
-                      marker_map: Path | None, name: str) -> Path:
-    """The study folder of one own trial, written to the cache unless the same one is there."""
+                      marker_map: Path | None, name: str, companions: dict[str, Path] | None = None) -> Path:
+    """The study folder of one own trial, written to the cache unless the same one is there.
+
+    companions: for a .trc trial, its ground reactions ('grf') and gait events ('events') files,
+    stored beside it under the names `ioc.mocap.opensim_trial` reads.
+    """
     check_anthropometrics(height_m, mass_kg)
-    for option, path in (("--c3d", walk), ("--static", static)):
+    companions = companions or {}
+    option = "--trc" if Path(walk).suffix.lower() == ".trc" else "--c3d"
+    named = {"grf": "--grf", "events": "--gait-events"}
+    for what, path in ((option, walk), ("--static", static), *((named[k], p) for k, p in companions.items())):
         if not Path(path).is_file():
-            raise DataFileError(f"{option} {path}: no such file")
+            raise DataFileError(f"{what} {path}: no such file")
     # The copies keep the files' names, which the outputs quote.
     walk_name, static_name = Path(walk).name, Path(static).name
     if static_name == walk_name:
         static_name = f"static_{static_name}"
     files = {walk_name: Path(walk), static_name: Path(static)}
+    if companions:
+        from ioc.mocap.opensim_trial import EVENTS_SUFFIX, GRF_SUFFIX, companion
+
+        suffixes = {"grf": GRF_SUFFIX, "events": EVENTS_SUFFIX}
+        files.update({companion(Path(walk_name), suffixes[k]).name: Path(p) for k, p in companions.items()})
     if marker_map is not None:
         read_marker_map(marker_map)  # refused before anything is written
         files[MARKER_MAP_FILE] = Path(marker_map)

@@ -147,7 +147,7 @@ def _cycle_events(events: Sequence[GaitEvent], time_s: np.ndarray, source: str) 
             break
     else:
         found = ", ".join(f"{event.side} {event.kind} {event.time_s:.3f} s" for event in events) or "none"
-        marked = all(event.source == "c3d" for event in events)
+        marked = all(event.source in ("c3d", "file") for event in events)
         remedy = ("Re-mark the foot strikes and foot offs in the c3d, detect them (--events detect)"
                   if marked else "Mark the foot strikes and foot offs in the c3d (--events c3d)")
         raise PhaseDetectionError(

@@ -18,7 +18,8 @@ from ioc.mocap.filtering import (
     filter_configurations,
     filter_plate,
 )
-from ioc.mocap.c3d import PELVIS_MARKERS, Trial, read_trial
+from ioc.mocap.c3d import PELVIS_MARKERS, Trial
+from ioc.mocap.trial_files import read_trial
 from ioc.mocap.events import detect_events
 from ioc.mocap.ik import MarkerIK, rigidity_outliers
 from ioc.mocap.inverse_dynamics import assign_plates, inverse_dynamics, plate_delay_s

@@ -153,7 +153,9 @@ def _rms(x: np.ndarray) -> float:
 def cache_key(subject: Subject, trial: str, options: ReferenceOptions) -> str:
     """Hash of everything the reference depends on: input files, subject row, options, version."""
     h = hashlib.sha256()
-    for path in (subject.trial_path("static"), subject.trial_path(trial)):
+    from ioc.mocap.trial_files import trial_files
+
+    for path in trial_files(subject.trial_path("static")) + trial_files(subject.trial_path(trial)):
         h.update(hashlib.sha256(Path(path).read_bytes()).digest())
     h.update(json.dumps([asdict(subject), trial, asdict(options), PIPELINE_VERSION],
                         sort_keys=True).encode())

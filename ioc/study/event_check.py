@@ -7,7 +7,7 @@ from collections.abc import Iterable
 import numpy as np
 import pandas as pd
 
-from ioc.mocap.c3d import read_trial
+from ioc.mocap.trial_files import read_trial
 from ioc.mocap.events import detect_events
 from ioc.mocap.subjects import Subject
 

@@ -298,10 +298,10 @@ def cached_fit_summary(subject_id: str, trial: str = "normal", options: FitOptio
                        test_trial: str | None = None, nthreads: int = 1) -> dict:
     """A fit's summary from the cache, or fitted now (and cached when it converged)."""
     from ioc.storage.atomic import json_safe
-    from ioc.storage.cache import entry_path, read_json, write_json
+    from ioc.storage.cache import read_json, write_json
 
     options = options or FitOptions()
-    path = entry_path("fit", f"{subject_id}_{trial}_{fit_key(subject_id, trial, options, test_trial)[:20]}.json")
+    path = _fit_path(subject_id, trial, options, test_trial)
     cached = read_json(path)
     if cached is not None:
         return cached
@@ -309,3 +309,17 @@ def cached_fit_summary(subject_id: str, trial: str = "normal", options: FitOptio
     if summary["converged"]:
         write_json(path, json_safe(summary))
     return summary
+
+
+def _fit_path(subject_id: str, trial: str, options: FitOptions, test_trial: str | None):
+    """The cache entry of a fit."""
+    from ioc.storage.cache import entry_path
+
+    return entry_path("fit", f"{subject_id}_{trial}_{fit_key(subject_id, trial, options, test_trial)[:20]}.json")
+
+
+def cached_fit(subject_id: str, trial: str = "normal", options: FitOptions | None = None) -> dict | None:
+    """A fit's summary if the cache holds it (nothing is fitted)."""
+    from ioc.storage.cache import read_json
+
+    return read_json(_fit_path(subject_id, trial, options or FitOptions(), None))

@@ -1,0 +1,182 @@
+"""`ioc export --format opensim`: a reference (and a simulated gait) as files OpenSim opens and runs.
+
+The folder holds model.osim, markers.trc and static.trc, ik.mot, grf.mot + external_loads.xml,
+id.sto, events.csv, and ik_setup.xml / id_setup.xml that run OpenSim's own IK and ID on them.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+
+import numpy as np
+
+from forward.human_model import segment_of_contact
+from ioc.mocap.reference import Reference, ReferenceOptions
+from ioc.osim import to_opensim
+from ioc.osim.files import write_table, write_trc
+from ioc.osim.model import (PELVIS_TRANSLATIONS, build_osim_model, coordinate_names, coordinate_values,
+                             segment_chains)
+from ioc.osim.tools import ground_force_prefix, write_external_loads, write_id_setup, write_ik_setup
+
+FILES = ("model.osim", "markers.trc", "static.trc", "ik.mot", "grf.mot", "external_loads.xml", "id.sto",
+         "events.csv", "subject.json", "ik_setup.xml", "id_setup.xml")
+FEET = ("right", "left")
+
+
+def reference_markers(ref: Reference) -> dict[str, np.ndarray]:
+    """The trial's markers that our IK tracked (world, metres), as recorded: the frames it left out are NaN.
+
+    Unfiltered, so that `ioc reference --trc` on them runs the same pipeline as on the c3d (our IK
+    tracks them after a 6 Hz low-pass, which OpenSim's IK users apply or not as they choose).
+    """
+    from ioc.mocap.trial_files import read_trial
+    from ioc.mocap.subjects import get_subject
+
+    subject = get_subject(ref.subject)
+    trial = read_trial(subject.trial_path(ref.trial), require_events=False, marker_map=subject.marker_map)
+    out = {}
+    for k, name in enumerate(ref.marker_names):
+        xyz = trial.markers[name].copy()
+        xyz[ref.excluded_markers[:, k]] = np.nan
+        out[name] = xyz
+    return out
+
+
+def static_trial(ref: Reference):
+    """The static trial (`ioc.mocap.c3d.Trial`, world frame) as the calibration read it."""
+    from ioc.mocap.trial_files import read_trial
+    from ioc.mocap.subjects import get_subject
+
+    subject = get_subject(ref.subject)
+    return read_trial(subject.trial_path("static"), require_events=False, marker_map=subject.marker_map)
+
+
+def motion_columns(model, q: np.ndarray) -> dict[str, np.ndarray]:
+    """ik.mot's columns: every coordinate, rotations in degrees, translations in metres."""
+    values = coordinate_values(model, q)
+    return {name: v if name in PELVIS_TRANSLATIONS else np.degrees(v) for name, v in values.items()}
+
+
+def ground_reaction_columns(grf: dict[str, dict[str, np.ndarray]]) -> dict[str, np.ndarray]:
+    """grf.mot's columns per foot: force, point of application, free moment (ground frame) and measured."""
+    out = {}
+    for side in FEET:
+        load = grf[side]
+        loaded = np.isfinite(load["cop_m"]).all(axis=1)
+        force = np.where(loaded[:, None], load["force_n"], 0.0)
+        cop = np.where(loaded[:, None], load["cop_m"], 0.0)
+        moment = np.where(loaded[:, None], load["free_moment_nm"], 0.0)
+        prefix = ground_force_prefix(side)
+        for k, axis in enumerate("xyz"):
+            out[f"{prefix}ground_force_v{axis}"] = to_opensim(force)[:, k]
+        for k, axis in enumerate("xyz"):
+            out[f"{prefix}ground_force_p{axis}"] = to_opensim(cop)[:, k]
+        for k, axis in enumerate("xyz"):
+            out[f"{prefix}ground_torque_{axis}"] = to_opensim(moment)[:, k]
+        out[f"{prefix}measured"] = np.asarray(load["measured"], float)
+    return out
+
+
+def joint_moment_columns(model, tau: np.ndarray) -> dict[str, np.ndarray]:
+    """id.sto's columns: each joint coordinate's generalised force, OpenSim's `<coordinate>_moment`."""
+    from ioc.osim.model import coordinates
+
+    out = {}
+    for _, chain in segment_chains(model).values():
+        for c in coordinates(model, chain):
+            out[f"{c.name}_moment"] = c.sign * tau[:, model.idx_vs[model.getJointId(c.joint)]]
+    return out
+
+
+def _write_events(path: Path, events: list[dict]) -> None:
+    with path.open("w", newline="", encoding="utf-8") as f:
+        writer = csv.DictWriter(f, fieldnames=("time_s", "side", "kind", "source"))
+        writer.writeheader()
+        for event in events:
+            writer.writerow({k: event[k] for k in writer.fieldnames})
+
+
+def _write_subject(path: Path, ref: Reference) -> None:
+    """subject.json: who the files are of, and what `ioc reference --trc` needs to read them back."""
+    from ioc.mocap.subjects import get_subject
+
+    subject = get_subject(ref.subject)
+    sex = {"M": "m", "W": "f"}[subject.sex]
+    payload = {"subject": subject.id, "trial": ref.trial, "source": ref.source, "height_m": subject.height_m,
+               "mass_kg": subject.mass_kg, "sex": sex,
+               "read_back": f"ioc reference --trc markers.trc --grf grf.mot --gait-events events.csv --static "
+                            f"static.trc --height {subject.height_m:g} --mass {subject.mass_kg:g} --sex {sex}"}
+    path.write_text(json.dumps(payload, indent=2) + "\n")
+
+
+def write_export(subject_id: str, trial: str, options: ReferenceOptions, folder: Path, units: str = "mm",
+                 solution=None) -> None:
+    """The export of a subject's reference (and of a solved gait) into folder; run it through `ioc.osim.isolated.call`."""
+    from ioc.mocap.pipeline import build_reference
+
+    ref = build_reference(subject_id, trial, options)
+    write_reference_files(ref, folder, units)
+    if solution is not None:
+        write_simulation_files(ref.model(), solution, float(ref.cycle["start_s"]), folder)
+
+
+def write_reference_files(ref: Reference, folder: Path, units: str = "mm") -> None:
+    """Every file of FILES for one reference, into folder."""
+    from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel
+
+    sm = SubjectModel.from_dict(ref.subject_model)
+    model = ref.model()
+    build_osim_model(model, sm.markers, f"{ref.subject}_{ref.trial}").printToXML(str(folder / "model.osim"))
+    write_trc(folder / "markers.trc", ref.time_s, ref.rate_hz, reference_markers(ref), units)
+    static = static_trial(ref)
+    write_trc(folder / "static.trc", static.time_s, static.rate_hz, static.markers, units)
+    write_table(folder / "ik.mot", ref.time_s, motion_columns(model, ref.q), "ik", in_degrees=True)
+    write_table(folder / "grf.mot", ref.time_s, ground_reaction_columns(ref.grf), "ground_reactions")
+    write_table(folder / "id.sto", ref.time_s, joint_moment_columns(model, ref.tau), "inverse_dynamics",
+                in_degrees=False)
+    _write_events(folder / "events.csv", ref.cycle.get("events", []))
+    _write_subject(folder / "subject.json", ref)
+    write_external_loads(folder / "external_loads.xml", "grf.mot",
+                         {side: segment_of_contact(f"{side}_heel") for side in FEET})
+    span = (float(ref.time_s[0]), float(ref.time_s[-1]))
+    held = tuple(n for n in coordinate_names(model) if n in LOCKED_JOINTS)
+    write_ik_setup(folder / "ik_setup.xml", "model.osim", "markers.trc", "opensim_ik.mot", span,
+                   {n: sm.markers[n]["weight"] for n in ref.marker_names}, held)
+    write_id_setup(folder / "id_setup.xml", "model.osim", "ik.mot", "external_loads.xml", "opensim_id.sto", span)
+
+
+
+SIMULATION_FILES = ("simulation.mot", "simulation_grf.mot", "simulation_external_loads.xml", "simulation_torques.sto")
+
+
+def write_simulation_files(model, solution, start_s: float, folder: Path) -> None:
+    """A simulated cycle beside the reference: its motion, contact forces (and their loads file), torques.
+
+    The knots' times are shifted to the reference cycle's start, so that in OpenSim's GUI the
+    simulated gait plays over the person's markers. Impulse knots share their time with the next
+    knot and are left out.
+    """
+    from forward.phase_plan import FOOT_POINTS
+
+    keep = ~solution.mask("impulse")
+    time_s = solution.time_s[keep] + start_s
+    write_table(folder / "simulation.mot", time_s, motion_columns(model, solution.q()[keep]), "simulation",
+                in_degrees=True)
+    paths = solution.point_paths_m(model)
+    columns = {}
+    for point in FOOT_POINTS:
+        force, where = to_opensim(solution.forces_n[point][keep]), to_opensim(paths[point][keep])
+        for stem, values in ((f"{point}_ground_force_v", force), (f"{point}_ground_force_p", where),
+                             (f"{point}_ground_torque_", np.zeros_like(force))):
+            columns.update({f"{stem}{axis}": values[:, k] for k, axis in enumerate("xyz")})
+    write_table(folder / "simulation_grf.mot", time_s, columns, "simulated_contact_forces")
+    write_external_loads(folder / "simulation_external_loads.xml", "simulation_grf.mot",
+                         {point: segment_of_contact(point) for point in FOOT_POINTS})
+    running = solution.mask("running")
+    tau = np.zeros((len(solution.us), model.nv))
+    tau[:, 6:] = np.nan_to_num(solution.us)
+    moments = joint_moment_columns(model, tau)
+    write_table(folder / "simulation_torques.sto", solution.time_s[running] + start_s,
+                {name: v[running] for name, v in moments.items()}, "simulated_torques", in_degrees=False)

@@ -93,6 +93,21 @@ def test_trc_and_grf_read_back_give_the_c3d_reference(exported, capsys) -> None:
     assert trc["residual_force_rms_n"] < 0.1 * trc["body_weight_n"]
 
 
+def test_a_simulated_gait_plays_on_the_exported_model(tmp_path: Path) -> None:
+    from ioc.mocap.pipeline import build_reference
+    from ioc.study.opensim_check import simulation_agreement
+
+    folder = tmp_path / "gait"
+    assert main(["export", "--subject", "s07", "--what", "simulation", "--out", str(folder)]) == 0
+    found = call(simulation_agreement, folder)
+    assert found["knots"] > 100
+    # OpenSim's heel and toe frames sit where the solver applied its contact forces, which push.
+    assert found["contact_point_gap_m"] < 1e-6
+    assert found["min_vertical_force_n"] >= -1e-6
+    weight_n = 9.81 * build_reference("s07").body_mass_kg
+    assert 1.0 < found["peak_total_vertical_force_n"] / weight_n < 2.0
+
+
 def test_trc_keeps_missing_markers_missing(tmp_path: Path) -> None:
     from ioc.osim.files import read_trc, write_trc
 
@@ -106,7 +121,7 @@ def test_trc_keeps_missing_markers_missing(tmp_path: Path) -> None:
     assert np.allclose(np.delete(markers["B"], 2, axis=0), np.delete(xyz + 1.0, 2, axis=0), atol=1e-9)
 
 
-def test_opensim_trial_options_and_files_are_checked(exported, tmp_path: Path, capsys) -> None:
+def test_opensim_trial_options_and_files_are_checked(exported, tmp_path: Path, capsys, monkeypatch) -> None:
     folder = exported["folder"]
     code, _, err = _run(["reference", "--subject", exported["subject"], "--grf", str(folder / "grf.mot")], capsys)
     assert code == 2 and "--grf come with an OpenSim trial: give it with --trc" in err
@@ -122,6 +137,10 @@ def test_opensim_trial_options_and_files_are_checked(exported, tmp_path: Path, c
     assert code == 2 and "no ground reaction columns" in err and "fz" in err
     code, _, err = _run(["reference", "--trc", str(tmp_path / "absent.trc"), *own], capsys)
     assert code == 2 and "--trc" in err and "no such file" in err
+    monkeypatch.setenv("IOC_CACHE_DIR", str(tmp_path / "cache-without-fits"))
+    code, _, err = _run(["export", "--subject", exported["subject"], "--what", "fit", "--out", str(tmp_path / "x")],
+                        capsys)
+    assert code == 2 and "run `ioc fit --subject" in err and not (tmp_path / "x").exists()
 
 
 def test_export_without_opensim_says_how_to_install_it(tmp_path: Path) -> None:

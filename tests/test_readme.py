@@ -24,7 +24,7 @@ def test_the_readme_is_for_users_and_short() -> None:
 def test_the_readme_starts_with_the_two_commands() -> None:
     first = TEXT.split("```")[1]
     install, tests = first.removeprefix("bash\n").strip().splitlines()
-    assert install.startswith("python3 -m venv .venv") and 'pip install -e ".[test]"' in install
+    assert install.startswith("python3 -m venv .venv") and 'pip install -e ".[test,opensim]"' in install
     assert install.endswith("ioc fit --subject s07")
     assert tests == "python -m pytest -q"
 

@@ -45,12 +45,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
     check_available()
     start = time.perf_counter()
     options = ReferenceOptions(events=args.events)
+    weights = None if args.what == "reference" else _gait_weights(args)
     build_reference(args.subject, args.trial, options)  # errors in the data show here, before any file
     solution = None
-    if args.what != "reference":
+    if weights is not None:
         from ioc.simulation.simulate import simulate
 
-        weights = _gait_weights(args)
         at = f"weights {args.weights}" if args.what == "simulation" else "its fitted weights"
         print(f"solving {args.subject}'s gait at {at}...", file=sys.stderr)
         _, solution = simulate(args.subject, args.trial, weights, args.dt, progress=sys.stderr.isatty())

@@ -165,16 +165,16 @@ def write_simulation_files(model, solution, start_s: float, folder: Path) -> Non
     write_table(folder / "simulation.mot", time_s, motion_columns(model, solution.q()[keep]), "simulation",
                 in_degrees=True)
     paths = solution.point_paths_m(model)
+    running = solution.mask("running")  # the knots whose contact forces the solver computed
     columns = {}
     for point in FOOT_POINTS:
-        force, where = to_opensim(solution.forces_n[point][keep]), to_opensim(paths[point][keep])
+        force, where = to_opensim(solution.forces_n[point][running]), to_opensim(paths[point][running])
         for stem, values in ((f"{point}_ground_force_v", force), (f"{point}_ground_force_p", where),
                              (f"{point}_ground_torque_", np.zeros_like(force))):
             columns.update({f"{stem}{axis}": values[:, k] for k, axis in enumerate("xyz")})
-    write_table(folder / "simulation_grf.mot", time_s, columns, "simulated_contact_forces")
+    write_table(folder / "simulation_grf.mot", solution.time_s[running] + start_s, columns, "simulated_contact_forces")
     write_external_loads(folder / "simulation_external_loads.xml", "simulation_grf.mot",
                          {point: segment_of_contact(point) for point in FOOT_POINTS})
-    running = solution.mask("running")
     tau = np.zeros((len(solution.us), model.nv))
     tau[:, 6:] = np.nan_to_num(solution.us)
     moments = joint_moment_columns(model, tau)

@@ -124,3 +124,28 @@ def round_trip(c3d_summary: dict, trc_summary: dict) -> dict:
             "marker_rms_median_difference_mm": abs(c3d_summary["marker_rms_mm"]["median"]
                                                    - trc_summary["marker_rms_mm"]["median"]),
             "residual_force_rms_n": (c3d_summary["residual_force_rms_n"], trc_summary["residual_force_rms_n"])}
+
+
+def simulation_agreement(folder: Path) -> dict:
+    """simulation.mot played on model.osim: its heel and toe frames against the contact points of simulation_grf.mot."""
+    from forward.phase_plan import FOOT_POINTS
+
+    osim = require_opensim()
+    opensim_model = osim.Model(str(folder / "model.osim"))
+    state = opensim_model.initSystem()
+    coordinate_set = opensim_model.getCoordinateSet()
+    motion_time, values = read_table(folder / "simulation.mot")[0], coordinates(folder, "simulation.mot")
+    load_time, loads, _ = read_table(folder / "simulation_grf.mot")
+    knot = {round(t, 9): k for k, t in enumerate(motion_time)}
+    frames = {p: opensim_model.getComponent(f"/bodyset/{p.split('_')[0]}_foot/{p}") for p in FOOT_POINTS}
+    gap_m, knots = 0.0, len(load_time)
+    for t, time in enumerate(load_time):
+        for name, v in values.items():
+            coordinate_set.get(name).setValue(state, float(v[knot[round(time, 9)]]), False)
+        opensim_model.realizePosition(state)
+        for point, frame in frames.items():
+            where = np.array([loads[f"{point}_ground_force_p{a}"][t] for a in "xyz"])
+            gap_m = max(gap_m, float(np.linalg.norm(_vec(frame.getPositionInGround(state)) - where)))
+    vertical = np.stack([loads[f"{p}_ground_force_vy"] for p in FOOT_POINTS])
+    return {"knots": knots, "contact_point_gap_m": gap_m, "min_vertical_force_n": float(vertical.min()),
+            "peak_total_vertical_force_n": float(vertical.sum(axis=0).max())}

@@ -300,3 +300,24 @@ def test_angles_of_a_trajectory(subject_model, neutral_q) -> None:
     rotation = out["pelvis_rotation"]
     np.testing.assert_allclose(np.diff(rotation), np.degrees(np.diff(yaws)), atol=1e-9)
     np.testing.assert_allclose(np.mod(rotation, 360.0), np.mod(np.degrees(yaws), 360.0), atol=1e-9)
+
+
+def test_opensim_coordinates_carry_the_named_angles_and_map_back_to_the_configuration() -> None:
+    from forward.human_model import ModelParameters, build_human_model, default_contact_points
+    from ioc.osim.model import coordinate_names, coordinate_values, configurations
+
+    model = build_human_model(ModelParameters(1.75, 70.0, contact_points_m=default_contact_points(1.75)))
+    rng = np.random.default_rng(0)
+    q = np.tile(pin.neutral(model), (5, 1))
+    for t in range(5):
+        q[t] = pin.randomConfiguration(model, model.lowerPositionLimit, model.upperPositionLimit)
+        q[t, :3] = rng.uniform(-1.0, 1.0, 3)
+        q[t, 3:7] = pin.Quaternion(pin.rpy.rpyToMatrix(*rng.uniform(-0.5, 0.5, 3))).coeffs()
+    values = coordinate_values(model, q)
+    assert list(values) == coordinate_names(model) and len(values) == model.nv
+    angles = angles_deg(model, q)
+    for name in angle_names():  # a coordinate named after an angle is that angle, with its sign
+        assert np.allclose(np.degrees(values[name]), angles[name], atol=1e-9), name
+    back = configurations(model, values)
+    assert np.allclose(back[:, 7:], q[:, 7:], atol=1e-12) and np.allclose(back[:, :3], q[:, :3], atol=1e-12)
+    assert np.allclose(np.abs(np.sum(back[:, 3:7] * q[:, 3:7], axis=1)), 1.0, atol=1e-12)

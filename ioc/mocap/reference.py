@@ -121,7 +121,7 @@ class Reference:
                 {"name": p["name"], "start_s": p["start_s"], "end_s": p["end_s"], "contacts": p["contacts"]}
                 for p in self.phases
             ],
-            "events": self.cycle.get("events", []),  # time_s, side, kind, source (c3d, plate, kinematics)
+            "events": self.cycle.get("events", []),  # time_s, side, kind, source (c3d, file, plate, kinematics)
             "stance_fraction": self.cycle["stance_fraction"],
             "events_stance_fraction": self.cycle["events_stance_fraction"],
             "rom_deg": {n: float(np.ptp(self.angles_deg[n][cyc])) for n in TABLE_I},

@@ -1,7 +1,9 @@
 """`ioc export --format opensim`: a reference (and a simulated gait) as files OpenSim opens and runs.
 
 The folder holds model.osim, markers.trc and static.trc, ik.mot, grf.mot + external_loads.xml,
-id.sto, events.csv, and ik_setup.xml / id_setup.xml that run OpenSim's own IK and ID on them.
+id.sto, events.csv, subject.json, and ik_setup.xml / id_setup.xml that run OpenSim's own IK and
+ID on them; for a solved gait, the SIMULATION_FILES too. These writers use OpenSim's API, so they
+run in the OpenSim helper process: `ioc.osim.isolated.call(write_export, ...)`.
 """
 
 from __future__ import annotations

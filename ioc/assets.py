@@ -80,8 +80,13 @@ def load_weights(name_or_path: str) -> Weights:
     if not isinstance(values, dict):
         raise WeightsError(f"weights file {path} must hold a JSON object of the six weights")
     try:
-        if values and all(isinstance(v, dict) for v in values.values()):
-            return PhaseWeights.from_dict(values, f"weights file {path}")  # one set per phase (--weights-per phase)
-        return CostWeights.from_dict(values, f"weights file {path}")
+        return weights_from_dict(values, f"weights file {path}")
     except ValueError as error:
         raise WeightsError(f"{error}; the file needs all of a1_com ... a6_posture, numbers >= 0") from None
+
+
+def weights_from_dict(values: dict, source: str) -> Weights:
+    """The six weights, or one set of them per phase name (as `ioc fit --weights-per phase` fits)."""
+    if values and all(isinstance(v, dict) for v in values.values()):
+        return PhaseWeights.from_dict(values, source)
+    return CostWeights.from_dict(values, source)

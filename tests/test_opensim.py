@@ -49,7 +49,7 @@ def test_model_has_our_masses_centres_and_markers(exported) -> None:
     from forward.human_model import SEGMENT_JOINT
     from ioc.study.opensim_check import model_agreement
 
-    found = call(model_agreement, exported["folder"], exported["subject"])
+    found = call(model_agreement, exported["folder"], exported["ref"])
     assert found["bodies"] == len(SEGMENT_JOINT)
     assert found["total_mass_error_kg"] < 1e-9 and found["body_mass_error_kg"] < 1e-9
     assert found["local_centre_error_m"] < 1e-9 and found["centre_error_m"] < 1e-9
@@ -59,7 +59,7 @@ def test_model_has_our_masses_centres_and_markers(exported) -> None:
 def test_opensim_ik_reproduces_our_ik(exported) -> None:
     from ioc.study.opensim_check import ik_agreement
 
-    found = call(ik_agreement, exported["folder"], exported["subject"])
+    found = call(ik_agreement, exported["folder"], exported["ref"])
     assert found["lower_limb_coordinates"] == 15  # the pelvis's 3 rotations, 6 per leg
     assert found["lower_limb_max_rms_deg"] < 1.0, found
     assert found["median_rms_deg"] < 0.3
@@ -69,7 +69,7 @@ def test_opensim_ik_reproduces_our_ik(exported) -> None:
 def test_opensim_id_reproduces_our_joint_moments(exported) -> None:
     from ioc.study.opensim_check import id_agreement
 
-    found = call(id_agreement, exported["folder"], exported["subject"])
+    found = call(id_agreement, exported["folder"], exported["ref"])
     assert found["moments"] == 12
     assert found["max_percent"] < 5.0, found
     # The plates carry the body: in stance the moments are large, not a near-zero agreement.

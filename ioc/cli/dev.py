@@ -154,7 +154,6 @@ def _cmd_opensim_check(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from ioc.mocap.pipeline import build_reference
-    from ioc.mocap.reference import ReferenceOptions
     from ioc.osim.isolated import call, check_available
     from ioc.outputs.opensim import write_export
     from ioc.storage.atomic import write_directory
@@ -167,8 +166,8 @@ def _cmd_opensim_check(args: argparse.Namespace) -> int:
             print(f"{subject}: exporting, then OpenSim's IK and ID on the files...", file=sys.stderr)
             ref = build_reference(get_subject(subject).id, args.trial)
             folder = Path(args.out) / subject if args.out else Path(scratch) / subject
-            write_directory(folder, lambda staging: call(write_export, subject, args.trial, ReferenceOptions(), staging))
-            model, ik, dyn = (call(f, folder, subject, args.trial)
+            write_directory(folder, lambda staging: call(write_export, ref, staging))
+            model, ik, dyn = (call(f, folder, ref)
                               for f in (check.model_agreement, check.ik_agreement, check.id_agreement))
             read_back = subprocess.run([sys.executable, "-m", "ioc", *check.read_back_command(folder), "--json"],
                                        capture_output=True, text=True, check=True)

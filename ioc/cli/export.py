@@ -17,11 +17,10 @@ EXPORTS = ("reference", "simulation", "fit")
 
 def _gait_weights(args: argparse.Namespace):
     """The weights of the exported gait: --weights for a simulation, the cached fit's for a fit."""
-    from ioc.assets import load_weights
+    from ioc.assets import load_weights, weights_from_dict
 
     if args.what == "simulation":
         return load_weights(args.weights)
-    from forward.weights import CostWeights, PhaseWeights
     from ioc.study.fit import cached_fit
 
     summary = cached_fit(args.subject, args.trial)
@@ -29,10 +28,7 @@ def _gait_weights(args: argparse.Namespace):
         raise IocError(f"no fit of {args.subject} ({args.trial} trial) in the cache: run `ioc fit --subject "
                        f"{args.subject}` first, or export a gait at given weights with --what simulation "
                        "--weights FILE")
-    values = summary["weights"]
-    if all(isinstance(v, dict) for v in values.values()):
-        return PhaseWeights.from_dict(values, f"the fit of {args.subject}")
-    return CostWeights.from_dict(values, f"the fit of {args.subject}")
+    return weights_from_dict(summary["weights"], f"the fit of {args.subject}")
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
@@ -46,7 +42,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
     start = time.perf_counter()
     options = ReferenceOptions(events=args.events)
     weights = None if args.what == "reference" else _gait_weights(args)
-    build_reference(args.subject, args.trial, options)  # errors in the data show here, before any file
+    ref = build_reference(args.subject, args.trial, options)  # errors in the data show here, before any file
     solution = None
     if weights is not None:
         from ioc.simulation.simulate import simulate
@@ -57,8 +53,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
         if not solution.converged:
             print(f"not writing {args.out}: the solve did not converge ({solution.reason})", file=sys.stderr)
             return 3
-    written = write_directory(args.out, lambda folder: call(write_export, args.subject, args.trial, options,
-                                                            folder, args.units, solution))
+    written = write_directory(args.out, lambda folder: call(write_export, ref, folder, args.units, solution))
     print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.1f} s "
           f"(OpenSim: run ik_setup.xml or id_setup.xml from that folder, or open model.osim)", file=sys.stderr)
     return 0

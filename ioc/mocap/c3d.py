@@ -89,7 +89,7 @@ class Trial:
 
 
 def read_trial(path: Path, require_events: bool = True, marker_map: MarkerMap | None = None) -> Trial:
-    """Read a c3d file (or an OpenSim .trc, see `ioc.mocap.opensim_trial`) into a Trial in the world frame, markers by the map's names."""
+    """Read a c3d file into a Trial in the world frame (see the module docstring), markers by the map's names."""
     path = Path(path)
     c3d = _open(path)
     params = c3d["parameters"]

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ioc.mocap.c3d import Trial
+from ioc.mocap.c3d import Trial, read_trial as read_c3d
 from ioc.mocap.marker_map import MarkerMap
 
 
@@ -14,8 +14,6 @@ def read_trial(path: Path, require_events: bool = True, marker_map: MarkerMap | 
         from ioc.mocap.opensim_trial import read_opensim_trial
 
         return read_opensim_trial(Path(path), require_events, marker_map)
-    from ioc.mocap.c3d import read_trial as read_c3d
-
     return read_c3d(Path(path), require_events, marker_map)
 
 

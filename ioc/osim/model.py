@@ -86,12 +86,14 @@ def coordinates(model: pin.Model, chain: list[str]) -> list[Coordinate]:
     return out
 
 
+def joint_coordinates(model: pin.Model) -> list[Coordinate]:
+    """The coordinates of every segment's joint chain (all but the pelvis's six), in the model's order."""
+    return [c for _, chain in segment_chains(model).values() for c in coordinates(model, chain)]
+
+
 def coordinate_names(model: pin.Model) -> list[str]:
     """Every coordinate of the exported model, in the model's order (pelvis first)."""
-    names = [name for name, _ in PELVIS_ROTATIONS] + list(PELVIS_TRANSLATIONS)
-    for _, chain in segment_chains(model).values():
-        names += [c.name for c in coordinates(model, chain)]
-    return names
+    return [name for name, _ in PELVIS_ROTATIONS] + list(PELVIS_TRANSLATIONS) + [c.name for c in joint_coordinates(model)]
 
 
 def coordinate_values(model: pin.Model, q: np.ndarray) -> dict[str, np.ndarray]:
@@ -100,10 +102,9 @@ def coordinate_values(model: pin.Model, q: np.ndarray) -> dict[str, np.ndarray]:
     angles = angles_deg(model, q)
     out = {name: np.radians(angles[name]) for name, _ in PELVIS_ROTATIONS}
     out.update(zip(PELVIS_TRANSLATIONS, to_opensim(q[:, :3]).T))
-    for _, chain in segment_chains(model).values():
-        for c in coordinates(model, chain):
-            out[c.name] = c.sign * q[:, model.idx_qs[model.getJointId(c.joint)]]
-    return {name: out[name] for name in coordinate_names(model)}
+    for c in joint_coordinates(model):
+        out[c.name] = c.sign * q[:, model.idx_qs[model.getJointId(c.joint)]]
+    return out
 
 
 def configurations(model: pin.Model, values: dict[str, np.ndarray]) -> np.ndarray:
@@ -115,9 +116,8 @@ def configurations(model: pin.Model, values: dict[str, np.ndarray]) -> np.ndarra
         rotation = _sequence([axis for _, axis in PELVIS_ROTATIONS], [values[name][t] for name, _ in PELVIS_ROTATIONS])
         world = OPENSIM_FROM_WORLD.T @ rotation @ OPENSIM_FROM_WORLD
         q[t, 3:7] = pin.Quaternion(world).coeffs()
-    for _, chain in segment_chains(model).values():
-        for c in coordinates(model, chain):
-            q[:, model.idx_qs[model.getJointId(c.joint)]] = c.sign * values[c.name]
+    for c in joint_coordinates(model):
+        q[:, model.idx_qs[model.getJointId(c.joint)]] = c.sign * values[c.name]
     return q
 
 
@@ -222,6 +222,6 @@ def build_osim_model(model: pin.Model, markers: dict[str, dict], name: str):
             frame = osim.PhysicalOffsetFrame(point, bodies[segment_of_contact(point)],
                                              osim.Transform(osim.Vec3(*model.frames[fid].placement.translation)))
             bodies[segment_of_contact(point)].addComponent(frame)
-    _set_ranges(out, ranges, unclamped=tuple(ranges)[:6])
+    _set_ranges(out, ranges, unclamped=(*(name for name, _ in PELVIS_ROTATIONS), *PELVIS_TRANSLATIONS))
     out.finalizeConnections()
     return out

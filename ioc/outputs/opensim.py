@@ -15,11 +15,11 @@ from pathlib import Path
 import numpy as np
 
 from forward.human_model import segment_of_contact
-from ioc.mocap.reference import Reference, ReferenceOptions
+from ioc.mocap.reference import Reference
 from ioc.osim import to_opensim
 from ioc.osim.files import write_table, write_trc
 from ioc.osim.model import (PELVIS_TRANSLATIONS, build_osim_model, coordinate_names, coordinate_values,
-                             segment_chains)
+                             joint_coordinates)
 from ioc.osim.tools import ground_force_prefix, write_external_loads, write_id_setup, write_ik_setup
 
 FILES = ("model.osim", "markers.trc", "static.trc", "ik.mot", "grf.mot", "external_loads.xml", "id.sto",
@@ -83,13 +83,8 @@ def ground_reaction_columns(grf: dict[str, dict[str, np.ndarray]]) -> dict[str, 
 
 def joint_moment_columns(model, tau: np.ndarray) -> dict[str, np.ndarray]:
     """id.sto's columns: each joint coordinate's generalised force, OpenSim's `<coordinate>_moment`."""
-    from ioc.osim.model import coordinates
-
-    out = {}
-    for _, chain in segment_chains(model).values():
-        for c in coordinates(model, chain):
-            out[f"{c.name}_moment"] = c.sign * tau[:, model.idx_vs[model.getJointId(c.joint)]]
-    return out
+    return {f"{c.name}_moment": c.sign * tau[:, model.idx_vs[model.getJointId(c.joint)]]
+            for c in joint_coordinates(model)}
 
 
 def _write_events(path: Path, events: list[dict]) -> None:
@@ -113,12 +108,8 @@ def _write_subject(path: Path, ref: Reference) -> None:
     path.write_text(json.dumps(payload, indent=2) + "\n")
 
 
-def write_export(subject_id: str, trial: str, options: ReferenceOptions, folder: Path, units: str = "mm",
-                 solution=None) -> None:
-    """The export of a subject's reference (and of a solved gait) into folder; run it through `ioc.osim.isolated.call`."""
-    from ioc.mocap.pipeline import build_reference
-
-    ref = build_reference(subject_id, trial, options)
+def write_export(ref: Reference, folder: Path, units: str = "mm", solution=None) -> None:
+    """The export of a reference (and of a solved gait) into folder; run it through `ioc.osim.isolated.call`."""
     write_reference_files(ref, folder, units)
     if solution is not None:
         write_simulation_files(ref.model(), solution, float(ref.cycle["start_s"]), folder)

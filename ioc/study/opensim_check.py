@@ -23,17 +23,19 @@ LOWER_LIMB = ("pelvis_", "hip_", "knee_", "ankle_")
 _FRAMES = 10
 
 
-def coordinates(folder: Path, name: str) -> dict[str, np.ndarray]:
-    """A .mot's coordinates in radians and metres."""
-    _, columns, degrees = read_table(folder / name)
+def motion(folder: Path, name: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """A .mot's times and coordinates, in radians and metres."""
+    time_s, columns, degrees = read_table(folder / name)
     scale = np.pi / 180.0 if degrees else 1.0
-    return {n: v if n in PELVIS_TRANSLATIONS else scale * v for n, v in columns.items()}
+    return time_s, {n: v if n in PELVIS_TRANSLATIONS else scale * v for n, v in columns.items()}
 
 
-def _reference(subject_id: str, trial: str) -> Reference:
-    from ioc.mocap.pipeline import build_reference
-
-    return build_reference(subject_id, trial)
+def _pose(opensim_model, state, values: dict[str, np.ndarray], t: int) -> None:
+    """Set every coordinate to its value at frame t and realize the positions."""
+    coordinate_set = opensim_model.getCoordinateSet()
+    for name, v in values.items():
+        coordinate_set.get(name).setValue(state, float(v[t]), False)
+    opensim_model.realizePosition(state)
 
 
 def _vec(v) -> np.ndarray:
@@ -44,26 +46,23 @@ def _rms(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.sqrt(np.mean((a - b) ** 2)))
 
 
-def model_agreement(folder: Path, subject_id: str, trial: str = "normal") -> dict:
+def model_agreement(folder: Path, ref: Reference) -> dict:
     """model.osim against the pin.Model: masses, centres of mass and markers at 10 frames of ik.mot."""
     from ioc.mocap.scaling import SubjectModel
 
     osim = require_opensim()
-    ref = _reference(subject_id, trial)
     model = ref.model()
     data = model.createData()
     markers = SubjectModel.from_dict(ref.subject_model).markers
     opensim_model = osim.Model(str(folder / "model.osim"))
     state = opensim_model.initSystem()
-    bodies, coordinate_set = opensim_model.getBodySet(), opensim_model.getCoordinateSet()
-    values = coordinates(folder, "ik.mot")
+    bodies = opensim_model.getBodySet()
+    _, values = motion(folder, "ik.mot")
     out = {"total_mass_error_kg": abs(opensim_model.getTotalMass(state) - sum(i.mass for i in model.inertias)),
            "bodies": bodies.getSize(), "body_mass_error_kg": 0.0, "local_centre_error_m": 0.0,
            "centre_error_m": 0.0, "marker_error_m": 0.0}
     for t in np.linspace(0, len(ref.q) - 1, _FRAMES).astype(int):
-        for name, v in values.items():
-            coordinate_set.get(name).setValue(state, float(v[t]), False)
-        opensim_model.realizePosition(state)
+        _pose(opensim_model, state, values, t)
         pin.forwardKinematics(model, data, ref.q[t])
         for segment, joint in SEGMENT_JOINT.items():
             body, jid = bodies.get(segment), model.getJointId(joint)
@@ -81,11 +80,10 @@ def model_agreement(folder: Path, subject_id: str, trial: str = "normal") -> dic
     return out
 
 
-def ik_agreement(folder: Path, subject_id: str, trial: str = "normal") -> dict:
+def ik_agreement(folder: Path, ref: Reference) -> dict:
     """OpenSim's InverseKinematicsTool (ik_setup.xml) against our ik.mot and our marker errors."""
-    ref = _reference(subject_id, trial)
     run_tool(folder / "ik_setup.xml")
-    ours, theirs = coordinates(folder, "ik.mot"), coordinates(folder, "opensim_ik.mot")
+    (_, ours), (_, theirs) = motion(folder, "ik.mot"), motion(folder, "opensim_ik.mot")
     rms_deg = {n: float(np.degrees(_rms(ours[n], theirs[n]))) for n in ours if n not in PELVIS_TRANSLATIONS}
     lower = {n: v for n, v in rms_deg.items() if n.startswith(LOWER_LIMB)}
     _, errors, _ = read_table(folder / "ik_ik_marker_errors.sto")
@@ -95,9 +93,8 @@ def ik_agreement(folder: Path, subject_id: str, trial: str = "normal") -> dict:
             "marker_rms_difference_m": float(np.max(np.abs(errors["marker_error_RMS"] - our_rms_m)))}
 
 
-def id_agreement(folder: Path, subject_id: str, trial: str = "normal") -> dict:
+def id_agreement(folder: Path, ref: Reference) -> dict:
     """OpenSim's InverseDynamicsTool (id_setup.xml) against our id.sto: RMS difference per lower-limb moment's range."""
-    ref = _reference(subject_id, trial)
     run_tool(folder / "id_setup.xml")
     _, ours, _ = read_table(folder / "id.sto")
     _, theirs, _ = read_table(folder / "opensim_id.sto")
@@ -133,16 +130,13 @@ def simulation_agreement(folder: Path) -> dict:
     osim = require_opensim()
     opensim_model = osim.Model(str(folder / "model.osim"))
     state = opensim_model.initSystem()
-    coordinate_set = opensim_model.getCoordinateSet()
-    motion_time, values = read_table(folder / "simulation.mot")[0], coordinates(folder, "simulation.mot")
+    motion_time, values = motion(folder, "simulation.mot")
     load_time, loads, _ = read_table(folder / "simulation_grf.mot")
     knot = {round(t, 9): k for k, t in enumerate(motion_time)}
     frames = {p: opensim_model.getComponent(f"/bodyset/{p.split('_')[0]}_foot/{p}") for p in FOOT_POINTS}
     gap_m, knots = 0.0, len(load_time)
     for t, time in enumerate(load_time):
-        for name, v in values.items():
-            coordinate_set.get(name).setValue(state, float(v[knot[round(time, 9)]]), False)
-        opensim_model.realizePosition(state)
+        _pose(opensim_model, state, values, knot[round(time, 9)])
         for point, frame in frames.items():
             where = np.array([loads[f"{point}_ground_force_p{a}"][t] for a in "xyz"])
             gap_m = max(gap_m, float(np.linalg.norm(_vec(frame.getPositionInGround(state)) - where)))

@@ -181,9 +181,10 @@ def release_items(phase: PhaseSpec, after: PhaseSpec) -> list[CostItem]:
     items = []
     for point, kind in phase.contacts.items():
         size = 6 if kind == "6D" else 3
-        if point not in after.contacts:
+        handed_over = after.contacts.get(other_point(point)) == "3D"  # the sole's load onto the forefoot point
+        if point not in after.contacts and not (kind == "6D" and handed_over):
             mask = np.ones(size)
-        elif kind == "6D" and after.contacts[point] == "3D":
+        elif kind == "6D" and (handed_over or after.contacts.get(point) == "3D"):
             mask = np.r_[np.zeros(3), np.ones(3)]
         else:
             continue

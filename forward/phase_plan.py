@@ -7,7 +7,7 @@ placements and the posture. The reference trajectory itself never enters the pro
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -15,7 +15,19 @@ CONTACT_KINDS = ("3D", "6D")
 FOOT_POINTS = ("right_heel", "right_toe", "left_heel", "left_toe")
 # The swinging foot's point that tracks its phase-end placement, by the phase's first word.
 _TRACKED_PART = {"swinging_heel": "heel", "flexing": "toe", "landing_heel": "heel", "landing_toes": "toe"}
-_SWING_SIDE = {"LF": "left", "RF": "right"}
+SWING_SIDES = {"LF": "left", "RF": "right"}
+# Contact plans: each phase kind's contacts, S the stance foot's points and W the swinging foot's.
+# The paper's holds the stance foot flat from its foot flat to the other heel's strike (a 6D toe
+# contact after heel off); the rolling plan lets it pivot on its forefoot point from heel off on,
+# as the heel rises over the metatarsal heads in human walking (a 3D point: the foot is free to
+# pitch, roll and yaw about it, which the posture term governs).
+CONTACT_PLANS: dict[str, dict[str, dict[str, str]]] = {
+    "paper": {"swinging_heel": {"S_heel": "6D", "W_toe": "3D"}, "flexing": {"S_heel": "6D"},
+              "landing_heel": {"S_toe": "6D"}, "landing_toes": {"S_toe": "3D", "W_heel": "3D"}},
+    "rolling": {"swinging_heel": {"S_heel": "6D", "W_toe": "3D"}, "flexing": {"S_heel": "6D"},
+                "landing_heel": {"S_toe": "3D"}, "landing_toes": {"S_toe": "3D", "W_heel": "3D"}},
+}
+DEFAULT_CONTACTS = "rolling"
 
 
 @dataclass(frozen=True)
@@ -30,15 +42,19 @@ class PhaseSpec:
     q_end: np.ndarray  # (nq,) posture at the phase's end
 
     @property
+    def kind(self) -> str:
+        """The phase kind, the name without its swinging foot ('flexing_LF' -> 'flexing')."""
+        return self.name.rsplit("_", 1)[0]
+
+    @property
     def swing_side(self) -> str:
         """The foot that swings in this half cycle ('left' for *_LF)."""
-        return _SWING_SIDE[self.name.rsplit("_", 1)[1]]
+        return SWING_SIDES[self.name.rsplit("_", 1)[1]]
 
     @property
     def tracked_point(self) -> str:
         """The swinging foot's heel or toe point that tracks its phase-end placement."""
-        kind = self.name.rsplit("_", 1)[0]
-        return f"{self.swing_side}_{_TRACKED_PART[kind]}"
+        return f"{self.swing_side}_{_TRACKED_PART[self.kind]}"
 
     @property
     def free_points(self) -> list[str]:
@@ -111,6 +127,21 @@ class PhasePlan:
             out.append((t, t + phase.knots * self.dt_s))
             t += phase.knots * self.dt_s
         return out
+
+
+def phase_contacts(plan_name: str, kind: str, swing_side: str) -> dict[str, str]:
+    """The contacts of a phase kind in a named contact plan, for the foot that swings."""
+    if plan_name not in CONTACT_PLANS:
+        raise ValueError(f"unknown contact plan {plan_name!r}: choose from {', '.join(CONTACT_PLANS)}")
+    stance = "left" if swing_side == "right" else "right"
+    sides = {"S": stance, "W": swing_side}
+    return {f"{sides[p[0]]}{p[1:]}": k for p, k in CONTACT_PLANS[plan_name][kind].items()}
+
+
+def with_contacts(plan: PhasePlan, plan_name: str) -> PhasePlan:
+    """The plan with every phase's contacts taken from a named contact plan (durations and targets kept)."""
+    phases = tuple(replace(p, contacts=phase_contacts(plan_name, p.kind, p.swing_side)) for p in plan.phases)
+    return PhasePlan(plan.x0, plan.dt_s, phases)
 
 
 def knots_for(duration_s: float, dt_s: float) -> int:

@@ -86,6 +86,17 @@ def write_out(out: str, write: Callable[[Path], list[Path]]) -> None:
     print(f"wrote {len(written)} files to {out}", file=sys.stderr)
 
 
+CONTACT_HELP = ("the stance foot's contact plan: rolling (heel, flat sole, then from heel off a point at the "
+                "metatarsal heads the foot pivots on) or paper (held flat on the toe point until the other heel strikes)")
+
+
+def add_contacts_argument(p: argparse.ArgumentParser) -> None:
+    """--contacts: the forward problem's contact plan (forward.phase_plan.CONTACT_PLANS)."""
+    from forward.phase_plan import CONTACT_PLANS, DEFAULT_CONTACTS
+
+    p.add_argument("--contacts", default=DEFAULT_CONTACTS, choices=tuple(CONTACT_PLANS), help=CONTACT_HELP)
+
+
 def add_cluster_arguments(p: argparse.ArgumentParser, workers: bool = True) -> None:
     """--workers (unless the command has its own) and --scheduler: where a batch command's Dask tasks run."""
     from forward.threads import cores

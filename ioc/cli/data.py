@@ -6,7 +6,7 @@ import argparse
 import dataclasses
 import sys
 
-from ioc.cli.common import add_cluster_arguments, add_command, print_json, write_out
+from ioc.cli.common import add_cluster_arguments, add_command, add_contacts_argument, print_json, write_out
 from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
 from ioc.errors import IocError
 from ioc.mocap import EVENT_SOURCES
@@ -94,7 +94,7 @@ def _print_reference_summary(summary: dict) -> None:
         f" ({100 * summary['residual_force_rms_n'] / summary['body_weight_n']:.1f} % of body weight),"
         f" moment RMS {summary['residual_moment_rms_nm']:.1f} N·m;"
         f" peak lower-limb torque {summary['peak_lower_limb_torque_nm_per_kg']:.2f} N·m/kg",
-        "  phases:",
+        f"  phases (contact plan {summary['contacts']}):",
     ]
     for p in summary["phases"]:
         contacts = ", ".join(f"{k} {v}" for k, v in p["contacts"].items())
@@ -117,7 +117,7 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     print(f"building the reference of {args.subject} ({args.trial} trial)...", file=sys.stderr)
     ref = build_reference(args.subject, args.trial, ReferenceOptions(events=args.events),
                           use_cache=not args.no_cache)
-    summary = ref.summary()
+    summary = with_contact_plan(ref.summary(), args.contacts)
     if args.json:
         print_json(summary)
     else:
@@ -127,6 +127,15 @@ def _cmd_reference(args: argparse.Namespace) -> int:
 
         write_out(args.out, lambda out: write_reference_outputs(ref, out))
     return 0
+
+
+def with_contact_plan(summary: dict, plan_name: str) -> dict:
+    """A reference summary whose phases carry the contacts of the forward problem's contact plan."""
+    from forward.phase_plan import SWING_SIDES, phase_contacts
+
+    phases = [{**p, "contacts": phase_contacts(plan_name, p["name"].rsplit("_", 1)[0],
+                                               SWING_SIDES[p["name"].rsplit("_", 1)[1]])} for p in summary["phases"]]
+    return {**summary, "contacts": plan_name, "phases": phases}
 
 
 def _reference_cohort(args: argparse.Namespace, trials: tuple[str, ...]) -> int:
@@ -176,5 +185,6 @@ def add_reference(subparsers: argparse._SubParsersAction) -> None:
                    help="gait events: the c3d's marked ones, detected from the plates and markers, or auto "
                         "(the c3d's if it has any, else detected)")
     p.add_argument("--no-cache", action="store_true", help="recompute even if cached")
+    add_contacts_argument(p)
     add_cluster_arguments(p)
     p.set_defaults(func=_cmd_reference)

@@ -7,7 +7,7 @@ import json
 import sys
 
 from forward.weights import COST_NAMES
-from ioc.cli.common import add_cluster_arguments, add_command, count, print_json, write_out
+from ioc.cli.common import add_cluster_arguments, add_command, add_contacts_argument, count, print_json, write_out
 from ioc.cli.study_data import add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
 from ioc.estimators.names import FIT_METHODS, WEIGHTS_PER
@@ -18,7 +18,7 @@ def _options(args: argparse.Namespace):
 
     return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
                       final_iterations=args.max_iterations, weights_per=args.weights_per,
-                      ipopt_finish=args.ipopt_finish)
+                      ipopt_finish=args.ipopt_finish, contacts=args.contacts)
 
 
 def _print_fit(summary: dict) -> None:
@@ -167,6 +167,7 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights-per", default="cycle", choices=WEIGHTS_PER,
                    help="one set of six weights for the cycle, or one per contact phase (KKT per phase; "
                         "the bilevel search then moves each term's level over the KKT's phase profile)")
+    add_contacts_argument(p)
     p.add_argument("--max-solves", type=count(), default=20, help="bilevel budget of forward solves")
     p.add_argument("--inner-iterations", type=count(), default=60, help="FDDP iterations per bilevel solve")
     p.add_argument("--max-iterations", type=count(), default=1000,

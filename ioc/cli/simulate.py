@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ioc.cli.common import add_cluster_arguments, add_command, count, knot_length_s, print_json, write_out
+from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, count, knot_length_s,
+                            print_json, write_out)
 from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
 
@@ -44,10 +45,11 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """Run `ioc simulate` (and `ioc dev simulate`)."""
     from ioc.assets import load_weights
     from ioc.simulation.simulate import simulate
+    from ioc.simulation.gait_plan import contact_plan
 
     weights = load_weights(args.weights)
     print(f"simulating {args.subject} ({args.trial} trial) with weights {args.weights} "
-          f"({args.backend})...", file=sys.stderr)
+          f"({args.backend}, contacts {args.contacts})...", file=sys.stderr)
     extras = {}
     if args.backend == "casadi":
         from ioc.simulation.simulate import simulate_ipopt
@@ -55,15 +57,15 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sim, solution, extras = simulate_ipopt(args.subject, args.trial, weights, args.dt,
                                                args.max_iterations, args.constraints,
                                                use_cache=not args.no_cache,
-                                               start=args.ipopt_start)
+                                               start=args.ipopt_start, contacts=args.contacts)
     else:
         sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations,
-                                 use_cache=not args.no_cache, progress=not args.json)
+                                 use_cache=not args.no_cache, progress=not args.json, contacts=args.contacts)
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
     report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights,
-              "weights": weights.as_dict(), "dt_s": args.dt,
-              **sim.report(solution), **extras}
+              "weights": weights.as_dict(), "dt_s": args.dt, "contacts": args.contacts,
+              "contact_plan": contact_plan(sim.plan), **sim.report(solution), **extras}
     if args.json:
         print_json(report)
     else:
@@ -102,6 +104,7 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
                    help="paper | paper-e6 (models/cost_weights.json) or a JSON file of a1_com ... a6_posture "
                         "(or of one set per phase, as ioc fit --weights-per phase writes)")
     p.add_argument("--dt", type=knot_length_s, default=0.01, help="knot length in seconds")
+    add_contacts_argument(p)
     p.add_argument("--max-iterations", type=count(), default=1000, help="iteration budget of the solver")
     p.add_argument("--backend", default="fddp", choices=("fddp", "casadi"),
                    help="Crocoddyl FDDP, or CasADi multiple shooting with IPOPT")
@@ -118,20 +121,22 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from ioc.outputs.table_i import markdown_table, write_report
     from ioc.provenance import code_version
     from ioc.study.table_i import run_cohort, subject_row, table_i, table_i_metrics
+    from forward.phase_plan import CONTACT_PLANS
 
     weights = load_weights(args.weights)
     subjects = [get_subject(s).id for s in args.subjects] if args.subjects else [s.id for s in cohort(args.cohort)]
     print(f"simulating {len(subjects)} subjects ({args.trial} trials) with weights "
           f"{args.weights} on {args.workers} processes...", file=sys.stderr)
     reports = run_cohort(subjects, args.trial, weights, args.dt, args.max_iterations, args.workers,
-                         args.scheduler)
+                         args.scheduler, args.contacts)
     table = table_i(reports)
     group = " ".join(subjects) if args.subjects else args.cohort
-    title = f"Table I, {group} {args.trial} trials, weights {args.weights}"
+    title = f"Table I, {group} {args.trial} trials, weights {args.weights}, contacts {args.contacts}"
     converged = [r["subject"] for r in reports if r["converged"]]
     summary = {
         "title": title, "code": code_version(), "cohort": group, "trial": args.trial, "weights_name": args.weights,
         "weights": weights.as_dict(), "dt_s": args.dt, "max_iterations": args.max_iterations,
+        "contacts": args.contacts, "contact_plan": CONTACT_PLANS[args.contacts],
         "table": table.to_dict(orient="records"),
         **table_i_metrics(table),
         "converged": converged,
@@ -164,6 +169,7 @@ def add_report(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", default="paper", help="weight set or JSON file (as for simulate)")
     p.add_argument("--dt", type=knot_length_s, default=0.01, help="knot length in seconds")
     p.add_argument("--max-iterations", type=count(), default=1000, help="FDDP iteration budget per subject")
+    add_contacts_argument(p)
     add_cluster_arguments(p)
     p.add_argument("--out", help="directory for table_i.csv/.md, subjects.csv, report.json and the figure")
     p.add_argument("--json", action="store_true", help="print the table as JSON")

@@ -10,7 +10,9 @@ other foot W swings, in four phases named after the swinging foot (LF or RF):
     landing_toes_WF   W heel strike -> W foot flat   {S_toe: 3D, W_heel: 3D}
 
 Toe offs and heel strikes are the c3d events (checked against the force plates); foot flats and
-heel offs come from the heights of the heel and toe contact points (z ~ 0 on the ground).
+heel offs come from the heights of the heel and toe contact points (z ~ 0 on the ground). The
+reference records the paper's contacts; the forward problem takes its contact plan
+(`forward.phase_plan.CONTACT_PLANS`) on these phase times.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from forward.phase_plan import CONTACT_PLANS, phase_contacts
 from ioc.errors import IocError
 from ioc.mocap.c3d import ForcePlate, GaitEvent
 
@@ -254,14 +257,8 @@ def _check_order(marks: list[tuple[str, float, GaitEvent | None]], source: str) 
 def _half_cycle(stance: str, swing: str, times: list[float]) -> list[Phase]:
     """The 4 phases of a support step of the stance foot, between 5 boundary times."""
     suffix = _SWING_SUFFIX[swing]
-    specs = [
-        ("swinging_heel", {f"{stance}_heel": "6D", f"{swing}_toe": "3D"}),
-        ("flexing", {f"{stance}_heel": "6D"}),
-        ("landing_heel", {f"{stance}_toe": "6D"}),
-        ("landing_toes", {f"{stance}_toe": "3D", f"{swing}_heel": "3D"}),
-    ]
-    spans = zip(specs, times, times[1:])
-    return [Phase(f"{name}_{suffix}", start, end, contacts) for (name, contacts), start, end in spans]
+    spans = zip(CONTACT_PLANS["paper"], times, times[1:])
+    return [Phase(f"{kind}_{suffix}", start, end, phase_contacts("paper", kind, swing)) for kind, start, end in spans]
 
 
 def _contact_fraction(phases: list[Phase], side: str) -> float:

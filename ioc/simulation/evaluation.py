@@ -10,6 +10,7 @@ from forward.limits import JointLimits
 from forward.phase_plan import PhasePlan
 from forward.solution import Solution
 from ioc.mocap.reference import Reference
+from ioc.simulation.stance import stance_metrics
 
 CYCLE_SAMPLES = 101  # 0, 1, ..., 100 % of the cycle
 TRUNK_ANGLES = ("lumbar_flexion", "lumbar_bending", "thorax_flexion", "thorax_bending", "thorax_rotation")
@@ -123,5 +124,6 @@ def evaluate(solution: Solution, reference: Reference, model: pin.Model, plan: P
         **contact_checks(solution, model),
         "com_error_m": {"max": max(com), "per_phase": com},
         "stride_length_m": stride_lengths_m(solution, model, reference),
+        **stance_metrics(solution, reference, model, plan, sim, ref, cycle_percent()),
         "cost_terms": solution.cost_terms,
     }

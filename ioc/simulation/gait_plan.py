@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pinocchio as pin
 
 from forward.contacts import at_rest, flatten_foot
 from forward.limits import JointLimits
-from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec, knots_for
+from forward.phase_plan import DEFAULT_CONTACTS, FOOT_POINTS, PhasePlan, PhaseSpec, knots_for, with_contacts
 from ioc.mocap.reference import Reference
 from ioc.assets import joint_limits
 
@@ -15,8 +17,8 @@ DEFAULT_DT_S = 0.01
 
 
 def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S,
-                        limits: JointLimits | None = None) -> PhasePlan:
-    """The 8 phases of the reference's cycle on a knot grid of dt_s, starting from its first state at rest.
+                        limits: JointLimits | None = None, contacts: str = DEFAULT_CONTACTS) -> PhasePlan:
+    """The 8 phases of the reference's cycle on a knot grid of dt_s, with a named contact plan, starting from its first state at rest.
 
     `limits` (default: the shipped admissible sets) scale how the first state's velocity is
     brought to rest (forward.contacts.at_rest).
@@ -26,7 +28,8 @@ def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S,
     contact that starts there would hold the simulated foot so for its whole stance. So the
     foot-flat postures (each landing_toes phase's end, and the initial state) get the ankle angles
     that give the foot the orientation it has lying flat later in that stance (the reference's at
-    the end of the next phase), and their targets follow from those postures.
+    the end of the next phase), and their targets follow from those postures. Every contact plan
+    holds a foot flat over the same phases, so this holds for all of them.
     """
     model = reference.model()
     phases = [PhaseSpec(name=p["name"], knots=knots_for(p["end_s"] - p["start_s"], dt_s),
@@ -42,8 +45,13 @@ def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S,
     for side in _flat_sides(phases[0]):
         x0[: model.nq] = flatten_foot(model, x0[: model.nq], side, flat[side])
     limits = limits or joint_limits(model, reference.body_mass_kg)
-    return PhasePlan(x0=at_rest(model, x0, phases[0].contacts, limits.velocity_rad_s), dt_s=dt_s,
-                     phases=tuple(phases))
+    plan = with_contacts(PhasePlan(x0=x0, dt_s=dt_s, phases=tuple(phases)), contacts)
+    return replace(plan, x0=at_rest(model, x0, plan.phases[0].contacts, limits.velocity_rad_s))
+
+
+def contact_plan(plan: PhasePlan) -> list[dict]:
+    """The plan's phases as data: name, knots and contacts (what `ioc simulate` and every report print)."""
+    return [{"name": p.name, "knots": p.knots, "contacts": dict(p.contacts)} for p in plan.phases]
 
 
 def initial_state(reference: Reference) -> np.ndarray:

@@ -11,6 +11,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from forward.phase_plan import DEFAULT_CONTACTS
 from forward.solution import Solution
 from forward.weights import PhysicalWeights, Weights
 from ioc.storage.atomic import write_npz
@@ -59,8 +60,9 @@ class Simulation:
 
 
 def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
-                     max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None) -> Simulation:
-    """Reference (cached, or the one given), scaled model, phase plan and the FDDP problem for one trial."""
+                     max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None,
+                     contacts: str = DEFAULT_CONTACTS) -> Simulation:
+    """Reference (cached, or the one given), scaled model, phase plan (a named contact plan) and the FDDP problem for one trial."""
     from forward.gait_solver import GaitSolver
     from ioc.simulation.gait_plan import plan_from_reference
     from ioc.mocap.pipeline import build_reference
@@ -72,7 +74,7 @@ def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float 
     reference = reference or build_reference(subject_id, trial)
     model = reference.model()
     limits = joint_limits(model, reference.body_mass_kg)
-    plan = plan_from_reference(reference, dt_s, limits)
+    plan = plan_from_reference(reference, dt_s, limits, contacts)
     problem = gait_problem(model, plan, weights, reference.body_mass_kg, limits)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     key = cache_key(get_subject(subject_id), trial, ReferenceOptions())
@@ -107,7 +109,7 @@ def solution_key(sim: Simulation, weights: Weights, finish: bool = False) -> str
     problem = sim.problem
     # The admissible sets as the OCP reads them: bounds where the barriers start, the posture profile.
     admissible = [np.asarray(getattr(problem.admissible, f.name)).tolist() for f in fields(problem.admissible)]
-    payload = [sim.reference_key, weights.as_dict(), sim.plan.dt_s, asdict(problem.physical),
+    payload = [sim.reference_key, [p.contacts for p in sim.plan.phases], weights.as_dict(), sim.plan.dt_s, asdict(problem.physical),
                problem.posture_final_factor, admissible, sim.solver.max_iterations, sim.solver.th_stop,
                FORWARD_VERSION, crocoddyl.__version__] + (["ipopt finish", MAX_IPOPT_ITERATIONS] if finish else [])
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
@@ -115,9 +117,9 @@ def solution_key(sim: Simulation, weights: Weights, finish: bool = False) -> str
 
 def simulate(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
              max_iterations: int = 1000, use_cache: bool = True, progress: bool = False,
-             nthreads: int = 2, finish: bool = False) -> tuple[Simulation, Solution]:
-    """Solve the subject's cycle from the standard guess; a converged solution is cached."""
-    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads)
+             nthreads: int = 2, finish: bool = False, contacts: str = DEFAULT_CONTACTS) -> tuple[Simulation, Solution]:
+    """Solve the subject's cycle (a named contact plan) from the standard guess; a converged solution is cached."""
+    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads, contacts=contacts)
     return sim, cached_solve(sim, weights, use_cache, progress, finish)
 
 
@@ -167,7 +169,7 @@ def solution_path(sim: Simulation, weights: Weights, finish: bool = False) -> Pa
 
 def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
                    max_iterations: int = 1000, constraints: str = "soft", use_cache: bool = True,
-                   start: str = "fddp") -> tuple[Simulation, Solution, dict]:
+                   start: str = "fddp", contacts: str = DEFAULT_CONTACTS) -> tuple[Simulation, Solution, dict]:
     """The same OCP by CasADi multiple shooting and IPOPT, from an FDDP solution or from FDDP's guess.
 
     From the guess IPOPT can end in a far worse local optimum than FDDP's (measured on s02), so
@@ -183,12 +185,12 @@ def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 
 
     reference = build_reference(subject_id, trial)
     try:
-        check_memory(plan_from_reference(reference, dt_s).n_action_models)
+        check_memory(plan_from_reference(reference, dt_s, contacts=contacts).n_action_models)
     except NlpTooLarge as exc:
         raise IocError(f"{subject_id} {trial}: {exc}") from exc
     if start not in IPOPT_STARTS:
         raise IocError(f"unknown IPOPT start {start!r}: use one of {', '.join(IPOPT_STARTS)}")
-    sim = build_simulation(subject_id, trial, weights, dt_s, reference=reference)
+    sim = build_simulation(subject_id, trial, weights, dt_s, reference=reference, contacts=contacts)
     key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}-{start}"
     path = entry_path("simulation", f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz")
     extras_path = path.with_suffix(".json")

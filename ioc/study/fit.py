@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from forward.angles import TABLE_I
+from forward.phase_plan import CONTACT_PLANS, DEFAULT_CONTACTS
 from forward.weights import CostWeights, PhaseWeights, Weights
 from ioc.errors import IocError
 from ioc.estimators.names import FIT_METHODS
@@ -50,6 +51,7 @@ class FitOptions:
     single_level_fddp_iterations: int = 20  # FDDP steps on the gait per single-level iteration
     weights_per: str = "cycle"  # one set of weights, or one per contact phase (ioc.estimators.kkt.WEIGHTS_PER)
     ipopt_finish: bool = True  # IPOPT finishes the final solves FDDP stops short of (forward.ipopt_finish)
+    contacts: str = DEFAULT_CONTACTS  # the forward problem's contact plan (forward.phase_plan.CONTACT_PLANS)
 
     def __post_init__(self) -> None:
         from ioc.estimators.kkt import check_weights_per
@@ -57,6 +59,8 @@ class FitOptions:
         if self.method not in FIT_METHODS:
             raise IocError(f"unknown fit method {self.method!r}: use one of {', '.join(FIT_METHODS)}")
         check_weights_per(self.weights_per)
+        if self.contacts not in CONTACT_PLANS:
+            raise IocError(f"unknown contact plan {self.contacts!r}: use one of {', '.join(CONTACT_PLANS)}")
         if self.weights_per == "phase" and self.method in ("bilevel", "single-level"):
             raise IocError("weights per phase take their phase profile from the KKT fit (the bilevel search moves "
                            "each term's level over it): use --method kkt or both")
@@ -113,6 +117,7 @@ class SubjectFit:
 
         out = {
             "subject": self.subject, "trial": self.trial, "method": self.options.method, "code": code_version(),
+            "contacts": self.options.contacts,
             "weights": self.weights.as_dict(), "paper_weights": self.paper_weights.as_dict(),
             **self.convergence(),
             "rmse_deg_fitted": fitted["rmse_deg"], "rmse_deg_paper": paper["rmse_deg"],
@@ -187,7 +192,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     # The named weight sets are read once, here: the estimators are given weights, not names.
     paper = load_weights(PAPER)
     sim, paper_solution = simulate(subject_id, trial, paper, max_iterations=options.final_iterations,
-                                   nthreads=nthreads, finish=options.ipopt_finish)
+                                   nthreads=nthreads, finish=options.ipopt_finish, contacts=options.contacts)
     stage_times_s = {"paper_solve": time.perf_counter() - started}
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
@@ -260,7 +265,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     if test_trial:
         test_started = time.perf_counter()
         result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads, workers,
-                               options.ipopt_finish)
+                               options.ipopt_finish, options.contacts)
         stage_times_s["test_trial"] = time.perf_counter() - test_started
     result.stage_times_s = stage_times_s
     result.fit_time_s = time.perf_counter() - started
@@ -268,11 +273,12 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
 
 
 def transfer(subject_id: str, trial: str, weights: Weights, paper_weights: CostWeights, max_iterations: int,
-             nthreads: int, workers: int = 1, finish: bool = False) -> dict:
+             nthreads: int, workers: int = 1, finish: bool = False, contacts: str = DEFAULT_CONTACTS) -> dict:
     """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
     from ioc.simulation.simulate import build_simulation, cached_solves
 
-    sim = build_simulation(subject_id, trial, paper_weights, max_iterations=max_iterations, nthreads=nthreads)
+    sim = build_simulation(subject_id, trial, paper_weights, max_iterations=max_iterations, nthreads=nthreads,
+                           contacts=contacts)
     paper, fitted = cached_solves(sim, [paper_weights, weights], workers, finish)
     solves = {"test_fitted": solve_status(fitted), "test_paper": solve_status(paper)}
     return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 
 from forward.angles import TABLE_I
+from forward.phase_plan import DEFAULT_CONTACTS
 from forward.weights import CostWeights
 
 CURVES = ("hip_r_flexion", "knee_r_flexion", "ankle_r_dorsiflexion")
@@ -27,12 +28,17 @@ CHECKS = {
 }
 
 
-def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int) -> dict:
+STANCE_COLUMNS = ("heel_off_error_pct", "stance_knee_min_diff_deg", "toe_off_ankle_diff_deg")
+
+
+def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int,
+                  contacts: str = DEFAULT_CONTACTS) -> dict:
     """One subject's report and its sagittal curves (runs in a worker process, one thread)."""
     from ioc.simulation.evaluation import reference_angles, simulated_angles
     from ioc.simulation.simulate import simulate
 
-    sim, solution = simulate(subject_id, trial, CostWeights(**weights), dt_s, max_iterations, nthreads=1)
+    sim, solution = simulate(subject_id, trial, CostWeights(**weights), dt_s, max_iterations, nthreads=1,
+                             contacts=contacts)
     report = sim.report(solution)
     sim_a, ref_a = simulated_angles(solution, sim.model), reference_angles(sim.reference)
     report["curves"] = {n: {"sim": sim_a[n].tolist(), "ref": ref_a[n].tolist()} for n in CURVES}
@@ -41,12 +47,13 @@ def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_i
 
 
 def run_cohort(subject_ids: list[str], trial: str, weights: CostWeights, dt_s: float = 0.01,
-               max_iterations: int = 1000, workers: int = 2, scheduler: str | None = None) -> list[dict]:
-    """Simulate every subject as a Dask task (a local cluster of `workers`, or `scheduler`'s), in subject order."""
+               max_iterations: int = 1000, workers: int = 2, scheduler: str | None = None,
+               contacts: str = DEFAULT_CONTACTS) -> list[dict]:
+    """Simulate every subject (a named contact plan) as a Dask task (a local cluster of `workers`, or `scheduler`'s), in subject order."""
     from ioc.study.parallel import map_subjects
 
     return map_subjects(_simulate_one, subject_ids, workers, scheduler, trial=trial, weights=weights.as_dict(),
-                        dt_s=dt_s, max_iterations=max_iterations)
+                        dt_s=dt_s, max_iterations=max_iterations, contacts=contacts)
 
 
 def subject_row(report: dict) -> dict:
@@ -58,6 +65,8 @@ def subject_row(report: dict) -> dict:
                                        "min_swing_clearance_m", "max_abs_torque_nm_per_kg", "max_contact_slide_mm",
                                        "max_contact_floor_slide_mm", "max_contact_rotation_deg", "max_velocity_limit_ratio",
                                        "max_torque_limit_ratio", "max_angle_jump_deg")})
+    # The stance foot's roll-over against the person's (ioc.simulation.stance).
+    row.update({k: report[k] for k in STANCE_COLUMNS})
     row["stride_sim_m"], row["stride_ref_m"] = report["stride_length_m"]["sim"], report["stride_length_m"]["ref"]
     row["stride_error"] = abs(row["stride_sim_m"] - row["stride_ref_m"]) / row["stride_ref_m"]
     row["checks_failed"] = "; ".join(failed_checks(row))

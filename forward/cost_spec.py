@@ -82,6 +82,7 @@ class KnotTargets:
     com_m: np.ndarray  # (3,)
     swing_m: np.ndarray  # (4, 4) world placement of the phase's tracked point
     q: np.ndarray  # (nq,) posture
+    rolling_m: np.ndarray | None = None  # (4, 4) the rolling stance foot's heel placement, in such a phase
 
 
 @dataclass(frozen=True)
@@ -100,12 +101,19 @@ def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, floa
 
     The swing foot (F2) tracks its whole placement: its point's position and its frame's
     orientation, the rotation error (rad) weighted by `rotation_scale_m`^2, so that a tilt of
-    the foot costs what moving its point by the tilt times that length would.
+    the foot costs what moving its point by the tilt times that length would; a stance foot
+    rolling over its forefoot point (`rolling_heel`) tracks its orientation alone.
     """
     items = [CostItem("a1_com", "com_position", target=targets.com_m)]
     tracked = phase.tracked_point
     if tracked not in phase.contacts:
         items += swing_items(tracked, targets.swing_m, rotation_scale_m, pivoting=other_point(tracked) in phase.contacts)
+    if targets.rolling_m is not None:
+        # F2 also places the stance foot rolling over its forefoot point, by its orientation alone as a
+        # pivoting swing foot is: free, its roll and yaw about the point are left to the posture term.
+        point = rolling_heel(phase)
+        items.append(CostItem(f"a2_swing_foot:{ROTATION}:{point}", "point_rotation", point,
+                              np.asarray(targets.rolling_m)[:3, :3].copy(), multiplier=rotation_scale_m**2))
     for point in phase.free_points:
         if phase.contacts.get(other_point(point)) == "6D":
             continue  # on a foot held flat by a 6D contact the point cannot move
@@ -146,6 +154,15 @@ def swing_items(point: str, placement: np.ndarray, rotation_scale_m: float, pivo
     if pivoting:
         return [rotation]
     return [CostItem("a2_swing_foot", "point_position", point, placement[:3, 3].copy()), rotation]
+
+
+def rolling_heel(phase: PhaseSpec) -> str | None:
+    """The heel of a stance foot that rolls over its forefoot point alone (single support on a 3D toe), if any."""
+    if len(phase.contacts) == 1:
+        (point, kind), = phase.contacts.items()
+        if kind == "3D" and point.endswith("_toe"):
+            return other_point(point)
+    return None
 
 
 def other_point(point: str) -> str:

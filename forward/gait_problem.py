@@ -17,6 +17,7 @@ import pinocchio as pin
 
 from forward.cost_spec import (
     Admissible,
+    rolling_heel,
     KnotTargets,
     control_items,
     impulse_items,
@@ -227,6 +228,14 @@ class GaitProblem:
             path = placement_path(self.boundaries_s[i: j + 2], nodes, end_at_rest=plan.phases[j].ends_half_cycle)
             self._swing += [path] * (j - i + 1)
             i = j + 1
+        # A stance foot rolling over its forefoot point alone: its heel frame's path from lying flat
+        # (the previous phase's end) through this phase's end to the next's.
+        self._rolling = {}
+        for i, phase in enumerate(plan.phases):
+            point = rolling_heel(phase)
+            if point is not None and i >= 1:
+                nodes = [plan.phases[k].placements[point] for k in range(i - 1, min(i + 2, len(plan.phases)))]
+                self._rolling[i] = placement_path(self.boundaries_s[i: i + len(nodes)], nodes)
 
     def knot_targets(self, i: int, fraction: float) -> KnotTargets:
         """The targets `fraction` of the way through phase i, on the paths through the phase-end targets."""
@@ -235,7 +244,8 @@ class GaitProblem:
         swing = self._swing[i](time_s)
         if phase.tracked_point.endswith("_toe"):
             swing = swing @ self._heel_to_toe(phase.swing_side)
-        return KnotTargets(self._com(time_s), swing, self._posture(time_s))
+        rolling = self._rolling[i](time_s) if i in self._rolling else None
+        return KnotTargets(self._com(time_s), swing, self._posture(time_s), rolling)
 
     def _heel_to_toe(self, side: str) -> np.ndarray:
         """The toe frame's placement in the heel frame's (the two ride on the same foot)."""

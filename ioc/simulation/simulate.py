@@ -28,7 +28,7 @@ if TYPE_CHECKING:  # the solver stack is imported only when a simulation is buil
     from forward.phase_plan import PhasePlan
     from ioc.mocap.reference import Reference
 
-FORWARD_VERSION = 7
+FORWARD_VERSION = 8
 # Where IPOPT starts: FDDP's solution (as the fddp backend gives it), or FDDP's cold guess.
 IPOPT_STARTS = ("fddp", "guess")
 

@@ -138,6 +138,12 @@ def phase_contacts(plan_name: str, kind: str, swing_side: str) -> dict[str, str]
     return {f"{sides[p[0]]}{p[1:]}": k for p, k in CONTACT_PLANS[plan_name][kind].items()}
 
 
+def contacts_of_phase(plan_name: str, phase_name: str) -> dict[str, str]:
+    """The contacts of a named phase ('flexing_LF') in a named contact plan."""
+    kind, suffix = phase_name.rsplit("_", 1)
+    return phase_contacts(plan_name, kind, SWING_SIDES[suffix])
+
+
 def with_contacts(plan: PhasePlan, plan_name: str) -> PhasePlan:
     """The plan with every phase's contacts taken from a named contact plan (durations and targets kept)."""
     phases = tuple(replace(p, contacts=phase_contacts(plan_name, p.kind, p.swing_side)) for p in plan.phases)

@@ -71,7 +71,10 @@ def test_report_command_on_three_subjects(tmp_path) -> None:
     text = page.read_text()
     assert f"## {summary['title']}" in text and "0/3 converged" in text
     assert f"**{summary['table_i_difference_deg']:.1f}°**" in text
-    assert "ioc report --subjects s02 s05 s07 --trial normal --weights paper" in text
+    assert "ioc report --subjects s02 s05 s07 --trial normal --weights paper --contacts rolling" in text
+    # The stance foot's roll-over is counted from the subjects' rows.
+    heel = sum(abs(s["heel_off_error_pct"]) <= 5.0 for s in summary["subjects"])
+    assert f"heel off within 5 % of the cycle on {heel}/3" in text
     assert f"measured on {summary['code']}" in text and summary["code"].startswith("gait-ioc ")
     for row in summary["table"]:
         assert f"| {row['rotation']} | {row['sim_mean_deg']:.1f} ± {row['sim_sd_deg']:.1f} |" in text

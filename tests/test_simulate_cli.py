@@ -97,11 +97,12 @@ def test_a_solve_stopped_by_its_budget_says_so_and_caches_nothing(tmp_path) -> N
 
 def test_ipopt_stopped_by_its_budget_says_so_with_its_status_and_caches_nothing(tmp_path) -> None:
     out = tmp_path / "out"
+    # From FDDP's converged gait IPOPT needs 2 iterations at 50 ms knots (measured): 1 stops it short.
     res = _ioc("simulate", "--subject", "s02", "--backend", "casadi", "--dt", "0.05", "--weights", "paper",
-               "--max-iterations", "2", "--json", "--out", str(out))
+               "--max-iterations", "1", "--json", "--out", str(out))
     assert res.returncode == 3, res.stderr
     report = json.loads(res.stdout)  # nothing but the report on stdout (no IPOPT banner)
-    assert report["converged"] is False and report["iterations"] == 2
+    assert report["converged"] is False and report["iterations"] == 1
     assert report["ipopt_status"] == "Maximum_Iterations_Exceeded"
     assert report["constraint_violation_max"] > 0 and report["constraints"] == "soft"
     assert "Maximum_Iterations_Exceeded" in report["reason"]

@@ -125,16 +125,15 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     if args.out:
         from ioc.outputs.reference import write_reference_outputs
 
-        write_out(args.out, lambda out: write_reference_outputs(ref, out))
+        write_out(args.out, lambda out: write_reference_outputs(ref, out, args.contacts))
     return 0
 
 
 def with_contact_plan(summary: dict, plan_name: str) -> dict:
     """A reference summary whose phases carry the contacts of the forward problem's contact plan."""
-    from forward.phase_plan import SWING_SIDES, phase_contacts
+    from forward.phase_plan import contacts_of_phase
 
-    phases = [{**p, "contacts": phase_contacts(plan_name, p["name"].rsplit("_", 1)[0],
-                                               SWING_SIDES[p["name"].rsplit("_", 1)[1]])} for p in summary["phases"]]
+    phases = [{**p, "contacts": contacts_of_phase(plan_name, p["name"])} for p in summary["phases"]]
     return {**summary, "contacts": plan_name, "phases": phases}
 
 

@@ -30,7 +30,8 @@ def _print_fit(summary: dict) -> None:
     kkt = (summary.get("identifiability") or {}).get("weights", {})
     search = summary.get("bilevel_identifiability") or summary.get("single_level_identifiability") or {}
     kkt_weights = summary.get("kkt_weights") or {}
-    lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}: final solves {status}"]
+    lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}, contacts "
+             f"{summary['contacts']}: final solves {status}"]
     if all(isinstance(v, dict) for v in summary["weights"].values()):
         lines += _phase_weight_lines(summary)
     else:

@@ -15,7 +15,7 @@ def _print_simulation(report: dict) -> None:
     """Human-readable digest of `ioc simulate`."""
     status = "converged" if report["converged"] else f"NOT converged ({report['reason']})"
     lines = [
-        f"{report['subject']} {report['trial']}, weights {report['weights_name']}: {status}",
+        f"{report['subject']} {report['trial']}, weights {report['weights_name']}, contacts {report['contacts']}: {status}",
         f"  {report['iterations']} {'IPOPT' if 'ipopt_status' in report else 'FDDP'} iterations in "
         f"{report['solve_time_s']:.1f} s, stop {report['stop']:.2g}, max dynamics gap {report['dynamics_gap_max']:.1e}"
         + (f", IPOPT {report['ipopt_status']}, constraint violation {report['constraint_violation_max']:.1e}"
@@ -32,6 +32,13 @@ def _print_simulation(report: dict) -> None:
         f"{report['max_contact_rotation_deg']:.2f} deg; largest velocity / limit {report['max_velocity_limit_ratio']:.2f}, "
         f"torque / limit {report['max_torque_limit_ratio']:.2f}; largest one-knot angle change "
         f"{report['max_angle_jump_deg']:.1f} deg",
+        "  stance against the person (right / left): heel off "
+        + " / ".join(f"{s['heel_off_error_pct']:+.1f}" for s in report["stance"].values()) + " % of the cycle, "
+        "stance knee minimum " + " / ".join(f"{s['stance_knee_min_diff_deg']:+.1f}" for s in report["stance"].values())
+        + " deg, ankle at toe off " + " / ".join(f"{s['toe_off_ankle_diff_deg']:+.1f}" for s in report["stance"].values())
+        + " deg",
+        "  contact plan " + report["contacts"] + ": " + "; ".join(
+            f"{p['name']} " + ", ".join(f"{k} {v}" for k, v in p["contacts"].items()) for p in report["contact_plan"]),
         f"  {'rotation':<22} {'sim':>6} {'ref':>6} {'diff':>6}  (ROM, deg)",
     ]
     for name, rom in report["rom_sim_deg"].items():

@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from forward.angles import angle_names, joint_angle_map
+from forward.phase_plan import DEFAULT_CONTACTS, contacts_of_phase
 from ioc.storage.atomic import write_directory
 from ioc.mocap.reference import Reference
 
@@ -27,11 +28,11 @@ SAGITTAL = (("Hip flexion", "hip_{s}_flexion"), ("Knee flexion", "knee_{s}_flexi
             ("Ankle dorsiflexion", "ankle_{s}_dorsiflexion"))
 
 
-def write_reference_outputs(ref: Reference, out_dir: Path) -> list[Path]:
-    """Write the CSV tables and PNG figures of a reference into out_dir; all files or none."""
+def write_reference_outputs(ref: Reference, out_dir: Path, contacts: str = DEFAULT_CONTACTS) -> list[Path]:
+    """Write the CSV tables and PNG figures of a reference (its phases with a named contact plan's contacts) into out_dir; all files or none."""
 
     def fill(staging: Path) -> None:
-        tables = reference_tables(ref)
+        tables = reference_tables(ref, contacts)
         for name, table in tables.items():
             table.to_csv(staging / name, index=False, float_format=FLOAT_FORMAT)
         write_reference_figures(ref, staging, tables)
@@ -39,10 +40,10 @@ def write_reference_outputs(ref: Reference, out_dir: Path) -> list[Path]:
     return write_directory(out_dir, fill)
 
 
-def reference_tables(ref: Reference) -> dict[str, pd.DataFrame]:
-    """The reference's tables by file name: angles, marker errors, phases, torques, GRF."""
+def reference_tables(ref: Reference, contacts: str = DEFAULT_CONTACTS) -> dict[str, pd.DataFrame]:
+    """The reference's tables by file name: angles, marker errors, phases (with a named contact plan), torques, GRF."""
     return {"angles.csv": _angles_table(ref), "markers_error.csv": _markers_table(ref),
-            "phases.csv": _phases_table(ref), "torques.csv": _torques_table(ref),
+            "phases.csv": _phases_table(ref, contacts), "torques.csv": _torques_table(ref),
             "grf.csv": _grf_table(ref)}
 
 
@@ -72,15 +73,15 @@ def _markers_table(ref: Reference) -> pd.DataFrame:
                          "worst_marker": worst, **per_marker})
 
 
-def _phases_table(ref: Reference) -> pd.DataFrame:
-    """The 8 phases: span, contacts and the CoM at the phase end."""
+def _phases_table(ref: Reference, contacts: str) -> pd.DataFrame:
+    """The 8 phases: span, contacts (of the named contact plan) and the CoM at the phase end."""
     t0 = ref.time_s[0]
     rows = []
     for p in ref.phases:
         com = p["com_m"]
         rows.append({"name": p["name"], "start_s": p["start_s"] - t0, "end_s": p["end_s"] - t0,
                      "duration_s": p["end_s"] - p["start_s"],
-                     "contacts": ";".join(f"{k}:{v}" for k, v in p["contacts"].items()),
+                     "contacts": ";".join(f"{k}:{v}" for k, v in contacts_of_phase(contacts, p["name"]).items()),
                      "com_x_m": com[0], "com_y_m": com[1], "com_z_m": com[2]})
     return pd.DataFrame(rows)
 

@@ -17,6 +17,9 @@ from ioc.mocap.subjects import COHORTS
 from ioc.provenance import code_version
 from ioc.study.table_i import CHECKS
 
+# The stance foot's roll-over against the person's (ioc.simulation.stance): column, bar.
+STANCE_BARS = (("heel_off_error_pct", 5.0), ("stance_knee_min_diff_deg", 5.0), ("toe_off_ankle_diff_deg", 8.0))
+
 HEADER = ("# Results\n\n*Written by `ioc dev results` ({provenance}) from measured runs, each section with the "
           "code it was measured on; do not edit by hand: rerun the command a section names, then `ioc dev results` "
           "on the outputs.*\n")
@@ -61,12 +64,14 @@ def _report_section(report: dict, directory: Path) -> str:
     subjects = report["subjects"]
     n_converged = len(report["converged"])
     who = f"--cohort {report['cohort']}" if report["cohort"] in COHORTS else f"--subjects {report['cohort']}"
-    command = (f"ioc report {who} --trial {report['trial']} --weights {report['weights_name']} --dt {report['dt_s']} "
-               f"--max-iterations {report['max_iterations']} --out {directory.name}")
+    command = (f"ioc report {who} --trial {report['trial']} --weights {report['weights_name']} --contacts "
+               f"{report['contacts']} --dt {report['dt_s']} --max-iterations {report['max_iterations']} --out {directory.name}")
     text = [f"## {report['title']}\n",
             f"`{command}` ({_measured_on(report)}): {n_converged}/{len(subjects)} converged. Table I difference (the paper's "
             f"|mean sim − mean ref| per rotation) **{report['table_i_difference_deg']:.1f}°**; mean over subjects "
-            f"of |ROM sim − ROM ref| **{report['mean_abs_rom_diff_deg']:.1f}°**.\n"]
+            f"of |ROM sim − ROM ref| **{report['mean_abs_rom_diff_deg']:.1f}°**; mean angle RMSE of the 12 rotations "
+            f"**{sum(s['rmse_deg'] for s in subjects) / len(subjects):.2f}°**.\n",
+            _stance_line(subjects)]
     text.append(_table(("rotation", "simulation (deg)", "reference (deg)", "difference (deg)", "t-test p",
                         "Shapiro-Wilk p"),
                        [(r["rotation"], f"{r['sim_mean_deg']:.1f} ± {r['sim_sd_deg']:.1f}",
@@ -85,12 +90,22 @@ def _report_section(report: dict, directory: Path) -> str:
     return "\n".join(text)
 
 
+def _stance_line(subjects: list[dict]) -> str:
+    """How many subjects roll over the stance foot as the person does (ioc.simulation.stance), with the bars' margins."""
+    n = len(subjects)
+    counts = [sum(abs(s[column]) <= bar for s in subjects) for column, bar in STANCE_BARS]
+    return (f"The stance foot against the person's (the worse side): heel off within 5 % of the cycle on "
+            f"{counts[0]}/{n}, the stance knee's minimum flexion within 5° on {counts[1]}/{n}, the ankle at toe off "
+            f"within 8° on {counts[2]}/{n}.\n")
+
+
 def _fit_section(fit: dict) -> str:
     kkt = weight_columns(fit.get("kkt_weights") or {})
     fitted = weight_columns(fit["weights"])
     rows = [(name, f"{fit['paper_weights'][name.rsplit('/', 1)[-1]]:.3g}", f"{kkt[name]:.3g}" if name in kkt else "-",
              f"{value:.3g}") for name, value in fitted.items()]
-    text = [f"## `ioc fit --subject {fit['subject']} --trial {fit['trial']} --method {fit['method']}`\n",
+    text = [f"## `ioc fit --subject {fit['subject']} --trial {fit['trial']} --method {fit['method']} "
+            f"--contacts {fit['contacts']}`\n",
             f"Weights the fit chose: {fit['chosen']}; KKT relative residual {fit['kkt_residual']:.3g}."
             if fit.get("kkt_residual") is not None else f"Weights the fit chose: {fit['chosen']}.",
             f"Measured on {fit.get('code', 'an unrecorded version')}. "

@@ -96,8 +96,15 @@ def test_on_a_full_cycle_the_rolling_heel_rises_on_time_and_the_papers_late() ->
         solution = sim.solve()
         assert solution.converged, (contacts, solution.reason)
         reports[contacts] = sim.report(solution)
+    cycle = sim.reference.cycle
     for side in ("right", "left"):
         rolling, paper = reports["rolling"]["stance"][side], reports["paper"]["stance"][side]
+        # It rises while the foot rests on its forefoot point alone (the other foot swinging).
+        swing = {"right": "LF", "left": "RF"}[side]
+        forefoot = next(p for p in sim.reference.phases if p["name"] == f"landing_heel_{swing}")
+        start, end = (100 * (forefoot[k] - cycle["start_s"]) / (cycle["end_s"] - cycle["start_s"])
+                      for k in ("start_s", "end_s"))
+        assert start <= rolling["heel_off_sim_pct"] <= end, (side, rolling, start, end)
         # The paper's flat foot rises only as the other heel lands; the rolling one over its forefoot.
         assert abs(rolling["heel_off_error_pct"]) < abs(paper["heel_off_error_pct"]), side
         assert abs(rolling["heel_off_error_pct"]) < 8.0, (side, rolling)

@@ -67,7 +67,9 @@ def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     solved = ["fitted"] + (["start"] if start not in (best, summary["paper_weights"]) else [])
     assert summary["final_solved"] == solved
     assert summary["n_solves"] == len(summary["bilevel_history"]) + len(solved)
-    assert {"paper", "fitted", "start"} <= set(summary["solves"])
+    # The search's start is a candidate of its own unless it is the result (then it is "fitted").
+    starts = {"start"} if start != best or start == summary["paper_weights"] else set()
+    assert set(summary["solves"]) == {"paper", "fitted"} | starts
     assert all(f"{name}: FDDP stopped on its iteration limit (3)" in summary["reason"]
                for name, s in summary["solves"].items() if not s["converged"])
     assert summary["chosen"] in summary["final_losses"]
@@ -121,7 +123,8 @@ def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weig
     weights = json.loads((tmp_path / "fit" / "weights.json").read_text())
     assert weights["weights"] == summary["weights"] and weights["subject"] == "s02"
     history = pd.read_csv(tmp_path / "fit" / f"{searched}_history.csv")
-    assert list(history["rmse_deg"]) == pytest.approx([e["loss"] for e in summary[f"{searched}_history"]])
+    # The CSV keeps 6 significant digits (FLOAT_FORMAT): rounded by up to 5e-6 relative.
+    assert list(history["rmse_deg"]) == pytest.approx([e["loss"] for e in summary[f"{searched}_history"]], rel=5e-6)
     assert json.loads((tmp_path / "fit" / "fit.json").read_text())["rmse_deg_fitted"] == summary["rmse_deg_fitted"]
 
 

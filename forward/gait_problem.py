@@ -17,12 +17,12 @@ import pinocchio as pin
 
 from forward.cost_spec import (
     Admissible,
-    rolling_heel,
     KnotTargets,
     control_items,
     impulse_items,
     item_weight,
     release_items,
+    rolling_heel,
     state_items,
     term_of,
     term_weights,

@@ -19,8 +19,8 @@ SWING_SIDES = {"LF": "left", "RF": "right"}
 # Contact plans: each phase kind's contacts, S the stance foot's points and W the swinging foot's.
 # The paper's holds the stance foot flat from its foot flat to the other heel's strike (a 6D toe
 # contact after heel off); the rolling plan lets it pivot on its forefoot point from heel off on,
-# as the heel rises over the metatarsal heads in human walking (a 3D point: the foot is free to
-# pitch, roll and yaw about it, which the posture term governs).
+# as the heel rises over the metatarsal heads in human walking (a 3D point: the foot may pitch,
+# roll and yaw about it; F2 tracks its orientation, forward.cost_spec.rolling_heel).
 CONTACT_PLANS: dict[str, dict[str, dict[str, str]]] = {
     "paper": {"swinging_heel": {"S_heel": "6D", "W_toe": "3D"}, "flexing": {"S_heel": "6D"},
               "landing_heel": {"S_toe": "6D"}, "landing_toes": {"S_toe": "3D", "W_heel": "3D"}},

@@ -146,7 +146,7 @@ def contacts_of_phase(plan_name: str, phase_name: str) -> dict[str, str]:
 
 def with_contacts(plan: PhasePlan, plan_name: str) -> PhasePlan:
     """The plan with every phase's contacts taken from a named contact plan (durations and targets kept)."""
-    phases = tuple(replace(p, contacts=phase_contacts(plan_name, p.kind, p.swing_side)) for p in plan.phases)
+    phases = tuple(replace(p, contacts=contacts_of_phase(plan_name, p.name)) for p in plan.phases)
     return PhasePlan(plan.x0, plan.dt_s, phases)
 
 

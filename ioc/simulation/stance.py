@@ -11,12 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from forward.phase_plan import PhasePlan
+from forward.phase_plan import SWING_SIDES, PhasePlan
 from forward.solution import Solution
 from ioc.mocap.phases import HEEL_TOLERANCE_M
 from ioc.mocap.reference import Reference
 
-_SUFFIX = {"right": "RF", "left": "LF"}
+_SUFFIX = {side: suffix for suffix, side in SWING_SIDES.items()}
 _OTHER = {"right": "left", "left": "right"}
 
 
@@ -34,8 +34,8 @@ def _phase_span_pct(reference: Reference, name: str) -> tuple[float, float]:
     return _percent(reference, phase["start_s"]), _percent(reference, phase["end_s"])
 
 
-def simulated_heel_off_pct(solution: Solution, model: pin.Model, plan: PhasePlan, side: str) -> float:
-    """When the stance heel first rises HEEL_TOLERANCE_M above its flat-foot level (% of the cycle).
+def simulated_heel_off_pct(solution: Solution, heel_z_m: np.ndarray, plan: PhasePlan, side: str) -> float:
+    """When the stance heel (its height per knot, `heel_z_m`) first rises HEEL_TOLERANCE_M above its flat-foot level (% of the cycle).
 
     The level is the heel's median height while its foot lies flat (flexing_WF); the search runs
     from heel off as planned to the other heel's foot flat. A heel that never rises there rises
@@ -44,8 +44,7 @@ def simulated_heel_off_pct(solution: Solution, model: pin.Model, plan: PhasePlan
     swing = _SUFFIX[_OTHER[side]]
     flat, first, last = (_phase_index(plan, f"{kind}_{swing}") for kind in ("flexing", "landing_heel", "landing_toes"))
     keep = solution.mask("running", "terminal")
-    z = solution.point_paths_m(model)[f"{side}_heel"][:, 2]
-    pct = solution.cycle_percent()
+    pct, z = solution.cycle_percent(), heel_z_m
     level = float(np.median(z[keep & (solution.phase_index == flat)]))
     window = np.flatnonzero(keep & (solution.phase_index >= first) & (solution.phase_index <= last))
     above = np.flatnonzero(z[window] > level + HEEL_TOLERANCE_M)
@@ -67,12 +66,13 @@ def stance_metrics(solution: Solution, reference: Reference, model: pin.Model, p
     strike (mid and terminal stance, where a person's knee extends); the ankle is read at the
     stance foot's toe off. `sim_deg`/`ref_deg` are the angles on the cycle axis `axis_pct`.
     """
+    paths = solution.point_paths_m(model)  # forward kinematics over every knot, once for both sides
     per_side = {}
     for side in ("right", "left"):
         s, swing = side[0], _SUFFIX[_OTHER[side]]
         heel_off_ref = _percent(reference, next(b["time_s"] for b in reference.cycle["boundaries"]
                                                 if b["event"] == f"{side}_heel_off"))
-        heel_off_sim = simulated_heel_off_pct(solution, model, plan, side)
+        heel_off_sim = simulated_heel_off_pct(solution, paths[f"{side}_heel"][:, 2], plan, side)
         start, _ = _phase_span_pct(reference, f"swinging_heel_{swing}")
         _, end = _phase_span_pct(reference, f"landing_heel_{swing}")
         span = (axis_pct >= start) & (axis_pct <= end)

@@ -28,10 +28,15 @@ def with_sole_frames(model: pin.Model) -> pin.Model:
     return model
 
 
-def contact_frame_name(point: str, kind: str) -> str:
-    """The frame a contact acts on: a flat foot's sole centre (6D on the heel point), else the point."""
+def contact_frame_name(model: pin.Model, point: str, kind: str) -> str:
+    """The frame a contact acts on: a flat foot's sole centre (6D on the heel point), the toes' pad
+    (a toe point's contact, on a model with toes: forward.toes), else the point."""
     side, part = point.split("_")
-    return f"{side}_sole" if kind == "6D" and part == "heel" else point
+    if kind == "6D" and part == "heel":
+        return f"{side}_sole"
+    if part == "toe" and model.existFrame(f"{side}_toes"):
+        return f"{side}_toes"
+    return point
 
 
 # How much the pelvis's velocity may change, against a joint's admissible speed, when a MoCap state
@@ -55,7 +60,7 @@ def at_rest(model: pin.Model, x: np.ndarray, contacts: dict[str, str], joint_spe
     q, v = np.asarray(x[: model.nq], dtype=float), np.asarray(x[model.nq:], dtype=float)
     pin.computeJointJacobians(model, data, q)
     pin.updateFramePlacements(model, data)
-    rows = [pin.getFrameJacobian(model, data, model.getFrameId(contact_frame_name(p, k)), pin.LOCAL_WORLD_ALIGNED)
+    rows = [pin.getFrameJacobian(model, data, model.getFrameId(contact_frame_name(model, p, k)), pin.LOCAL_WORLD_ALIGNED)
             [: 6 if k == "6D" else 3] for p, k in contacts.items()]
     if not rows:
         return np.asarray(x, dtype=float).copy()

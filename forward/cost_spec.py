@@ -96,13 +96,15 @@ class Admissible:
 
 
 def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, float], posture_final_factor: float,
-                targets: KnotTargets, rotation_scale_m: float, admissible: Admissible) -> list[CostItem]:
+                targets: KnotTargets, rotation_scale_m: float, admissible: Admissible,
+                toes: bool = False) -> list[CostItem]:
     """The items on the state of a running or terminal knot of a phase (Sec. V's F1, F2, F3, F4, F6).
 
     The swing foot (F2) tracks its whole placement: its point's position and its frame's
     orientation, the rotation error (rad) weighted by `rotation_scale_m`^2, so that a tilt of
     the foot costs what moving its point by the tilt times that length would; a stance foot
-    rolling over its forefoot point (`rolling_heel`) tracks its orientation alone.
+    rolling over its forefoot point (`rolling_heel`) tracks its orientation alone. On a model with
+    `toes` a toe point's contact acts on the toes (forward.toes), so the point itself may sink.
     """
     items = [CostItem("a1_com", "com_position", target=targets.com_m)]
     tracked = phase.tracked_point
@@ -125,6 +127,9 @@ def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, floa
         # A point may not go below the floor, nor below where it stands when in contact (its
         # calibrated level can be a few mm under z = 0).
         items.append(CostItem(f"floor:{point}", "point_above", point, min(0.0, ground_m[point])))
+    if toes:
+        items += [CostItem(f"floor:{point}", "point_above", point, min(0.0, ground_m[point]))
+                  for point in phase.contacts if point.endswith("_toe")]
     if half_cycle_end:
         items.append(CostItem("a4_toe_velocity", "point_velocity", f"{phase.swing_side}_toe"))
     # The paper's heavier posture weight at a half cycle's last knot holds the posture, not rest:

@@ -2,8 +2,9 @@
 
 Each phase of the plan becomes a run of knots that share its contact set (heel/toe points, 3D or
 6D, Baumgarte-stabilised) and integrate the contact dynamics by Euler; a heel strike inserts an
-impulse knot. The pelvis is unactuated (ActuationModelFloatingBase). Weights live apart from the
-built models, so `set_weights` re-weights in place and the problem is never rebuilt.
+impulse knot. The pelvis is unactuated (ActuationModelFloatingBase), and so are the toes of a model
+that has them (forward.toes). Weights live apart from the built models, so `set_weights`
+re-weights in place and the problem is never rebuilt.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from forward.limits import JointLimits
 from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec
 from forward.posture import PostureProfile
 from forward.target_paths import hermite_path, placement_path, posture_path
+from forward.toes import actuation_of, has_toes
 from forward.weights import PhaseWeights, PhysicalWeights, Weights
 
 # Contact velocity damping only: a position gain would pull a foot to where the reference put it,
@@ -102,7 +104,7 @@ class GaitProblem:
         # The paper's posture weight at the last knot of a half cycle (10) over a6 (0.1).
         self.posture_final_factor = posture_final_factor
         self.state = crocoddyl.StateMultibody(self.model)
-        self.actuation = crocoddyl.ActuationModelFloatingBase(self.state)
+        self.actuation = actuation_of(self.state)
         self.nu = self.actuation.nu
         self.knots: list[Knot] = []
         self.ground_m = contact_levels(plan)
@@ -178,8 +180,8 @@ class GaitProblem:
         self.set_weights(self._weights)
 
     def contact_frame(self, point: str, kind: str) -> int:
-        """The frame a contact acts on: a flat foot's sole centre, else the point itself."""
-        return self.model.getFrameId(contact_frame_name(point, kind))
+        """The frame a contact acts on (forward.contacts.contact_frame_name)."""
+        return self.model.getFrameId(contact_frame_name(self.model, point, kind))
 
     def support_box_m(self, point: str) -> np.ndarray:
         """(length, width) of a 6D contact's support area."""
@@ -262,7 +264,7 @@ class GaitProblem:
     def _phase_costs(self, phase: PhaseSpec, half_cycle_end: bool, targets: KnotTargets) -> KnotCosts:
         costs = KnotCosts(self.state, self.nu)
         for item in state_items(phase, half_cycle_end, self.ground_m, self.posture_final_factor, targets,
-                                self.rotation_scale_m(phase.swing_side), self.admissible):
+                                self.rotation_scale_m(phase.swing_side), self.admissible, has_toes(self.model)):
             costs.add(item)
         return costs
 

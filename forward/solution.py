@@ -116,7 +116,7 @@ class Solution:
         for phase in np.unique(self.phase_index):
             knots = np.flatnonzero((self.phase_index == phase) & self.mask("running", "terminal"))
             for point, kind in self.contacts[knots[0]].items():
-                fid = model.getFrameId(contact_frame_name(point, kind))
+                fid = model.getFrameId(contact_frame_name(model, point, kind))
                 placements = []
                 for k in knots:
                     pin.framesForwardKinematics(model, data, self.xs[k][: self.nq])

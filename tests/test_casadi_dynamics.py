@@ -1,4 +1,4 @@
-"""forward.casadi.dynamics against Pinocchio on two subject-scaled models and random states."""
+"""forward.casadi.dynamics against Pinocchio on subject-scaled models (one with toes) and random states."""
 
 from __future__ import annotations
 
@@ -8,11 +8,12 @@ import pinocchio as pin
 import pytest
 
 from forward.casadi.dynamics import SymbolicModel
+from forward.toes import with_toes
 from ioc.mocap.pipeline import build_reference
 
 TOL = 1e-9
 SEEDS = (0, 1, 2, 3)
-FRAMES = ("right_heel", "left_toe", "left_hand")
+FRAMES = ("right_heel", "left_toe", "left_hand", "right_toes")
 REFERENCES = {"local": pin.LOCAL, "local_world_aligned": pin.LOCAL_WORLD_ALIGNED}
 
 
@@ -33,8 +34,10 @@ class Case:
     """One subject's model, its SymbolicModel and compiled CasADi functions of every method."""
 
     def __init__(self, subject: str) -> None:
-        """Build the model and the ca.Functions once (they are shared by the module's tests)."""
-        self.model = build_reference(subject, "normal").model()
+        """Build the model and the ca.Functions once (they are shared by the module's tests); `sNN-toes` with toe joints."""
+        self.model = build_reference(subject.split("-")[0], "normal").model()
+        if subject.endswith("-toes"):
+            self.model = with_toes(self.model)
         self.sym = SymbolicModel(self.model)
         self.lo, self.hi = _bounds(self.model)
         q, q1 = ca.SX.sym("q", self.sym.nq), ca.SX.sym("q1", self.sym.nq)
@@ -44,7 +47,7 @@ class Case:
         self.integrate = ca.Function("integrate", [q, dv], [self.sym.integrate(q, dv)])
         self.difference = ca.Function("difference", [q, q1], [self.sym.difference(q, q1)])
         self.frames = {}
-        for name in FRAMES:
+        for name in filter(self.model.existFrame, FRAMES):
             fid = self.model.getFrameId(name)
             r, p = self.sym.frame_placement(q, fid)
             outs = [r, p, self.sym.frame_classical_acceleration(q, v, a, fid)]
@@ -60,7 +63,7 @@ class Case:
         return q, rng.normal(size=self.sym.nv), rng.normal(size=self.sym.nv)
 
 
-@pytest.fixture(scope="module", params=["s02", "s07"])
+@pytest.fixture(scope="module", params=["s02", "s07", "s02-toes"])
 def case(request: pytest.FixtureRequest) -> Case:
     """A subject-scaled model with its compiled symbolic functions."""
     return Case(request.param)
@@ -89,6 +92,8 @@ def test_com_matches_pinocchio(case: Case) -> None:
 
 @pytest.mark.parametrize("frame", FRAMES)
 def test_frame_quantities_match_pinocchio(case: Case, frame: str) -> None:
+    if frame not in case.frames:
+        pytest.skip(f"{frame} is on the toes model only")
     fid, fn = case.frames[frame]
     data = case.model.createData()
     for seed in SEEDS:

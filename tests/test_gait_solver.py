@@ -54,7 +54,7 @@ def _assert_contacts_at_rest(model, x: np.ndarray, contacts: dict[str, str], tol
     data = soles.createData()
     pin.forwardKinematics(soles, data, x[: soles.nq], x[soles.nq:])
     for point, kind in contacts.items():
-        velocity = pin.getFrameVelocity(soles, data, soles.getFrameId(contact_frame_name(point, kind)),
+        velocity = pin.getFrameVelocity(soles, data, soles.getFrameId(contact_frame_name(soles, point, kind)),
                                         pin.LOCAL_WORLD_ALIGNED)
         assert np.linalg.norm(velocity.linear) < tol, (point, velocity)
         if kind == "6D":

@@ -13,6 +13,8 @@ import casadi as ca
 import numpy as np
 import pinocchio as pin
 
+from forward.toes import passive_torque_nm, toe_joints
+
 SE3 = tuple[ca.SX, ca.SX]  # (R 3x3, p 3x1)
 Motion = tuple[ca.SX, ca.SX]  # (linear, angular)
 
@@ -164,6 +166,15 @@ class SymbolicModel:
                                        np.array(pl.rotation), np.array(pl.translation), axis))
         self._inertias = [(float(I.mass), np.array(I.lever), np.array(I.inertia)) for I in model.inertias]
         self._gravity = np.array(model.gravity.linear)
+        self._armature = np.array(model.armature, dtype=float)
+        self._toes = [(model.idx_qs[j], model.idx_vs[j]) for j in toe_joints(model)]
+
+    def joint_torques(self, q: ca.SX, v: ca.SX, u: ca.SX) -> ca.SX:
+        """nv x 1 generalized torques of the controls u (nv - 6): none on the base, the passive torque on the toes."""
+        tau = [ca.SX(0)] * 6 + ca.vertsplit(u)
+        for iq, iv in self._toes:
+            tau[iv] = passive_torque_nm(q[iq], v[iv])
+        return ca.vertcat(*tau)
 
     def _local_placement(self, j: _Joint, q: ca.SX) -> SE3:
         """Placement of the joint in its parent's frame: jointPlacement * M_J(q)."""
@@ -343,6 +354,8 @@ class SymbolicModel:
                 tau[j.idx_v] = ca.dot(ca.DM(j.axis), f[1])
             if j.parent > 0:
                 force[j.parent] = _add(force[j.parent], _act_force(local[i], f))
+        for k in np.flatnonzero(self._armature):  # rotor inertia, as pin.rnea adds it
+            tau[k] = tau[k] + self._armature[k] * a[k]
         return ca.vertcat(*tau)
 
 

@@ -51,7 +51,7 @@ class KnotFunctions:
                                  [scale * values if self.items else ca.SX(0, 1)])
         generalized = sum((jacobians[p].T @ forces[p] for p in self.contacts), ca.SX.zeros(nv))
         if kind == "running":
-            dynamics = sym.rnea(q, v, a) - ca.vertcat(ca.SX.zeros(6), tau) - generalized
+            dynamics = sym.rnea(q, v, a) - sym.joint_torques(q, v, tau) - generalized
             rest = [self._contact_acceleration(sym, q, v, a, frames[p], s) for p, s in zip(self.contacts, self.sizes)]
         elif kind == "impulse":
             # Here `a` holds v+ and `f` the impulses: M (v+ - v) = J^T Lambda, the new contacts at rest.

@@ -84,6 +84,8 @@ class CasadiGaitProblem:
         self.source = problem
         self.mode = constraints
         self.sym = SymbolicModel(problem.model)
+        q, v, u = ca.SX.sym("q", self.sym.nq), ca.SX.sym("v", self.sym.nv), ca.SX.sym("u", self.sym.nv - 6)
+        self._torques = ca.Function("torques", [q, v, u], [self.sym.joint_torques(q, v, u)])
         self.max_iterations = max_iterations
         self.tol = tol
         self.verbose = verbose
@@ -229,7 +231,7 @@ class CasadiGaitProblem:
         nq, dt = self.sym.nq, gp.plan.dt_s
         q, v = x[:nq], x[nq:]
         if kind == "running":
-            rhs = pin.rnea(model, data, q, v, (x_next[nq:] - v) / dt) - np.r_[np.zeros(6), tau]
+            rhs = pin.rnea(model, data, q, v, (x_next[nq:] - v) / dt) - np.asarray(self._torques(q, v, tau)).ravel()
         else:  # M (v+ - v-) = J^T Lambda
             zero = np.zeros(model.nv)
             rhs = pin.rnea(model, data, q, zero, x_next[nq:] - v) - pin.rnea(model, data, q, zero, zero)

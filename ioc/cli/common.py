@@ -97,6 +97,15 @@ def add_contacts_argument(p: argparse.ArgumentParser) -> None:
     p.add_argument("--contacts", default=DEFAULT_CONTACTS, choices=tuple(CONTACT_PLANS), help=CONTACT_HELP)
 
 
+def add_model_argument(p: argparse.ArgumentParser) -> None:
+    """--model: the subject model's variant (forward.model_variants.MODELS)."""
+    from forward.model_variants import DEFAULT_MODEL, MODELS
+
+    p.add_argument("--model", default=DEFAULT_MODEL, choices=MODELS,
+                   help="human (one rigid body per foot) or human-toes (a passive toe joint at the metatarsal "
+                        "heads; the toe contacts act on the toes)")
+
+
 def add_cluster_arguments(p: argparse.ArgumentParser, workers: bool = True) -> None:
     """--workers (unless the command has its own) and --scheduler: where a batch command's Dask tasks run."""
     from forward.threads import cores

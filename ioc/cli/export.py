@@ -6,7 +6,7 @@ import argparse
 import sys
 import time
 
-from ioc.cli.common import add_command, add_contacts_argument, knot_length_s
+from ioc.cli.common import add_command, add_contacts_argument, add_model_argument, knot_length_s
 from ioc.cli.study_data import add_own_trial_arguments
 from ioc.errors import IocError
 from ioc.mocap import EVENT_SOURCES
@@ -23,11 +23,11 @@ def _gait_weights(args: argparse.Namespace):
         return load_weights(args.weights)
     from ioc.study.fit import FitOptions, cached_fit
 
-    summary = cached_fit(args.subject, args.trial, FitOptions(contacts=args.contacts))
+    summary = cached_fit(args.subject, args.trial, FitOptions(contacts=args.contacts, model=args.model))
     if summary is None:
-        raise IocError(f"no fit of {args.subject} ({args.trial} trial, contacts {args.contacts}) in the cache: run "
-                       f"`ioc fit --subject {args.subject} --contacts {args.contacts}` first, or export a gait at given weights with --what simulation "
-                       "--weights FILE")
+        raise IocError(f"no fit of {args.subject} ({args.trial} trial, contacts {args.contacts}, model {args.model}) in "
+                       f"the cache: run `ioc fit --subject {args.subject} --contacts {args.contacts} --model "
+                       f"{args.model}` first, or export a gait at given weights with --what simulation --weights FILE")
     return weights_from_dict(summary["weights"], f"the fit of {args.subject}")
 
 
@@ -50,11 +50,12 @@ def _cmd_export(args: argparse.Namespace) -> int:
         at = f"weights {args.weights}" if args.what == "simulation" else "its fitted weights"
         print(f"solving {args.subject}'s gait at {at}...", file=sys.stderr)
         _, solution = simulate(args.subject, args.trial, weights, args.dt, progress=sys.stderr.isatty(),
-                               contacts=args.contacts)
+                               contacts=args.contacts, model_name=args.model)
         if not solution.converged:
             print(f"not writing {args.out}: the solve did not converge ({solution.reason})", file=sys.stderr)
             return 3
-    written = write_directory(args.out, lambda folder: call(write_export, ref, folder, args.units, solution))
+    written = write_directory(args.out, lambda folder: call(write_export, ref, folder, args.units, solution,
+                                                                      args.model))
     print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.1f} s "
           f"(OpenSim: run ik_setup.xml or id_setup.xml from that folder, or open model.osim)", file=sys.stderr)
     return 0
@@ -85,6 +86,7 @@ def add_export(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights", default="paper", help="--what simulation: the weight set or JSON file")
     p.add_argument("--dt", type=knot_length_s, default=0.01, help="knot length of a simulated gait, seconds")
     add_contacts_argument(p)
+    add_model_argument(p)
     p.add_argument("--units", default="mm", choices=("mm", "m"), help="length unit of the .trc files")
     p.add_argument("--events", default="auto", choices=EVENT_SOURCES,
                    help="gait events: the file's when it has them (auto), only the file's, or detected")

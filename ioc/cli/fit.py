@@ -7,7 +7,8 @@ import json
 import sys
 
 from forward.weights import COST_NAMES
-from ioc.cli.common import add_cluster_arguments, add_command, add_contacts_argument, count, print_json, write_out
+from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_model_argument, count,
+                            print_json, write_out)
 from ioc.cli.study_data import add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
 from ioc.estimators.names import FIT_METHODS, WEIGHTS_PER
@@ -18,7 +19,7 @@ def _options(args: argparse.Namespace):
 
     return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
                       final_iterations=args.max_iterations, weights_per=args.weights_per,
-                      ipopt_finish=args.ipopt_finish, contacts=args.contacts)
+                      ipopt_finish=args.ipopt_finish, contacts=args.contacts, model=args.model)
 
 
 def _print_fit(summary: dict) -> None:
@@ -30,8 +31,9 @@ def _print_fit(summary: dict) -> None:
     kkt = (summary.get("identifiability") or {}).get("weights", {})
     search = summary.get("bilevel_identifiability") or summary.get("single_level_identifiability") or {}
     kkt_weights = summary.get("kkt_weights") or {}
+    model = f", model {summary['model']}" if summary.get("model", "human") != "human" else ""
     lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}, contacts "
-             f"{summary['contacts']}: final solves {status}"]
+             f"{summary['contacts']}{model}: final solves {status}"]
     if all(isinstance(v, dict) for v in summary["weights"].values()):
         lines += _phase_weight_lines(summary)
     else:
@@ -169,6 +171,7 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
                    help="one set of six weights for the cycle, or one per contact phase (KKT per phase; "
                         "the bilevel search then moves each term's level over the KKT's phase profile)")
     add_contacts_argument(p)
+    add_model_argument(p)
     p.add_argument("--max-solves", type=count(), default=20, help="bilevel budget of forward solves")
     p.add_argument("--inner-iterations", type=count(), default=60, help="FDDP iterations per bilevel solve")
     p.add_argument("--max-iterations", type=count(), default=1000,

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, count, knot_length_s,
-                            print_json, write_out)
+from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_model_argument, count,
+                            knot_length_s, print_json, write_out)
 from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
 
@@ -15,7 +15,8 @@ def _print_simulation(report: dict) -> None:
     """Human-readable digest of `ioc simulate`."""
     status = "converged" if report["converged"] else f"NOT converged ({report['reason']})"
     lines = [
-        f"{report['subject']} {report['trial']}, weights {report['weights_name']}, contacts {report['contacts']}: {status}",
+        f"{report['subject']} {report['trial']}, weights {report['weights_name']}, contacts {report['contacts']}, "
+        f"model {report['model']}: {status}",
         f"  {report['iterations']} {'IPOPT' if 'ipopt_status' in report else 'FDDP'} iterations in "
         f"{report['solve_time_s']:.1f} s, stop {report['stop']:.2g}, max dynamics gap {report['dynamics_gap_max']:.1e}"
         + (f", IPOPT {report['ipopt_status']}, constraint violation {report['constraint_violation_max']:.1e}"
@@ -39,6 +40,8 @@ def _print_simulation(report: dict) -> None:
         + " deg",
         "  contact plan " + report["contacts"] + ": " + "; ".join(
             f"{p['name']} " + ", ".join(f"{k} {v}" for k, v in p["contacts"].items()) for p in report["contact_plan"]),
+        *(f"  {side} toe joint: {t['min_angle_deg']:+.1f} to {t['max_angle_deg']:+.1f} deg (toes up +), passive torque "
+          f"up to {t['max_abs_passive_torque_nm']:.1f} N·m" for side, t in report["toes"].items()),
         f"  {'rotation':<22} {'sim':>6} {'ref':>6} {'diff':>6}  (ROM, deg)",
     ]
     for name, rom in report["rom_sim_deg"].items():
@@ -56,7 +59,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     weights = load_weights(args.weights)
     print(f"simulating {args.subject} ({args.trial} trial) with weights {args.weights} "
-          f"({args.backend}, contacts {args.contacts})...", file=sys.stderr)
+          f"({args.backend}, contacts {args.contacts}, model {args.model})...", file=sys.stderr)
     extras = {}
     if args.backend == "casadi":
         from ioc.simulation.simulate import simulate_ipopt
@@ -64,15 +67,16 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sim, solution, extras = simulate_ipopt(args.subject, args.trial, weights, args.dt,
                                                args.max_iterations, args.constraints,
                                                use_cache=not args.no_cache,
-                                               start=args.ipopt_start, contacts=args.contacts)
+                                               start=args.ipopt_start, contacts=args.contacts, model_name=args.model)
     else:
         sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations,
-                                 use_cache=not args.no_cache, progress=not args.json, contacts=args.contacts)
+                                 use_cache=not args.no_cache, progress=not args.json, contacts=args.contacts,
+                                 model_name=args.model)
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
     report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights,
               "weights": weights.as_dict(), "dt_s": args.dt, "contacts": args.contacts,
-              "contact_plan": contact_plan(sim.plan), **sim.report(solution), **extras}
+              "model": args.model, "contact_plan": contact_plan(sim.plan), **sim.report(solution), **extras}
     if args.json:
         print_json(report)
     else:
@@ -112,6 +116,7 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
                         "(or of one set per phase, as ioc fit --weights-per phase writes)")
     p.add_argument("--dt", type=knot_length_s, default=0.01, help="knot length in seconds")
     add_contacts_argument(p)
+    add_model_argument(p)
     p.add_argument("--max-iterations", type=count(), default=1000, help="iteration budget of the solver")
     p.add_argument("--backend", default="fddp", choices=("fddp", "casadi"),
                    help="Crocoddyl FDDP, or CasADi multiple shooting with IPOPT")
@@ -135,15 +140,17 @@ def _cmd_report(args: argparse.Namespace) -> int:
     print(f"simulating {len(subjects)} subjects ({args.trial} trials) with weights "
           f"{args.weights} on {args.workers} processes...", file=sys.stderr)
     reports = run_cohort(subjects, args.trial, weights, args.dt, args.max_iterations, args.workers,
-                         args.scheduler, args.contacts)
+                         args.scheduler, args.contacts, args.model)
     table = table_i(reports)
     group = " ".join(subjects) if args.subjects else args.cohort
     title = f"Table I, {group} {args.trial} trials, weights {args.weights}, contacts {args.contacts}"
+    if args.model != "human":
+        title += f", model {args.model}"
     converged = [r["subject"] for r in reports if r["converged"]]
     summary = {
         "title": title, "code": code_version(), "cohort": group, "trial": args.trial, "weights_name": args.weights,
         "weights": weights.as_dict(), "dt_s": args.dt, "max_iterations": args.max_iterations,
-        "contacts": args.contacts, "contact_plan": CONTACT_PLANS[args.contacts],
+        "contacts": args.contacts, "contact_plan": CONTACT_PLANS[args.contacts], "model": args.model,
         "table": table.to_dict(orient="records"),
         **table_i_metrics(table),
         "converged": converged,
@@ -177,6 +184,7 @@ def add_report(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--dt", type=knot_length_s, default=0.01, help="knot length in seconds")
     p.add_argument("--max-iterations", type=count(), default=1000, help="FDDP iteration budget per subject")
     add_contacts_argument(p)
+    add_model_argument(p)
     add_cluster_arguments(p)
     p.add_argument("--out", help="directory for table_i.csv/.md, subjects.csv, report.json and the figure")
     p.add_argument("--json", action="store_true", help="print the table as JSON")

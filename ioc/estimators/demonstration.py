@@ -14,6 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
+from forward.toes import lift_state, lift_tangent
 from ioc.errors import IocError
 
 if TYPE_CHECKING:
@@ -83,9 +84,12 @@ def from_reference(simulation: Simulation) -> Demonstration:
     from ioc.simulation.evaluation import reference_angles
 
     reference, model = simulation.reference, simulation.model
+    human = reference.model() if model.nq != reference.q.shape[1] else model
     xs, us = [], []
     for knot, t in zip(simulation.problem.knots, knot_times_s(simulation)):
-        x, tau = _state_at(model, reference, t)
+        x, tau = _state_at(human, reference, t)
+        if human is not model:  # a model with toes: the IK holds them at zero (forward.toes)
+            x, tau = lift_state(human, model, x), lift_tangent(human, model, np.r_[np.zeros(6), tau])[6:]
         xs.append(x)
         if knot.kind != "terminal":
             us.append(tau if knot.kind == "running" else np.zeros(0))

@@ -17,6 +17,7 @@ from scipy.spatial.transform import Rotation
 
 from forward.angles import angles_deg, joint_angle_map
 from forward.human_model import CONTACT_POINTS, SEGMENT_JOINT, segment_of_contact
+from forward.toes import toes_segments
 from ioc.osim import OPENSIM_FROM_WORLD, from_opensim, require_opensim, to_opensim
 
 ROOT = "root_joint"
@@ -53,10 +54,11 @@ def joint_axis(model: pin.Model, joint_id: int) -> np.ndarray:
 
 
 def segment_chains(model: pin.Model) -> dict[str, tuple[str, list[str]]]:
-    """Per segment except the pelvis: (parent segment, its chain of joints, root to tip)."""
-    owner = {model.getJointId(j): segment for segment, j in SEGMENT_JOINT.items()}
+    """Per segment except the pelvis (and with the toes of a model that has them): (parent segment, its chain of joints, root to tip)."""
+    segments = {**SEGMENT_JOINT, **toes_segments(model)}
+    owner = {model.getJointId(j): segment for segment, j in segments.items()}
     chains = {}
-    for segment, last in SEGMENT_JOINT.items():
+    for segment, last in segments.items():
         if last == ROOT:
             continue
         chain = [model.getJointId(last)]
@@ -222,6 +224,11 @@ def build_osim_model(model: pin.Model, markers: dict[str, dict], name: str):
             frame = osim.PhysicalOffsetFrame(point, bodies[segment_of_contact(point)],
                                              osim.Transform(osim.Vec3(*model.frames[fid].placement.translation)))
             bodies[segment_of_contact(point)].addComponent(frame)
+    for segment in toes_segments(model):  # the toes' pad, where a toe contact acts
+        fid = model.getFrameId(segment)
+        frame = osim.PhysicalOffsetFrame(f"{segment}_pad", bodies[segment],
+                                         osim.Transform(osim.Vec3(*model.frames[fid].placement.translation)))
+        bodies[segment].addComponent(frame)
     _set_ranges(out, ranges, unclamped=(*(name for name, _ in PELVIS_ROTATIONS), *PELVIS_TRANSLATIONS))
     out.finalizeConnections()
     return out

@@ -108,33 +108,49 @@ def _write_subject(path: Path, ref: Reference) -> None:
     path.write_text(json.dumps(payload, indent=2) + "\n")
 
 
-def write_export(ref: Reference, folder: Path, units: str = "mm", solution=None) -> None:
-    """The export of a reference (and of a solved gait) into folder; run it through `ioc.osim.isolated.call`."""
-    write_reference_files(ref, folder, units)
+def write_export(ref: Reference, folder: Path, units: str = "mm", solution=None, model_name: str = "human") -> None:
+    """The export of a reference (and of a solved gait on `model_name`) into folder; run it through `ioc.osim.isolated.call`."""
+    model = exported_model(ref, model_name)
+    write_reference_files(ref, folder, units, model)
     if solution is not None:
-        write_simulation_files(ref.model(), solution, float(ref.cycle["start_s"]), folder)
+        write_simulation_files(model, solution, float(ref.cycle["start_s"]), folder)
 
 
-def write_reference_files(ref: Reference, folder: Path, units: str = "mm") -> None:
-    """Every file of FILES for one reference, into folder."""
+def exported_model(ref: Reference, model_name: str = "human"):
+    """The reference's subject model, or its variant with toes (forward.toes)."""
+    if model_name == "human-toes":
+        from forward.toes import with_toes
+
+        return with_toes(ref.model())
+    return ref.model()
+
+
+def write_reference_files(ref: Reference, folder: Path, units: str = "mm", model=None) -> None:
+    """Every file of FILES for one reference, into folder (on `model`, the subject's by default; its toes held at zero)."""
+    from forward.toes import lift_configuration, lift_tangent, toe_joints
     from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel
 
     sm = SubjectModel.from_dict(ref.subject_model)
-    model = ref.model()
+    human = ref.model()
+    model = model or human
+    q, tau = ref.q, ref.tau
+    if model.nq != human.nq:  # the toes: unobserved by the markers, held at zero like our IK holds them
+        q = np.array([lift_configuration(human, model, row) for row in ref.q])
+        tau = np.array([lift_tangent(human, model, row) for row in ref.tau])
     build_osim_model(model, sm.markers, f"{ref.subject}_{ref.trial}").printToXML(str(folder / "model.osim"))
     write_trc(folder / "markers.trc", ref.time_s, ref.rate_hz, reference_markers(ref), units)
     static = static_trial(ref)
     write_trc(folder / "static.trc", static.time_s, static.rate_hz, static.markers, units)
-    write_table(folder / "ik.mot", ref.time_s, motion_columns(model, ref.q), "ik", in_degrees=True)
+    write_table(folder / "ik.mot", ref.time_s, motion_columns(model, q), "ik", in_degrees=True)
     write_table(folder / "grf.mot", ref.time_s, ground_reaction_columns(ref.grf), "ground_reactions")
-    write_table(folder / "id.sto", ref.time_s, joint_moment_columns(model, ref.tau), "inverse_dynamics",
+    write_table(folder / "id.sto", ref.time_s, joint_moment_columns(model, tau), "inverse_dynamics",
                 in_degrees=False)
     _write_events(folder / "events.csv", ref.cycle.get("events", []))
     _write_subject(folder / "subject.json", ref)
     write_external_loads(folder / "external_loads.xml", "grf.mot",
                          {side: segment_of_contact(f"{side}_heel") for side in FEET})
     span = (float(ref.time_s[0]), float(ref.time_s[-1]))
-    held = tuple(n for n in coordinate_names(model) if n in LOCKED_JOINTS)
+    held = tuple(n for n in coordinate_names(model) if n in LOCKED_JOINTS + tuple(model.names[j] for j in toe_joints(model)))
     write_ik_setup(folder / "ik_setup.xml", "model.osim", "markers.trc", "opensim_ik.mot", span,
                    {n: sm.markers[n]["weight"] for n in ref.marker_names}, held)
     write_id_setup(folder / "id_setup.xml", "model.osim", "ik.mot", "external_loads.xml", "opensim_id.sto", span)

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from forward.phase_plan import DEFAULT_CONTACTS
+from forward.model_variants import DEFAULT_MODEL, MODELS
 from forward.solution import Solution
 from forward.weights import PhysicalWeights, Weights
 from ioc.storage.atomic import write_npz
@@ -43,6 +44,7 @@ class Simulation:
     problem: GaitProblem
     solver: GaitSolver
     reference_key: str
+    model_name: str = DEFAULT_MODEL  # forward.toes.MODELS
 
     def solve(self, weights: Weights | None = None, warm: Solution | None = None,
               progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
@@ -61,8 +63,9 @@ class Simulation:
 
 def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
                      max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None,
-                     contacts: str = DEFAULT_CONTACTS) -> Simulation:
-    """Reference (cached, or the one given), scaled model, phase plan (a named contact plan) and the FDDP problem for one trial."""
+                     contacts: str = DEFAULT_CONTACTS, model_name: str = DEFAULT_MODEL) -> Simulation:
+    """Reference (cached, or the one given), scaled model (`model_name`: with toes or not), phase plan (a named
+    contact plan) and the FDDP problem for one trial."""
     from forward.gait_solver import GaitSolver
     from ioc.simulation.gait_plan import plan_from_reference
     from ioc.mocap.pipeline import build_reference
@@ -71,14 +74,21 @@ def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float 
     from ioc.assets import joint_limits
 
     check_solve_options(dt_s, max_iterations)
+    if model_name not in MODELS:
+        raise IocError(f"unknown model {model_name!r}: use one of {', '.join(MODELS)}")
     reference = reference or build_reference(subject_id, trial)
     model = reference.model()
+    plan = plan_from_reference(reference, dt_s, joint_limits(model, reference.body_mass_kg), contacts)
+    if model_name == "human-toes":
+        from forward.toes import lift_plan, with_toes
+
+        human, model = model, with_toes(model)
+        plan = lift_plan(human, model, plan)
     limits = joint_limits(model, reference.body_mass_kg)
-    plan = plan_from_reference(reference, dt_s, limits, contacts)
     problem = gait_problem(model, plan, weights, reference.body_mass_kg, limits)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     key = cache_key(get_subject(subject_id), trial, ReferenceOptions())
-    return Simulation(reference, model, plan, problem, solver, key)
+    return Simulation(reference, model, plan, problem, solver, key, model_name)
 
 
 def check_solve_options(dt_s: float, max_iterations: int) -> None:
@@ -112,14 +122,18 @@ def solution_key(sim: Simulation, weights: Weights, finish: bool = False) -> str
     payload = [sim.reference_key, [p.contacts for p in sim.plan.phases], weights.as_dict(), sim.plan.dt_s, asdict(problem.physical),
                problem.posture_final_factor, admissible, sim.solver.max_iterations, sim.solver.th_stop,
                FORWARD_VERSION, crocoddyl.__version__] + (["ipopt finish", MAX_IPOPT_ITERATIONS] if finish else [])
+    if sim.model_name != DEFAULT_MODEL:  # the human model's keys stay those of the caches already written
+        payload.append(["model", sim.model_name])
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 
 def simulate(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
              max_iterations: int = 1000, use_cache: bool = True, progress: bool = False,
-             nthreads: int = 2, finish: bool = False, contacts: str = DEFAULT_CONTACTS) -> tuple[Simulation, Solution]:
-    """Solve the subject's cycle (a named contact plan) from the standard guess; a converged solution is cached."""
-    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads, contacts=contacts)
+             nthreads: int = 2, finish: bool = False, contacts: str = DEFAULT_CONTACTS,
+             model_name: str = DEFAULT_MODEL) -> tuple[Simulation, Solution]:
+    """Solve the subject's cycle (a named contact plan and model) from the standard guess; a converged solution is cached."""
+    sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads, contacts=contacts,
+                           model_name=model_name)
     return sim, cached_solve(sim, weights, use_cache, progress, finish)
 
 
@@ -169,7 +183,8 @@ def solution_path(sim: Simulation, weights: Weights, finish: bool = False) -> Pa
 
 def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
                    max_iterations: int = 1000, constraints: str = "soft", use_cache: bool = True,
-                   start: str = "fddp", contacts: str = DEFAULT_CONTACTS) -> tuple[Simulation, Solution, dict]:
+                   start: str = "fddp", contacts: str = DEFAULT_CONTACTS,
+                   model_name: str = DEFAULT_MODEL) -> tuple[Simulation, Solution, dict]:
     """The same OCP by CasADi multiple shooting and IPOPT, from an FDDP solution or from FDDP's guess.
 
     From the guess IPOPT can end in a far worse local optimum than FDDP's (measured on s02), so
@@ -190,7 +205,8 @@ def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 
         raise IocError(f"{subject_id} {trial}: {exc}") from exc
     if start not in IPOPT_STARTS:
         raise IocError(f"unknown IPOPT start {start!r}: use one of {', '.join(IPOPT_STARTS)}")
-    sim = build_simulation(subject_id, trial, weights, dt_s, reference=reference, contacts=contacts)
+    sim = build_simulation(subject_id, trial, weights, dt_s, reference=reference, contacts=contacts,
+                           model_name=model_name)
     key = solution_key(sim, weights) + f"ipopt-{constraints}-{max_iterations}-{start}"
     path = entry_path("simulation", f"{subject_id}_{trial}_ipopt_{hashlib.sha256(key.encode()).hexdigest()[:20]}.npz")
     extras_path = path.with_suffix(".json")

@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from forward.angles import TABLE_I
+from forward.model_variants import DEFAULT_MODEL, MODELS
 from forward.phase_plan import CONTACT_PLANS, DEFAULT_CONTACTS
 from forward.weights import CostWeights, PhaseWeights, Weights
 from ioc.errors import IocError
@@ -52,6 +53,7 @@ class FitOptions:
     weights_per: str = "cycle"  # one set of weights, or one per contact phase (ioc.estimators.kkt.WEIGHTS_PER)
     ipopt_finish: bool = True  # IPOPT finishes the final solves FDDP stops short of (forward.ipopt_finish)
     contacts: str = DEFAULT_CONTACTS  # the forward problem's contact plan (forward.phase_plan.CONTACT_PLANS)
+    model: str = DEFAULT_MODEL  # the subject model's variant (forward.model_variants.MODELS)
 
     def __post_init__(self) -> None:
         from ioc.estimators.kkt import check_weights_per
@@ -61,6 +63,8 @@ class FitOptions:
         check_weights_per(self.weights_per)
         if self.contacts not in CONTACT_PLANS:
             raise IocError(f"unknown contact plan {self.contacts!r}: use one of {', '.join(CONTACT_PLANS)}")
+        if self.model not in MODELS:
+            raise IocError(f"unknown model {self.model!r}: use one of {', '.join(MODELS)}")
         if self.weights_per == "phase" and self.method in ("bilevel", "single-level"):
             raise IocError("weights per phase take their phase profile from the KKT fit (the bilevel search moves "
                            "each term's level over it): use --method kkt or both")
@@ -117,7 +121,7 @@ class SubjectFit:
 
         out = {
             "subject": self.subject, "trial": self.trial, "method": self.options.method, "code": code_version(),
-            "contacts": self.options.contacts,
+            "contacts": self.options.contacts, "model": self.options.model,
             "weights": self.weights.as_dict(), "paper_weights": self.paper_weights.as_dict(),
             **self.convergence(),
             "rmse_deg_fitted": fitted["rmse_deg"], "rmse_deg_paper": paper["rmse_deg"],
@@ -192,7 +196,8 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     # The named weight sets are read once, here: the estimators are given weights, not names.
     paper = load_weights(PAPER)
     sim, paper_solution = simulate(subject_id, trial, paper, max_iterations=options.final_iterations,
-                                   nthreads=nthreads, finish=options.ipopt_finish, contacts=options.contacts)
+                                   nthreads=nthreads, finish=options.ipopt_finish, contacts=options.contacts,
+                                   model_name=options.model)
     stage_times_s = {"paper_solve": time.perf_counter() - started}
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
@@ -265,7 +270,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     if test_trial:
         test_started = time.perf_counter()
         result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads, workers,
-                               options.ipopt_finish, options.contacts)
+                               options.ipopt_finish, options.contacts, options.model)
         stage_times_s["test_trial"] = time.perf_counter() - test_started
     result.stage_times_s = stage_times_s
     result.fit_time_s = time.perf_counter() - started
@@ -273,12 +278,13 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
 
 
 def transfer(subject_id: str, trial: str, weights: Weights, paper_weights: CostWeights, max_iterations: int,
-             nthreads: int, workers: int = 1, finish: bool = False, contacts: str = DEFAULT_CONTACTS) -> dict:
+             nthreads: int, workers: int = 1, finish: bool = False, contacts: str = DEFAULT_CONTACTS,
+             model_name: str = DEFAULT_MODEL) -> dict:
     """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
     from ioc.simulation.simulate import build_simulation, cached_solves
 
     sim = build_simulation(subject_id, trial, paper_weights, max_iterations=max_iterations, nthreads=nthreads,
-                           contacts=contacts)
+                           contacts=contacts, model_name=model_name)
     paper, fitted = cached_solves(sim, [paper_weights, weights], workers, finish)
     solves = {"test_fitted": solve_status(fitted), "test_paper": solve_status(paper)}
     return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],
@@ -295,7 +301,10 @@ def fit_key(subject_id: str, trial: str, options: FitOptions, test_trial: str | 
     from ioc.mocap.subjects import get_subject
     from ioc.assets import weight_sets
 
-    payload = [cache_key(get_subject(subject_id), trial, ReferenceOptions()), asdict(options), test_trial,
+    settings = asdict(options)
+    if settings["model"] == DEFAULT_MODEL:  # the human model's fits keep the keys they were cached under
+        del settings["model"]
+    payload = [cache_key(get_subject(subject_id), trial, ReferenceOptions()), settings, test_trial,
                weight_sets(), FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 

@@ -6,6 +6,7 @@ import numpy as np
 import pandas as pd
 
 from forward.angles import TABLE_I
+from forward.model_variants import DEFAULT_MODEL
 from forward.phase_plan import DEFAULT_CONTACTS
 from forward.weights import CostWeights
 
@@ -32,13 +33,13 @@ STANCE_COLUMNS = ("heel_off_error_pct", "stance_knee_min_diff_deg", "toe_off_ank
 
 
 def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int,
-                  contacts: str = DEFAULT_CONTACTS) -> dict:
+                  contacts: str = DEFAULT_CONTACTS, model_name: str = DEFAULT_MODEL) -> dict:
     """One subject's report and its sagittal curves (runs in a worker process, one thread)."""
     from ioc.simulation.evaluation import reference_angles, simulated_angles
     from ioc.simulation.simulate import simulate
 
     sim, solution = simulate(subject_id, trial, CostWeights(**weights), dt_s, max_iterations, nthreads=1,
-                             contacts=contacts)
+                             contacts=contacts, model_name=model_name)
     report = sim.report(solution)
     sim_a, ref_a = simulated_angles(solution, sim.model), reference_angles(sim.reference)
     report["curves"] = {n: {"sim": sim_a[n].tolist(), "ref": ref_a[n].tolist()} for n in CURVES}
@@ -48,12 +49,13 @@ def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_i
 
 def run_cohort(subject_ids: list[str], trial: str, weights: CostWeights, dt_s: float = 0.01,
                max_iterations: int = 1000, workers: int = 2, scheduler: str | None = None,
-               contacts: str = DEFAULT_CONTACTS) -> list[dict]:
-    """Simulate every subject (a named contact plan) as a Dask task (a local cluster of `workers`, or `scheduler`'s), in subject order."""
+               contacts: str = DEFAULT_CONTACTS, model_name: str = DEFAULT_MODEL) -> list[dict]:
+    """Simulate every subject (a named contact plan and model) as a Dask task (a local cluster of `workers`, or `scheduler`'s), in subject order."""
     from ioc.study.parallel import map_subjects
 
     return map_subjects(_simulate_one, subject_ids, workers, scheduler, trial=trial, weights=weights.as_dict(),
-                        dt_s=dt_s, max_iterations=max_iterations, contacts=contacts)
+                        dt_s=dt_s, max_iterations=max_iterations, contacts=contacts,
+                        model_name=model_name)
 
 
 def subject_row(report: dict) -> dict:

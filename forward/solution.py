@@ -71,10 +71,10 @@ class Solution:
         """Total cost (sum of the terms)."""
         return float(sum(self.cost_terms.values()))
 
-    def point_paths_m(self, model: pin.Model) -> dict[str, np.ndarray]:
-        """World positions (K+1, 3) of the heel and toe points."""
+    def point_paths_m(self, model: pin.Model, contacts: bool = False) -> dict[str, np.ndarray]:
+        """World positions (K+1, 3) of the heel and toe points (with `contacts`, of the frames their 3D contacts act on)."""
         data = model.createData()
-        ids = {p: model.getFrameId(p) for p in FOOT_POINTS}
+        ids = {p: model.getFrameId(contact_frame_name(model, p, "3D") if contacts else p) for p in FOOT_POINTS}
         out = {p: np.zeros((len(self.xs), 3)) for p in FOOT_POINTS}
         for k, q in enumerate(self.q()):
             pin.framesForwardKinematics(model, data, q)

@@ -108,6 +108,21 @@ def test_a_simulated_gait_plays_on_the_exported_model(tmp_path: Path) -> None:
     assert 1.0 < found["peak_total_vertical_force_n"] / weight_n < 2.0
 
 
+def test_a_gait_with_toes_plays_on_a_model_with_toes(tmp_path: Path) -> None:
+    from forward.human_model import SEGMENT_JOINT
+    from ioc.study.opensim_check import simulation_agreement
+
+    folder = tmp_path / "gait"
+    assert main(["export", "--subject", "s02", "--what", "simulation", "--model", "human-toes", "--contacts", "paper",
+                 "--out", str(folder)]) == 0
+    found = call(simulation_agreement, folder)
+    assert found["bodies"] == len(SEGMENT_JOINT) + 2
+    assert {"right_mtp_Z", "left_mtp_Z"} <= set(found["coordinates"])
+    # The toes' pads, where the stance toes pushed, are where OpenSim's toes put them.
+    assert found["contact_point_gap_m"] < 1e-6
+    assert found["min_vertical_force_n"] >= -1e-6
+
+
 def test_trc_keeps_missing_markers_missing(tmp_path: Path) -> None:
     from ioc.osim.files import read_trc, write_trc
 

@@ -168,12 +168,15 @@ def write_simulation_files(model, solution, start_s: float, folder: Path) -> Non
     knot and are left out.
     """
     from forward.phase_plan import FOOT_POINTS
+    from forward.toes import passive_torque_nm, toe_joints, toes_segments
 
     keep = ~solution.mask("impulse")
     time_s = solution.time_s[keep] + start_s
     write_table(folder / "simulation.mot", time_s, motion_columns(model, solution.q()[keep]), "simulation",
                 in_degrees=True)
-    paths = solution.point_paths_m(model)
+    paths = solution.point_paths_m(model, contacts=True)  # a toe's force acts on the toes' pad of a model with toes
+    bodies = {p: segment_of_contact(p) for p in FOOT_POINTS}
+    bodies.update({f"{segment.split('_')[0]}_toe": segment for segment in toes_segments(model)})
     running = solution.mask("running")  # the knots whose contact forces the solver computed
     columns = {}
     for point in FOOT_POINTS:
@@ -182,10 +185,12 @@ def write_simulation_files(model, solution, start_s: float, folder: Path) -> Non
                              (f"{point}_ground_torque_", np.zeros_like(force))):
             columns.update({f"{stem}{axis}": values[:, k] for k, axis in enumerate("xyz")})
     write_table(folder / "simulation_grf.mot", solution.time_s[running] + start_s, columns, "simulated_contact_forces")
-    write_external_loads(folder / "simulation_external_loads.xml", "simulation_grf.mot",
-                         {point: segment_of_contact(point) for point in FOOT_POINTS})
+    write_external_loads(folder / "simulation_external_loads.xml", "simulation_grf.mot", bodies)
     tau = np.zeros((len(solution.us), model.nv))
     tau[:, 6:] = np.nan_to_num(solution.us)
+    for j in toe_joints(model):  # passive: their torque is the spring's and the damper's
+        x = solution.xs[: len(tau)]
+        tau[:, model.idx_vs[j]] = passive_torque_nm(x[:, model.idx_qs[j]], x[:, model.nq + model.idx_vs[j]])
     moments = joint_moment_columns(model, tau)
     write_table(folder / "simulation_torques.sto", solution.time_s[running] + start_s,
                 {name: v[running] for name, v in moments.items()}, "simulated_torques", in_degrees=False)

@@ -133,7 +133,11 @@ def simulation_agreement(folder: Path) -> dict:
     motion_time, values = motion(folder, "simulation.mot")
     load_time, loads, _ = read_table(folder / "simulation_grf.mot")
     knot = {round(t, 9): k for k, t in enumerate(motion_time)}
-    frames = {p: opensim_model.getComponent(f"/bodyset/{p.split('_')[0]}_foot/{p}") for p in FOOT_POINTS}
+    bodies = opensim_model.getBodySet()
+    # A toe's contact acts on the toes' pad where the model has toes (forward.toes).
+    frames = {p: opensim_model.getComponent(f"/bodyset/{side}_toes/{side}_toes_pad" if p.endswith("_toe")
+                                            and bodies.contains(f"{side}_toes") else f"/bodyset/{side}_foot/{p}")
+              for p in FOOT_POINTS for side in [p.split("_")[0]]}
     gap_m, knots = 0.0, len(load_time)
     for t, time in enumerate(load_time):
         _pose(opensim_model, state, values, knot[round(time, 9)])
@@ -142,4 +146,6 @@ def simulation_agreement(folder: Path) -> dict:
             gap_m = max(gap_m, float(np.linalg.norm(_vec(frame.getPositionInGround(state)) - where)))
     vertical = np.stack([loads[f"{p}_ground_force_vy"] for p in FOOT_POINTS])
     return {"knots": knots, "contact_point_gap_m": gap_m, "min_vertical_force_n": float(vertical.min()),
-            "peak_total_vertical_force_n": float(vertical.sum(axis=0).max())}
+            "peak_total_vertical_force_n": float(vertical.sum(axis=0).max()), "bodies": bodies.getSize(),
+            "coordinates": [opensim_model.getCoordinateSet().get(i).getName()
+                            for i in range(opensim_model.getNumCoordinates())]}

@@ -184,4 +184,8 @@ def test_a_subject_that_cannot_be_fitted_is_a_cohort_row_with_its_reason(tmp_pat
     page = write_results_page([], [tmp_path / "cohort"], None, tmp_path / "results.md").read_text()
     assert f"Mean angle RMSE fitted **{fitted['rmse_deg_fitted']:.2f}°**" in page
     assert f"{int(fitted['converged'])}/2 fits converged" in page
-    assert f"| s03 | - | - | - | - | no result: {failed['error']} | - |" in page
+    dashes = "- | " * (5 if fitted.get("kkt_residual") is not None else 4)  # the KKT residual's column
+    assert f"| s03 | {dashes}no result: {failed['error']} | - |" in page
+    if fitted.get("kkt_residual") is not None:
+        assert "KKT relative residual" in page
+        assert f"| {fitted['kkt_residual']:.2f} | {'yes' if fitted['converged'] else 'NO'} |" in page

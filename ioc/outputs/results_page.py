@@ -64,8 +64,10 @@ def _report_section(report: dict, directory: Path) -> str:
     subjects = report["subjects"]
     n_converged = len(report["converged"])
     who = f"--cohort {report['cohort']}" if report["cohort"] in COHORTS else f"--subjects {report['cohort']}"
+    model = f" --model {report['model']}" if report.get("model", "human") != "human" else ""
     command = (f"ioc report {who} --trial {report['trial']} --weights {report['weights_name']} --contacts "
-               f"{report['contacts']} --dt {report['dt_s']} --max-iterations {report['max_iterations']} --out {directory.name}")
+               f"{report['contacts']}{model} --dt {report['dt_s']} --max-iterations {report['max_iterations']} "
+               f"--out {directory.name}")
     text = [f"## {report['title']}\n",
             f"`{command}` ({_measured_on(report)}): {n_converged}/{len(subjects)} converged. Table I difference (the paper's "
             f"|mean sim − mean ref| per rotation) **{report['table_i_difference_deg']:.1f}°**; mean over subjects "
@@ -105,7 +107,8 @@ def _fit_section(fit: dict) -> str:
     rows = [(name, f"{fit['paper_weights'][name.rsplit('/', 1)[-1]]:.3g}", f"{kkt[name]:.3g}" if name in kkt else "-",
              f"{value:.3g}") for name, value in fitted.items()]
     text = [f"## `ioc fit --subject {fit['subject']} --trial {fit['trial']} --method {fit['method']} "
-            f"--contacts {fit['contacts']}`\n",
+            f"--contacts {fit['contacts']}"
+            + (f" --model {fit['model']}" if fit.get("model", "human") != "human" else "") + "`\n",
             f"Weights the fit chose: {fit['chosen']}; KKT relative residual {fit['kkt_residual']:.3g}."
             if fit.get("kkt_residual") is not None else f"Weights the fit chose: {fit['chosen']}.",
             f"Measured on {fit.get('code', 'an unrecorded version')}. "
@@ -127,14 +130,19 @@ def _cohort_section(cohort: dict) -> str:
     test = "rmse_deg_test_fitted" in first
     columns = ("rmse_deg_fitted", "rmse_deg_paper", "mean_abs_rom_diff_fitted_deg", "mean_abs_rom_diff_paper_deg",
                *(("rmse_deg_test_fitted", "rmse_deg_test_paper") if test else ()))
+    kkt = first.get("kkt_residual") is not None
+    if kkt:
+        columns += ("kkt_residual",)
     rows = [(f["subject"], *("-" for _ in columns), f"no result: {f['error']}", "-") if "error" in f else
             (f["subject"], *(f"{f[k]:.2f}" for k in columns), "yes" if f["converged"] else "NO",
              f"{f['fit_time_s']:.0f}") for f in fits]
     header = ("subject", "RMSE fitted", "RMSE paper", "|ROM diff| fitted", "|ROM diff| paper",
               *((f"{first['test_trial']} RMSE fitted", f"{first['test_trial']} RMSE paper") if test else ()),
-              "converged", "fit s")
+              *(("KKT relative residual",) if kkt else ()), "converged", "fit s")
     who = f"--cohort {cohort['cohort']}" if "cohort" in cohort else f"({len(fits)} subjects)"
-    lines = [f"## `ioc fit {who} --trial {first['trial']} --method {first['method']}"
+    plan = (f" --contacts {first['contacts']}" if first.get("contacts") else "") + (
+        f" --model {first['model']}" if first.get("model", "human") != "human" else "")
+    lines = [f"## `ioc fit {who} --trial {first['trial']} --method {first['method']}{plan}"
              + (f" --test-trial {first['test_trial']}`\n" if test else "`\n"),
              f"{_measured_on(first).capitalize()}. {sum(f['converged'] for f in fits)}/{len(fits)} fits converged "
              f"(every final solve). Mean angle RMSE fitted **{cohort['mean_rmse_deg_fitted']:.2f}°**, paper "

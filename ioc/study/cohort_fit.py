@@ -27,7 +27,8 @@ def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
                "rmse_deg_fitted": s["rmse_deg_fitted"], "rmse_deg_paper": s["rmse_deg_paper"],
                "mean_abs_rom_diff_fitted_deg": s["mean_abs_rom_diff_fitted_deg"],
                "mean_abs_rom_diff_paper_deg": s["mean_abs_rom_diff_paper_deg"], "n_solves": s["n_solves"],
-               "fit_time_s": s["fit_time_s"]}
+               "fit_time_s": s["fit_time_s"], "contacts": s.get("contacts"), "model": s.get("model", "human"),
+               "kkt_residual": s.get("kkt_residual")}
         if "test_trial" in s:
             row.update(rmse_deg_test_fitted=s["rmse_deg_test_fitted"], rmse_deg_test_paper=s["rmse_deg_test_paper"])
         rows.append(row)

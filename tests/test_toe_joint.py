@@ -47,6 +47,13 @@ def test_the_toes_split_the_foot_without_changing_the_body(s02, toes) -> None:
     np.testing.assert_allclose(pin.centerOfMass(toes, tdata, lifted), pin.centerOfMass(model, data, q), atol=1e-12)
     pin.framesForwardKinematics(model, data, q)
     pin.framesForwardKinematics(toes, tdata, lifted)
+    # Joints inserted in depth-first order: CRBA's mass matrix is the one RNEA's accelerations give.
+    mass = pin.crba(toes, tdata, lifted)
+    mass = np.triu(mass) + np.triu(mass, 1).T
+    zero = np.zeros(toes.nv)
+    bias = pin.rnea(toes, tdata, lifted, zero, zero).copy()
+    from_rnea = np.column_stack([pin.rnea(toes, tdata, lifted, zero, e) - bias for e in np.eye(toes.nv)])
+    np.testing.assert_allclose(mass, from_rnea, atol=1e-9)
     for frame in model.frames:
         placement = tdata.oMf[toes.getFrameId(frame.name)]
         assert placement.isApprox(data.oMf[model.getFrameId(frame.name)], 1e-10), frame.name

@@ -109,19 +109,26 @@ def test_an_unreachable_scheduler_is_a_clear_error() -> None:
 def test_an_interrupted_cohort_reruns_only_its_missing_tasks(tmp_path) -> None:
     cache = tmp_path / "cache"
     env = {**os.environ, "IOC_CACHE_DIR": str(cache)}
+    entries = cache / "reference"
+    # Two tasks finished before, by single-subject runs: the interruption then never races a task.
+    for subject in ("s01", "s02"):
+        subprocess.run([sys.executable, "-m", "ioc", "reference", "--subject", subject], capture_output=True,
+                       text=True, timeout=300, env=env, check=True)
+    done = {p.name: p.stat().st_mtime_ns for p in entries.glob("*.npz")}
+    assert len(done) == 2, done
     command = [sys.executable, "-m", "ioc", "reference", "--cohort", "paper9", "--workers", "2", "--json"]
     first = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
-    entries = cache / "reference"
-    deadline = time.monotonic() + 300
-    while len(list(entries.glob("*.npz")) if entries.exists() else []) < 2 and time.monotonic() < deadline:
-        time.sleep(0.2)
+    # Ctrl-C once the cluster is up and the tasks are about to be submitted: its progress bar's 0/9.
+    seen = ""
+    while not seen.endswith("0/9") and first.poll() is None:
+        seen += first.stderr.read(1)
     first.send_signal(signal.SIGINT)
     _, err = first.communicate(timeout=120)
-    assert first.returncode == 130 and "Traceback" not in err
-    done = {p.name: p.stat().st_mtime_ns for p in entries.glob("*.npz")}
-    assert 2 <= len(done) < 9, done  # interrupted with some tasks finished and some not
+    assert first.returncode == 130 and "Traceback" not in seen + err, seen + err
+    interrupted = {p.name: p.stat().st_mtime_ns for p in entries.glob("*.npz")}
+    assert len(interrupted) < 9 and {name: interrupted[name] for name in done} == done, interrupted
     rerun = subprocess.run(command, capture_output=True, text=True, timeout=600, env=env)
     assert rerun.returncode == 0, rerun.stderr
     after = {p.name: p.stat().st_mtime_ns for p in entries.glob("*.npz")}
-    assert len(after) == 9 and {name: after[name] for name in done} == done  # the finished ones were not redone
+    assert len(after) == 9 and {name: after[name] for name in interrupted} == interrupted  # none was redone
     assert [s["subject"] for s in json.loads(rerun.stdout)] == [f"s0{k}" for k in range(1, 10)]

@@ -59,24 +59,34 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[obje
 def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: int = 2,
               scheduler: str | None = None, **kwargs) -> list[dict]:
     """func(*task, **kwargs) for every task (e.g. (subject,) or (subject, trial)) on Dask, in task order."""
-    from distributed import as_completed
-
-    results: dict[tuple[str, ...], dict] = {}
     with dask_client(workers, scheduler) as client:
         progress_bar(0, len(tasks), "")
-        # pure=False: a task reads the data and cache folders, which its arguments do not name.
-        futures = {client.submit(func, *task, pure=False, **kwargs): task for task in tasks}
+        interrupted = False
         try:
-            for future in as_completed(futures):
-                results[futures[future]] = future.result()
-                progress_bar(len(results), len(tasks), " ".join(futures[future]))
-        except BaseException:
-            client.cancel(list(futures))  # Ctrl-C or a failed task: the rest would only delay the exit
-            raise
+            results = _gather(client, func, tasks, kwargs)
+        except KeyboardInterrupt:
+            interrupted = True
+        # Raised outside the handler, so that no traceback keeps _gather's futures alive: freed after
+        # the client closes, a Future prints "Exception ignored ... Traceback" at the exit (measured).
+        if interrupted:
+            raise KeyboardInterrupt
     return [results[task] for task in tasks]
 
 
-def map_subjects(func: Callable[..., dict], subject_ids: list[str], workers: int = 2,
-                 scheduler: str | None = None, **kwargs) -> list[dict]:
-    """func(subject_id, **kwargs) for every subject (map_tasks of one-subject tasks), in subject order."""
-    return map_tasks(func, [(s,) for s in subject_ids], workers, scheduler, **kwargs)
+def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwargs: dict) -> dict:
+    """Submit every task and collect the results as they finish, with a progress bar."""
+    from distributed import as_completed
+
+    results: dict[tuple[str, ...], dict] = {}
+    futures: dict = {}
+    try:
+        for task in tasks:
+            # pure=False: a task reads the data and cache folders, which its arguments do not name.
+            futures[client.submit(func, *task, pure=False, **kwargs)] = task
+        for future in as_completed(futures):
+            results[futures[future]] = future.result()
+            progress_bar(len(results), len(tasks), " ".join(futures[future]))
+    except BaseException:
+        client.cancel(list(futures))  # Ctrl-C or a failed task: the rest would only delay the exit
+        raise
+    return results

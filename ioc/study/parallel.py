@@ -11,7 +11,9 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
 import sys
+import threading
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
@@ -20,6 +22,7 @@ from ioc.errors import IocError
 
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 CONNECT_TIMEOUT_S = 10
+WAIT_S = 0.5  # how often the collecting loop looks for a Ctrl-C
 
 
 def progress_bar(done: int, total: int, label: str) -> None:
@@ -74,19 +77,46 @@ def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: 
 
 
 def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwargs: dict) -> dict:
-    """Submit every task and collect the results as they finish, with a progress bar."""
-    from distributed import as_completed
+    """Submit every task and collect the results as they finish, with a progress bar; Ctrl-C cancels the rest.
 
+    Ctrl-C sets a flag that the loop reads between short waits: Python's own KeyboardInterrupt
+    can land inside a finalizer or Dask's waiting code, which swallow it (a cohort then ran to
+    its end, exit 0, measured twice in CI).
+    """
+    from distributed import wait
+
+    stop = threading.Event()
+    main = threading.current_thread() is threading.main_thread()
+    previous = signal.signal(signal.SIGINT, lambda *_: stop.set()) if main else None
     results: dict[tuple[str, ...], dict] = {}
     futures: dict = {}
     try:
         for task in tasks:
+            if stop.is_set():
+                raise KeyboardInterrupt
             # pure=False: a task reads the data and cache folders, which its arguments do not name.
             futures[client.submit(func, *task, pure=False, **kwargs)] = task
-        for future in as_completed(futures):
-            results[futures[future]] = future.result()
-            progress_bar(len(results), len(tasks), " ".join(futures[future]))
+        pending = set(futures)
+        while pending:
+            try:
+                done, pending = wait(pending, timeout=WAIT_S, return_when="FIRST_COMPLETED")
+            except TimeoutError:  # none finished within WAIT_S
+                done = set()
+            if stop.is_set():
+                raise KeyboardInterrupt
+            for future in done:
+                results[futures[future]] = future.result()
+                progress_bar(len(results), len(tasks), " ".join(futures[future]))
     except BaseException:
         client.cancel(list(futures))  # Ctrl-C or a failed task: the rest would only delay the exit
         raise
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     return results
+
+
+def map_subjects(func: Callable[..., dict], subject_ids: list[str], workers: int = 2,
+                 scheduler: str | None = None, **kwargs) -> list[dict]:
+    """func(subject_id, **kwargs) for every subject (map_tasks of one-subject tasks), in subject order."""
+    return map_tasks(func, [(s,) for s in subject_ids], workers, scheduler, **kwargs)

@@ -126,10 +126,9 @@ def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, floa
             items.append(CostItem(f"a3_clearance:{point}", "point_above", point, float(height)))
         # A point may not go below the floor, nor below where it stands when in contact (its
         # calibrated level can be a few mm under z = 0).
-        items.append(CostItem(f"floor:{point}", "point_above", point, min(0.0, ground_m[point])))
+        items.append(floor_item(point, ground_m))
     if toes:
-        items += [CostItem(f"floor:{point}", "point_above", point, min(0.0, ground_m[point]))
-                  for point in phase.contacts if point.endswith("_toe")]
+        items += [floor_item(point, ground_m) for point in phase.contacts if point.endswith("_toe")]
     if half_cycle_end:
         items.append(CostItem("a4_toe_velocity", "point_velocity", f"{phase.swing_side}_toe"))
     # The paper's heavier posture weight at a half cycle's last knot holds the posture, not rest:
@@ -139,6 +138,11 @@ def state_items(phase: PhaseSpec, half_cycle_end: bool, ground_m: dict[str, floa
         weights[: len(weights) // 2] *= posture_final_factor
     items.append(CostItem("a6_posture", "posture", target=np.asarray(targets.q, dtype=float), weights=weights))
     return items + limit_items(admissible)
+
+
+def floor_item(point: str, ground_m: dict[str, float]) -> CostItem:
+    """The floor barrier of a point: not below the floor, nor below where it stands in contact."""
+    return CostItem(f"floor:{point}", "point_above", point, min(0.0, ground_m[point]))
 
 
 def limit_items(admissible: Admissible) -> list[CostItem]:

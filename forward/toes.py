@@ -15,6 +15,7 @@ import crocoddyl
 import numpy as np
 import pinocchio as pin
 
+from forward.model_variants import MODELS
 from forward.phase_plan import PhasePlan
 
 MTP_STIFFNESS_NM_PER_RAD = 25.0
@@ -57,7 +58,7 @@ def with_toes(model: pin.Model) -> pin.Model:
 
     Pinocchio's algorithms need each subtree's velocities contiguous, so the joints are added in
     their order with the toe joint right after its ankle: q and v gain one entry per side there
-    (`lift_state` maps the human model's). The foot keeps its frames; the toes segment takes
+    (`lift_state` maps the human model's: its vectors are this one's without the toes). The foot keeps its frames; the toes segment takes
     TOES_MASS_FRACTION of its mass, the total mass and centre of mass are unchanged.
     """
     new = pin.Model()
@@ -92,7 +93,7 @@ def with_toes(model: pin.Model) -> pin.Model:
                                              pin.FrameType.JOINT), False)
         new.addFrame(pin.Frame(f"{side}_toes", tid, joint_frame, pad, pin.FrameType.OP_FRAME), False)
     for item in model.referenceConfigurations:
-        new.referenceConfigurations[item.key()] = lift_configuration(model, new, item.data())
+        new.referenceConfigurations[item.key()] = lift_configuration(new, item.data())
     return new
 
 
@@ -118,41 +119,55 @@ def _split_foot(model: pin.Model, side: str, joint: int) -> tuple[pin.Inertia, t
     return foot_inertia, (pin.SE3(np.eye(3), metatarsal), toes_inertia, pad)
 
 
-def _blocks(model: pin.Model, new: pin.Model, index: str, size: str) -> list[tuple[slice, slice]]:
-    """(new, old) slices of every joint of `model` in `new`'s vector (idx_qs/nqs or idx_vs/nvs)."""
-    out = []
-    for j in range(1, model.njoints):
-        k = new.getJointId(model.names[j])
-        i, n, ni = getattr(model, index)[j], getattr(model, size)[j], getattr(new, index)[k]
-        out.append((slice(ni, ni + n), slice(i, i + n)))
+def _kept(new: pin.Model, index: str, size: str) -> np.ndarray:
+    """The entries of `new`'s vector (idx_qs/nqs or idx_vs/nvs) that are not a toe's: in order, the human model's."""
+    toes = {getattr(new, index)[j] for j in toe_joints(new)}
+    return np.array([i for i in range(getattr(new, size)) if i not in toes], dtype=int)
+
+
+def lift_configuration(new: pin.Model, q: np.ndarray) -> np.ndarray:
+    """Configurations of the human model (nq,) or (T, nq) on the toes model `new`, toes at zero.
+
+    `with_toes` keeps the human model's joints in their order, so its vector is the toes model's
+    without the toes' entries.
+    """
+    q = np.asarray(q, dtype=float)
+    out = np.tile(pin.neutral(new), q.shape[:-1] + (1,))
+    out[..., _kept(new, "idx_qs", "nq")] = q
     return out
 
 
-def lift_configuration(model: pin.Model, new: pin.Model, q: np.ndarray) -> np.ndarray:
-    """The human model's configuration on the toes model, toes at zero."""
-    out = pin.neutral(new)
-    for a, b in _blocks(model, new, "idx_qs", "nqs"):
-        out[a] = np.asarray(q)[b]
+def lift_tangent(new: pin.Model, v: np.ndarray) -> np.ndarray:
+    """Vectors of the human model's velocity space (v, a, tau), (nv,) or (T, nv), on the toes model, zero on the toes."""
+    v = np.asarray(v, dtype=float)
+    out = np.zeros(v.shape[:-1] + (new.nv,))
+    out[..., _kept(new, "idx_vs", "nv")] = v
     return out
 
 
-def lift_tangent(model: pin.Model, new: pin.Model, v: np.ndarray) -> np.ndarray:
-    """A vector of the human model's velocity space (v, a, tau) on the toes model, zero on the toes."""
-    out = np.zeros(new.nv)
-    for a, b in _blocks(model, new, "idx_vs", "nvs"):
-        out[a] = np.asarray(v)[b]
-    return out
-
-
-def lift_state(model: pin.Model, new: pin.Model, x: np.ndarray) -> np.ndarray:
+def lift_state(new: pin.Model, x: np.ndarray) -> np.ndarray:
     """The human model's state (q, v) on the toes model, toes at rest at zero."""
-    return np.concatenate([lift_configuration(model, new, x[: model.nq]), lift_tangent(model, new, x[model.nq:])])
+    nq = new.nq - len(toe_joints(new))
+    return np.concatenate([lift_configuration(new, x[:nq]), lift_tangent(new, x[nq:])])
 
 
-def lift_plan(model: pin.Model, new: pin.Model, plan: PhasePlan) -> PhasePlan:
+def lift_plan(new: pin.Model, plan: PhasePlan) -> PhasePlan:
     """A phase plan of the human model on the toes model: its initial state and postures, toes at zero."""
-    phases = tuple(replace(p, q_end=lift_configuration(model, new, p.q_end)) for p in plan.phases)
-    return PhasePlan(lift_state(model, new, plan.x0), plan.dt_s, phases)
+    phases = tuple(replace(p, q_end=lift_configuration(new, p.q_end)) for p in plan.phases)
+    return PhasePlan(lift_state(new, plan.x0), plan.dt_s, phases)
+
+
+def model_variant(model: pin.Model, name: str) -> pin.Model:
+    """The subject's human model as the variant `name` (forward.model_variants.MODELS)."""
+    if name not in MODELS:
+        raise ValueError(f"unknown model {name!r}: use one of {', '.join(MODELS)}")
+    return with_toes(model) if name == "human-toes" else model
+
+
+def toe_torques_nm(model: pin.Model, xs: np.ndarray) -> dict[int, np.ndarray]:
+    """Per toe joint, its passive torque at each state of xs (K, nq + nv)."""
+    xs = np.asarray(xs)
+    return {j: passive_torque_nm(xs[:, model.idx_qs[j]], xs[:, model.nq + model.idx_vs[j]]) for j in toe_joints(model)}
 
 
 def passive_torque_nm(q_rad: np.ndarray, v_rad_s: np.ndarray) -> np.ndarray:
@@ -182,11 +197,17 @@ class PassiveToesActuation(crocoddyl.ActuationModelAbstract):
         tau[self._toe_v] = passive_torque_nm(x[self._toe_q], x[self._nq + self._toe_v])
         data.tau[:] = tau
 
-    def calcDiff(self, data: crocoddyl.ActuationDataAbstract, x: np.ndarray, u: np.ndarray) -> None:
-        """d tau / d x (the spring and damper) and d tau / d u (the selection)."""
+    def createData(self) -> crocoddyl.ActuationDataAbstract:
+        """The data, with the derivatives already in: constant (the selection, the spring and damper)."""
+        data = crocoddyl.ActuationDataAbstract(self)
         data.dtau_du[:, :] = self._selection
         data.dtau_dx[self._toe_v, self._toe_v] = -MTP_STIFFNESS_NM_PER_RAD
         data.dtau_dx[self._toe_v, self._nv + self._toe_v] = -MTP_DAMPING_NM_S_PER_RAD
+        data.Mtau[:, :] = self._selection.T
+        return data
+
+    def calcDiff(self, data: crocoddyl.ActuationDataAbstract, x: np.ndarray, u: np.ndarray) -> None:
+        """Nothing to do: `createData` wrote the constant derivatives."""
 
     def commands(self, data: crocoddyl.ActuationDataAbstract, x: np.ndarray, tau: np.ndarray) -> None:
         """The controls nearest a joint torque (the toes' entries are not controlled)."""
@@ -195,8 +216,7 @@ class PassiveToesActuation(crocoddyl.ActuationModelAbstract):
         data.u[:] = u
 
     def torqueTransform(self, data: crocoddyl.ActuationDataAbstract, x: np.ndarray, u: np.ndarray) -> None:
-        """The selection's pseudo-inverse, S^T."""
-        data.Mtau[:, :] = self._selection.T
+        """Nothing to do: `createData` wrote the selection's pseudo-inverse S^T."""
 
 
 def actuation_of(state: crocoddyl.StateMultibody) -> crocoddyl.ActuationModelAbstract:

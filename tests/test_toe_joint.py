@@ -42,7 +42,7 @@ def test_the_toes_split_the_foot_without_changing_the_body(s02, toes) -> None:
     rng = np.random.default_rng(0)
     q = pin.randomConfiguration(model)
     q[:3] = rng.normal(size=3)
-    lifted = lift_configuration(model, toes, q)
+    lifted = lift_configuration(toes, q)
     data, tdata = model.createData(), toes.createData()
     np.testing.assert_allclose(pin.centerOfMass(toes, tdata, lifted), pin.centerOfMass(model, data, q), atol=1e-12)
     pin.framesForwardKinematics(model, data, q)
@@ -105,7 +105,7 @@ def test_the_toe_joint_is_a_passive_spring_and_damper(toes) -> None:
 
 def test_a_state_lifts_with_the_toes_at_rest(s02, toes) -> None:
     model, plan = s02
-    lifted = lift_state(model, toes, plan.x0)
+    lifted = lift_state(toes, plan.x0)
     for side in ("right", "left"):
         j = toes.getJointId(mtp_joint(side))
         assert lifted[toes.idx_qs[j]] == 0.0 and lifted[toes.nq + toes.idx_vs[j]] == 0.0
@@ -119,7 +119,7 @@ def test_a_state_lifts_with_the_toes_at_rest(s02, toes) -> None:
 def heel_off_piece(s02, toes):
     """s02's first three phases on the toes model, the last on the stance foot's toes (6D, the paper's plan)."""
     model, plan = s02
-    piece = lift_plan(model, toes, with_contacts(plan, "paper").first(3))
+    piece = lift_plan(toes, with_contacts(plan, "paper").first(3))
     problem = gait_problem(toes, piece, load_weights("paper"), pin.computeTotalMass(toes))
     return problem, GaitSolver(problem, max_iterations=600).solve()
 

@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import pinocchio as pin
 
-from forward.toes import lift_state, lift_tangent
+from forward.toes import has_toes, lift_configuration, lift_tangent
 from ioc.errors import IocError
 
 if TYPE_CHECKING:
@@ -69,14 +69,18 @@ def knot_times_s(simulation: Simulation) -> np.ndarray:
 
 
 def _state_at(model: pin.Model, reference: Reference, t_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """The reference state (q, v) and joint torques at a time between frames (interpolated)."""
+    """The reference state (q, v) and joint torques at a time between frames (interpolated), on `model`.
+
+    On a model with toes the IK's states and torques are lifted, the toes at rest (forward.toes).
+    """
     f = (t_s - reference.time_s[0]) * reference.rate_hz
     i = int(np.clip(np.floor(f), 0, len(reference.time_s) - 2))
     alpha = float(np.clip(f - i, 0.0, 1.0))
-    q = pin.interpolate(model, reference.q[i], reference.q[i + 1], alpha)
-    v = (1 - alpha) * reference.v[i] + alpha * reference.v[i + 1]
-    tau = (1 - alpha) * reference.tau[i, 6:] + alpha * reference.tau[i + 1, 6:]
-    return np.concatenate([q, v]), tau
+    q, v, tau = reference.q[i: i + 2], reference.v[i: i + 2], reference.tau[i: i + 2]
+    if has_toes(model):
+        q, v, tau = lift_configuration(model, q), lift_tangent(model, v), lift_tangent(model, tau)
+    q = pin.interpolate(model, q[0], q[1], alpha)
+    return np.concatenate([q, (1 - alpha) * v[0] + alpha * v[1]]), (1 - alpha) * tau[0, 6:] + alpha * tau[1, 6:]
 
 
 def from_reference(simulation: Simulation) -> Demonstration:
@@ -84,12 +88,9 @@ def from_reference(simulation: Simulation) -> Demonstration:
     from ioc.simulation.evaluation import reference_angles
 
     reference, model = simulation.reference, simulation.model
-    human = reference.model() if model.nq != reference.q.shape[1] else model
     xs, us = [], []
     for knot, t in zip(simulation.problem.knots, knot_times_s(simulation)):
-        x, tau = _state_at(human, reference, t)
-        if human is not model:  # a model with toes: the IK holds them at zero (forward.toes)
-            x, tau = lift_state(human, model, x), lift_tangent(human, model, np.r_[np.zeros(6), tau])[6:]
+        x, tau = _state_at(model, reference, t)
         xs.append(x)
         if knot.kind != "terminal":
             us.append(tau if knot.kind == "running" else np.zeros(0))

@@ -110,33 +110,24 @@ def _write_subject(path: Path, ref: Reference) -> None:
 
 def write_export(ref: Reference, folder: Path, units: str = "mm", solution=None, model_name: str = "human") -> None:
     """The export of a reference (and of a solved gait on `model_name`) into folder; run it through `ioc.osim.isolated.call`."""
-    model = exported_model(ref, model_name)
+    from forward.toes import model_variant
+
+    model = model_variant(ref.model(), model_name)
     write_reference_files(ref, folder, units, model)
     if solution is not None:
         write_simulation_files(model, solution, float(ref.cycle["start_s"]), folder)
 
 
-def exported_model(ref: Reference, model_name: str = "human"):
-    """The reference's subject model, or its variant with toes (forward.toes)."""
-    if model_name == "human-toes":
-        from forward.toes import with_toes
-
-        return with_toes(ref.model())
-    return ref.model()
-
-
 def write_reference_files(ref: Reference, folder: Path, units: str = "mm", model=None) -> None:
     """Every file of FILES for one reference, into folder (on `model`, the subject's by default; its toes held at zero)."""
-    from forward.toes import lift_configuration, lift_tangent, toe_joints
+    from forward.toes import has_toes, lift_configuration, lift_tangent, toe_joints
     from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel
 
     sm = SubjectModel.from_dict(ref.subject_model)
-    human = ref.model()
-    model = model or human
+    model = model or ref.model()
     q, tau = ref.q, ref.tau
-    if model.nq != human.nq:  # the toes: unobserved by the markers, held at zero like our IK holds them
-        q = np.array([lift_configuration(human, model, row) for row in ref.q])
-        tau = np.array([lift_tangent(human, model, row) for row in ref.tau])
+    if has_toes(model):  # the toes: unobserved by the markers, held at zero like our IK holds them
+        q, tau = lift_configuration(model, ref.q), lift_tangent(model, ref.tau)
     build_osim_model(model, sm.markers, f"{ref.subject}_{ref.trial}").printToXML(str(folder / "model.osim"))
     write_trc(folder / "markers.trc", ref.time_s, ref.rate_hz, reference_markers(ref), units)
     static = static_trial(ref)
@@ -168,7 +159,7 @@ def write_simulation_files(model, solution, start_s: float, folder: Path) -> Non
     knot and are left out.
     """
     from forward.phase_plan import FOOT_POINTS
-    from forward.toes import passive_torque_nm, toe_joints, toes_segments
+    from forward.toes import toe_torques_nm, toes_segments
 
     keep = ~solution.mask("impulse")
     time_s = solution.time_s[keep] + start_s
@@ -188,9 +179,8 @@ def write_simulation_files(model, solution, start_s: float, folder: Path) -> Non
     write_external_loads(folder / "simulation_external_loads.xml", "simulation_grf.mot", bodies)
     tau = np.zeros((len(solution.us), model.nv))
     tau[:, 6:] = np.nan_to_num(solution.us)
-    for j in toe_joints(model):  # passive: their torque is the spring's and the damper's
-        x = solution.xs[: len(tau)]
-        tau[:, model.idx_vs[j]] = passive_torque_nm(x[:, model.idx_qs[j]], x[:, model.nq + model.idx_vs[j]])
+    for j, passive in toe_torques_nm(model, solution.xs[: len(tau)]).items():  # the spring's and the damper's
+        tau[:, model.idx_vs[j]] = passive
     moments = joint_moment_columns(model, tau)
     write_table(folder / "simulation_torques.sto", solution.time_s[running] + start_s,
                 {name: v[running] for name, v in moments.items()}, "simulated_torques", in_degrees=False)

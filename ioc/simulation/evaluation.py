@@ -9,7 +9,7 @@ from forward.angles import PELVIS_ANGLES, TABLE_I
 from forward.limits import JointLimits
 from forward.phase_plan import PhasePlan
 from forward.solution import Solution
-from forward.toes import passive_torque_nm, toe_joints
+from forward.toes import toe_torques_nm
 from ioc.mocap.reference import Reference
 from ioc.simulation.stance import stance_metrics
 
@@ -133,12 +133,11 @@ def evaluate(solution: Solution, reference: Reference, model: pin.Model, plan: P
 
 def toe_joint_report(solution: Solution, model: pin.Model) -> dict[str, dict[str, float]]:
     """Per toe joint (none on the human model): its range (deg, toes up positive) and largest passive torque (N m)."""
-    keep = solution.mask("running", "terminal")
+    xs = solution.xs[solution.mask("running", "terminal")]
     out = {}
-    for j in toe_joints(model):
-        q = solution.xs[keep, model.idx_qs[j]]
-        v = solution.xs[keep, model.nq + model.idx_vs[j]]
+    for j, torque in toe_torques_nm(model, xs).items():
+        q = xs[:, model.idx_qs[j]]
         out[model.names[j].split("_")[0]] = {
             "min_angle_deg": float(np.degrees(q.min())), "max_angle_deg": float(np.degrees(q.max())),
-            "max_abs_passive_torque_nm": float(np.max(np.abs(passive_torque_nm(q, v))))}
+            "max_abs_passive_torque_nm": float(np.max(np.abs(torque)))}
     return out

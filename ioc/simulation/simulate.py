@@ -44,7 +44,7 @@ class Simulation:
     problem: GaitProblem
     solver: GaitSolver
     reference_key: str
-    model_name: str = DEFAULT_MODEL  # forward.toes.MODELS
+    model_name: str = DEFAULT_MODEL  # forward.model_variants.MODELS
 
     def solve(self, weights: Weights | None = None, warm: Solution | None = None,
               progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
@@ -78,13 +78,13 @@ def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float 
         raise IocError(f"unknown model {model_name!r}: use one of {', '.join(MODELS)}")
     reference = reference or build_reference(subject_id, trial)
     model = reference.model()
-    plan = plan_from_reference(reference, dt_s, joint_limits(model, reference.body_mass_kg), contacts)
-    if model_name == "human-toes":
-        from forward.toes import lift_plan, with_toes
-
-        human, model = model, with_toes(model)
-        plan = lift_plan(human, model, plan)
     limits = joint_limits(model, reference.body_mass_kg)
+    plan = plan_from_reference(reference, dt_s, limits, contacts)
+    if model_name != DEFAULT_MODEL:  # the plan is the human model's, the IK's: lifted onto the variant
+        from forward.toes import lift_plan, model_variant
+
+        model = model_variant(model, model_name)
+        plan, limits = lift_plan(model, plan), joint_limits(model, reference.body_mass_kg)
     problem = gait_problem(model, plan, weights, reference.body_mass_kg, limits)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     key = cache_key(get_subject(subject_id), trial, ReferenceOptions())

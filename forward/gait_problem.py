@@ -29,6 +29,7 @@ from forward.cost_spec import (
     term_weights,
 )
 from forward.contacts import contact_frame_name, with_sole_frames
+from forward.forefoot import has_toe_tip
 from forward.costs import KnotCosts
 from forward.limits import JointLimits
 from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec
@@ -107,7 +108,7 @@ class GaitProblem:
         self.actuation = actuation_of(self.state)
         self.nu = self.actuation.nu
         self.knots: list[Knot] = []
-        self.ground_m = contact_levels(plan)
+        self.ground_m = contact_levels(plan, has_toe_tip(self.model))
         self.weight_n = 9.81 * float(pin.computeTotalMass(self.model))
         self.admissible = Admissible(np.vstack([self.limits.lower_rad, self.limits.upper_rad]),
                                      LIMIT_MARGIN * self.limits.velocity_rad_s, LIMIT_MARGIN * self.limits.effort_nm,
@@ -318,11 +319,20 @@ class GaitProblem:
         return crocoddyl.ActionModelImpulseFwdDynamics(self.state, impulses, costs.sum, 0.0, 1e-12, True)
 
 
-def contact_levels(plan: PhasePlan) -> dict[str, float]:
-    """Each point's height when it stands on the ground: the median over the phases ending in contact."""
+def contact_levels(plan: PhasePlan, toe_tip: bool = False) -> dict[str, float]:
+    """Each point's height when it stands on the ground: the median over the phases ending in contact.
+
+    A `toe_tip` (forward.forefoot) stands where it lies with its foot flat (a 6D heel contact):
+    the person's poses put it under the floor wherever their toes bend, which is every phase it
+    ends in contact.
+    """
     levels = {}
     for point in FOOT_POINTS:
-        z = [p.placements[point][2, 3] for p in plan.phases if point in p.contacts]
+        side, part = point.split("_")
+        if toe_tip and part == "toe":
+            z = [p.placements[point][2, 3] for p in plan.phases if p.contacts.get(f"{side}_heel") == "6D"]
+        else:
+            z = [p.placements[point][2, 3] for p in plan.phases if point in p.contacts]
         levels[point] = float(np.median(z)) if z else 0.0
     return levels
 

@@ -27,7 +27,10 @@ CONTACT_PLANS: dict[str, dict[str, dict[str, str]]] = {
     "rolling": {"swinging_heel": {"S_heel": "6D", "W_toe": "3D"}, "flexing": {"S_heel": "6D"},
                 "landing_heel": {"S_toe": "3D"}, "landing_toes": {"S_toe": "3D", "W_heel": "3D"}},
 }
-DEFAULT_CONTACTS = "rolling"
+# rolling-tip, the default: the rolling plan on a rigid foot whose toe point is its toe tip (forward.forefoot).
+CONTACT_PLANS["rolling-tip"] = CONTACT_PLANS["rolling"]
+TOE_TIP_PLANS = ("rolling-tip",)
+DEFAULT_CONTACTS = "rolling-tip"
 
 
 @dataclass(frozen=True)

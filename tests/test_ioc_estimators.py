@@ -28,8 +28,13 @@ TRUE = CostWeights(a1_com=1.7e3, a2_swing_foot=1e3, a3_clearance=5e3, a4_toe_vel
 
 @pytest.fixture(scope="module")
 def piece() -> Simulation:
-    """s02's first two phases as a Simulation, solved with the true weights to a tight tolerance."""
-    full = build_simulation("s02", "normal", TRUE)
+    """s02's first two phases as a Simulation, solved with the true weights to a tight tolerance.
+
+    On the metatarsal-pivot plan the swing toe meets its clearance bound in the flexing phase, so
+    four weights are identifiable; rolling onto the toe tip it barely touches it (a3's cost 2e-4
+    on the piece) and the KKT fit finds a3 flat.
+    """
+    full = build_simulation("s02", "normal", TRUE, contacts="rolling")
     plan = full.plan.first(2)
     problem = gait_problem(full.model, plan, TRUE, full.reference.body_mass_kg)
     solver = GaitSolver(problem, max_iterations=400, th_stop=1e-9, warm_th_stop=1e-9)

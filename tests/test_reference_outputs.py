@@ -100,7 +100,7 @@ def test_phases_cover_the_cycle_contiguously(ref: Reference, written) -> None:
     assert (table["duration_s"] > 0).all()
     for row, phase in zip(table.itertuples(), ref.phases):
         assert row.name == phase["name"]
-        # The default (rolling) plan: the paper's contacts but the stance toe a point after heel off.
+        # The default (rolling-tip) plan: the paper's contacts but the stance toe a point after heel off.
         paper = {p: "3D" if phase["name"].startswith("landing_heel") else k for p, k in phase["contacts"].items()}
         assert dict(c.split(":") for c in row.contacts.split(";")) == paper
         np.testing.assert_allclose([row.com_x_m, row.com_y_m, row.com_z_m], phase["com_m"], rtol=RTOL)

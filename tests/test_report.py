@@ -71,7 +71,7 @@ def test_report_command_on_three_subjects(tmp_path) -> None:
     text = page.read_text()
     assert f"## {summary['title']}" in text and "0/3 converged" in text
     assert f"**{summary['table_i_difference_deg']:.1f}°**" in text
-    assert "ioc report --subjects s02 s05 s07 --trial normal --weights paper --contacts rolling" in text
+    assert "ioc report --subjects s02 s05 s07 --trial normal --weights paper --contacts rolling-tip" in text
     # The stance foot's roll-over is counted from the subjects' rows.
     heel = sum(abs(s["heel_off_error_pct"]) <= 5.0 for s in summary["subjects"])
     assert f"heel off within 5 % of the cycle on {heel}/3" in text

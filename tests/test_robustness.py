@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import pty
 import signal
 import subprocess
 import sys
@@ -147,19 +148,39 @@ def test_a_weights_file_that_is_no_text_file_is_refused_by_name(tmp_path, kind) 
     assert "Traceback" not in res.stderr
 
 
+def _read_terminal(fd: int, until: str | None = None) -> str:
+    """What a process wrote to a pseudo-terminal: up to the text `until`, or all of it once it closed."""
+    text = ""
+    while until is None or until not in text:
+        try:
+            chunk = os.read(fd, 4096)
+        except OSError:  # the other end closed
+            break
+        if not chunk:
+            break
+        text += chunk.decode(errors="replace")
+    return text
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_a_signal_stops_a_solve_exits_130_and_leaves_nothing_partial(tmp_path, sig) -> None:
     cache = tmp_path / "cache"
     warm = _ioc("reference", "--subject", "s02", env={"IOC_CACHE_DIR": str(cache)})  # so the solve starts at once
     assert warm.returncode == 0
-    run = subprocess.Popen([sys.executable, "-m", "ioc", "simulate", "--subject", "s02", "--no-cache", "--json"],
-                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    # stderr on a terminal, so that FDDP reports each iteration: the signal goes in once one is printed.
+    terminal, stderr = pty.openpty()
+    run = subprocess.Popen([sys.executable, "-m", "ioc", "simulate", "--subject", "s02", "--no-cache"],
+                           stdout=subprocess.PIPE, stderr=stderr, text=True,
                            env={**os.environ, "IOC_CACHE_DIR": str(cache)})
-    time.sleep(8.0)  # the model and problem are built in about 3 s; the cold solve takes over 10 s
-    assert run.poll() is None, "the solve ended before the signal"
+    os.close(stderr)
+    err = _read_terminal(terminal, until="FDDP iteration")
+    assert "FDDP iteration" in err, err
     run.send_signal(sig)
-    out, err = run.communicate(timeout=60)
-    assert run.returncode == 130 and err.rstrip().endswith("interrupted") and "Traceback" not in err
+    out = run.stdout.read()
+    run.wait(timeout=60)
+    err += _read_terminal(terminal)
+    os.close(terminal)
+    assert run.returncode == 130 and err.rstrip().endswith("interrupted") and "Traceback" not in err, err
     assert out == "" and not (cache / "simulation").exists()
     assert not [p for p in cache.rglob("*.partial")]
 

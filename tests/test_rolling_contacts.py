@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import subprocess
 import sys
 
@@ -43,9 +44,9 @@ def test_the_reference_records_the_papers_contacts() -> None:
 
 
 def test_an_unknown_plan_is_refused_with_the_choices() -> None:
-    with pytest.raises(ValueError, match="paper, rolling"):
+    with pytest.raises(ValueError, match="paper, rolling, rolling-tip"):
         phase_contacts("flat", "flexing", "left")
-    assert set(CONTACT_PLANS) == {"paper", "rolling"}
+    assert set(CONTACT_PLANS) == {"paper", "rolling", "rolling-tip"}
 
 
 def test_the_papers_plan_reproduces_its_cost() -> None:
@@ -91,30 +92,35 @@ def test_the_heel_rises_over_the_forefoot(s02, forefoot_piece) -> None:
 @pytest.mark.slow
 def test_on_a_full_cycle_the_rolling_heel_rises_on_time_and_the_papers_late() -> None:
     reports = {}
-    for contacts in ("rolling", "paper"):
+    for contacts in ("rolling", "rolling-tip", "paper"):
         sim = build_simulation("s02", "normal", load_weights("paper"), contacts=contacts)
         solution = sim.solve()
         assert solution.converged, (contacts, solution.reason)
         reports[contacts] = sim.report(solution)
     cycle = sim.reference.cycle
-    for side in ("right", "left"):
-        rolling, paper = reports["rolling"]["stance"][side], reports["paper"]["stance"][side]
+    for side, plan in itertools.product(("right", "left"), ("rolling", "rolling-tip")):
+        rolling, paper = reports[plan]["stance"][side], reports["paper"]["stance"][side]
         # It rises while the foot rests on its forefoot point alone (the other foot swinging).
         swing = {"right": "LF", "left": "RF"}[side]
         forefoot = next(p for p in sim.reference.phases if p["name"] == f"landing_heel_{swing}")
         start, end = (100 * (forefoot[k] - cycle["start_s"]) / (cycle["end_s"] - cycle["start_s"])
                       for k in ("start_s", "end_s"))
-        assert start <= rolling["heel_off_sim_pct"] <= end, (side, rolling, start, end)
+        assert start <= rolling["heel_off_sim_pct"] <= end, (side, plan, rolling, start, end)
         # The paper's flat foot rises only as the other heel lands; the rolling one over its forefoot.
-        assert abs(rolling["heel_off_error_pct"]) < abs(paper["heel_off_error_pct"]), side
-        assert abs(rolling["heel_off_error_pct"]) < 8.0, (side, rolling)
-    assert reports["rolling"]["rmse_deg"] < reports["paper"]["rmse_deg"]
+        assert abs(rolling["heel_off_error_pct"]) < abs(paper["heel_off_error_pct"]), (side, plan)
+        assert abs(rolling["heel_off_error_pct"]) < 8.0, (side, plan, rolling)
+        assert reports[plan]["rmse_deg"] < reports["paper"]["rmse_deg"], plan
+    for side in ("right", "left"):
+        # Rolling onto the toe tip, the foot leaves the floor as steep as the person's (s02: 12.8 deg too
+        # plantarflexed on its metatarsal heads, 1.3 on its tip).
+        tip, metatarsals = (abs(reports[p]["stance"][side]["toe_off_ankle_diff_deg"]) for p in ("rolling-tip", "rolling"))
+        assert tip < 8.0 and tip < metatarsals - 5.0, (side, tip, metatarsals)
 
 
 def test_ioc_reference_prints_the_contact_plan() -> None:
     out = subprocess.run([sys.executable, "-m", "ioc", "reference", "--subject", "s02"], capture_output=True,
                          text=True, timeout=300, check=True).stdout
-    assert "contact plan rolling" in out
+    assert "contact plan rolling-tip" in out
     landing = next(line for line in out.splitlines() if "landing_heel_LF" in line)
     assert "right_toe 3D" in landing
     paper = subprocess.run([sys.executable, "-m", "ioc", "reference", "--subject", "s02", "--contacts", "paper"],

@@ -87,7 +87,8 @@ def write_out(out: str, write: Callable[[Path], list[Path]]) -> None:
 
 
 CONTACT_HELP = ("the stance foot's contact plan: rolling (heel, flat sole, then from heel off a point at the "
-                "metatarsal heads the foot pivots on) or paper (held flat on the toe point until the other heel strikes)")
+                "metatarsal heads the foot pivots on), rolling-tip (the same, pivoting on the toe tip) or paper "
+                "(held flat on the toe point until the other heel strikes)")
 
 
 def add_contacts_argument(p: argparse.ArgumentParser) -> None:

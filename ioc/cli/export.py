@@ -55,7 +55,7 @@ def _cmd_export(args: argparse.Namespace) -> int:
             print(f"not writing {args.out}: the solve did not converge ({solution.reason})", file=sys.stderr)
             return 3
     written = write_directory(args.out, lambda folder: call(write_export, ref, folder, args.units, solution,
-                                                                      args.model))
+                                                                      args.model, args.contacts))
     print(f"wrote {len(written)} files to {args.out} in {time.perf_counter() - start:.1f} s "
           f"(OpenSim: run ik_setup.xml or id_setup.xml from that folder, or open model.osim)", file=sys.stderr)
     return 0

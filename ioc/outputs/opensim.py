@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from forward.human_model import segment_of_contact
+from forward.phase_plan import DEFAULT_CONTACTS
 from ioc.mocap.reference import Reference
 from ioc.osim import to_opensim
 from ioc.osim.files import write_table, write_trc
@@ -108,11 +109,12 @@ def _write_subject(path: Path, ref: Reference) -> None:
     path.write_text(json.dumps(payload, indent=2) + "\n")
 
 
-def write_export(ref: Reference, folder: Path, units: str = "mm", solution=None, model_name: str = "human") -> None:
-    """The export of a reference (and of a solved gait on `model_name`) into folder; run it through `ioc.osim.isolated.call`."""
-    from forward.toes import model_variant
+def write_export(ref: Reference, folder: Path, units: str = "mm", solution=None, model_name: str = "human",
+                 contacts: str = DEFAULT_CONTACTS) -> None:
+    """The export of a reference (and of a solved gait on `model_name` and `contacts`) into folder; run it through `ioc.osim.isolated.call`."""
+    from forward.forefoot import forward_model
 
-    model = model_variant(ref.model(), model_name)
+    model = forward_model(ref.model(), model_name, contacts)
     write_reference_files(ref, folder, units, model)
     if solution is not None:
         write_simulation_files(model, solution, float(ref.cycle["start_s"]), folder)

@@ -8,6 +8,7 @@ import numpy as np
 import pinocchio as pin
 
 from forward.contacts import at_rest, flatten_foot
+from forward.forefoot import has_toe_tip, toe_tip_on_floor
 from forward.limits import JointLimits
 from forward.phase_plan import DEFAULT_CONTACTS, FOOT_POINTS, PhasePlan, PhaseSpec, knots_for, with_contacts
 from ioc.mocap.reference import Reference
@@ -17,8 +18,12 @@ DEFAULT_DT_S = 0.01
 
 
 def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S,
-                        limits: JointLimits | None = None, contacts: str = DEFAULT_CONTACTS) -> PhasePlan:
+                        limits: JointLimits | None = None, contacts: str = DEFAULT_CONTACTS,
+                        model: pin.Model | None = None) -> PhasePlan:
     """The 8 phases of the reference's cycle on a knot grid of dt_s, with a named contact plan, starting from its first state at rest.
+
+    The targets are the points' placements on `model` (the reference's by default; with a toe
+    tip, forward.forefoot, the first state also has a tip in contact laid on the floor).
 
     `limits` (default: the shipped admissible sets) scale how the first state's velocity is
     brought to rest (forward.contacts.at_rest).
@@ -31,11 +36,13 @@ def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S,
     the end of the next phase), and their targets follow from those postures. Every contact plan
     holds a foot flat over the same phases, so this holds for all of them.
     """
-    model = reference.model()
+    model = model or reference.model()
     phases = [PhaseSpec(name=p["name"], knots=knots_for(p["end_s"] - p["start_s"], dt_s),
                         contacts=dict(p["contacts"]), com_m=np.asarray(p["com_m"], dtype=float),
                         placements={n: np.asarray(m, dtype=float) for n, m in p["placements"].items()},
                         q_end=np.asarray(p["q_end"], dtype=float)) for p in reference.phases]
+    if model is not reference.model():  # the reference's placements are of its own model's points
+        phases = [_with_posture(model, p, p.q_end) for p in phases]
     flat = _flat_rotations(phases)
     for i, phase in enumerate(phases):
         side = _lands_flat(phase, phases[(i + 1) % len(phases)])
@@ -46,6 +53,13 @@ def plan_from_reference(reference: Reference, dt_s: float = DEFAULT_DT_S,
         x0[: model.nq] = flatten_foot(model, x0[: model.nq], side, flat[side])
     limits = limits or joint_limits(model, reference.body_mass_kg)
     plan = with_contacts(PhasePlan(x0=x0, dt_s=dt_s, phases=tuple(phases)), contacts)
+    if has_toe_tip(model):
+        from forward.gait_problem import contact_levels
+
+        level = contact_levels(plan, toe_tip=True)
+        for point, kind in plan.phases[0].contacts.items():
+            if point.endswith("_toe"):
+                x0[: model.nq] = toe_tip_on_floor(model, x0[: model.nq], point.split("_")[0], level[point])
     return replace(plan, x0=at_rest(model, x0, plan.phases[0].contacts, limits.velocity_rad_s))
 
 

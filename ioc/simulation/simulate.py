@@ -64,8 +64,9 @@ class Simulation:
 def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
                      max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None,
                      contacts: str = DEFAULT_CONTACTS, model_name: str = DEFAULT_MODEL) -> Simulation:
-    """Reference (cached, or the one given), scaled model (`model_name`: with toes or not), phase plan (a named
-    contact plan) and the FDDP problem for one trial."""
+    """Reference (cached, or the one given), scaled model (`model_name`: with toes or not; toe tips for a plan
+    rolling onto them), phase plan (a named contact plan) and the FDDP problem for one trial."""
+    from forward.forefoot import forward_model, has_toe_tip
     from forward.gait_solver import GaitSolver
     from ioc.simulation.gait_plan import plan_from_reference
     from ioc.mocap.pipeline import build_reference
@@ -77,13 +78,16 @@ def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float 
     if model_name not in MODELS:
         raise IocError(f"unknown model {model_name!r}: use one of {', '.join(MODELS)}")
     reference = reference or build_reference(subject_id, trial)
-    model = reference.model()
-    limits = joint_limits(model, reference.body_mass_kg)
-    plan = plan_from_reference(reference, dt_s, limits, contacts)
-    if model_name != DEFAULT_MODEL:  # the plan is the human model's, the IK's: lifted onto the variant
-        from forward.toes import lift_plan, model_variant
+    try:
+        model = forward_model(reference.model(), model_name, contacts)
+    except ValueError as exc:
+        raise IocError(str(exc)) from None
+    limits = joint_limits(reference.model(), reference.body_mass_kg)
+    # The plan is on the model the IK ran on (with its toe tips, if any): lifted onto a variant with toes.
+    plan = plan_from_reference(reference, dt_s, limits, contacts, model if has_toe_tip(model) else None)
+    if model_name != DEFAULT_MODEL:
+        from forward.toes import lift_plan
 
-        model = model_variant(model, model_name)
         plan, limits = lift_plan(model, plan), joint_limits(model, reference.body_mass_kg)
     problem = gait_problem(model, plan, weights, reference.body_mass_kg, limits)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
@@ -114,6 +118,7 @@ def solution_key(sim: Simulation, weights: Weights, finish: bool = False) -> str
     """Hash of everything a solution depends on (with `finish`: IPOPT's finish where FDDP stops short)."""
     import crocoddyl
 
+    from forward.forefoot import TOE_TIP_REACH, has_toe_tip
     from forward.ipopt_finish import MAX_IPOPT_ITERATIONS
 
     problem = sim.problem
@@ -124,6 +129,8 @@ def solution_key(sim: Simulation, weights: Weights, finish: bool = False) -> str
                FORWARD_VERSION, crocoddyl.__version__] + (["ipopt finish", MAX_IPOPT_ITERATIONS] if finish else [])
     if sim.model_name != DEFAULT_MODEL:  # the human model's keys stay those of the caches already written
         payload.append(["model", sim.model_name])
+    if has_toe_tip(sim.model):  # its plan's contacts are the rolling plan's, on other points
+        payload.append(["toe tip reach", TOE_TIP_REACH])
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()
 
 

@@ -108,6 +108,9 @@ def stop_now(executor: ProcessPoolExecutor) -> None:
         process.terminate()
     for process in processes:
         process.join(5)
+        if process.is_alive():  # still up 5 s after SIGTERM: seen once in CI, its cause not found
+            process.kill()
+            process.join()
 
 
 def _run(solver: GaitSolver, task: SolveTask, default_iterations: int) -> Solution:

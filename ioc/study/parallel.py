@@ -62,11 +62,13 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[obje
 def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: int = 2,
               scheduler: str | None = None, **kwargs) -> list[dict]:
     """func(*task, **kwargs) for every task (e.g. (subject,) or (subject, trial)) on Dask, in task order."""
-    with dask_client(workers, scheduler) as client:
+    # Ctrl-C is caught from before the first progress bar: a user (or a test) answering the bar
+    # may not land in a window where Python's own KeyboardInterrupt can be swallowed.
+    with dask_client(workers, scheduler) as client, interrupt_flag() as stop:
         progress_bar(0, len(tasks), "")
         interrupted = False
         try:
-            results = _gather(client, func, tasks, kwargs)
+            results = _gather(client, func, tasks, kwargs, stop)
         except KeyboardInterrupt:
             interrupted = True
         # Raised outside the handler, so that no traceback keeps _gather's futures alive: freed after
@@ -76,18 +78,32 @@ def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: 
     return [results[task] for task in tasks]
 
 
-def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwargs: dict) -> dict:
-    """Submit every task and collect the results as they finish, with a progress bar; Ctrl-C cancels the rest.
+@contextmanager
+def interrupt_flag() -> Iterator[threading.Event]:
+    """An Event that Ctrl-C sets while the block runs, instead of raising (off the main thread, one nothing sets).
 
-    Ctrl-C sets a flag that the loop reads between short waits: Python's own KeyboardInterrupt
-    can land inside a finalizer or Dask's waiting code, which swallow it (a cohort then ran to
-    its end, exit 0, measured twice in CI).
+    Python's own KeyboardInterrupt can land inside a finalizer or Dask's waiting code, which
+    swallow it (a cohort then ran to its end, exit 0, measured in CI).
+    """
+    stop = threading.Event()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    previous = signal.signal(signal.SIGINT, lambda *_: stop.set())
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwargs: dict,
+            stop: threading.Event) -> dict:
+    """Submit every task and collect the results as they finish, with a progress bar; `stop` (Ctrl-C) cancels the rest.
+
+    The loop reads `stop` between short waits.
     """
     from distributed import wait
 
-    stop = threading.Event()
-    main = threading.current_thread() is threading.main_thread()
-    previous = signal.signal(signal.SIGINT, lambda *_: stop.set()) if main else None
     results: dict[tuple[str, ...], dict] = {}
     futures: dict = {}
     try:
@@ -110,9 +126,6 @@ def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwa
     except BaseException:
         client.cancel(list(futures))  # Ctrl-C or a failed task: the rest would only delay the exit
         raise
-    finally:
-        if main:
-            signal.signal(signal.SIGINT, previous)
     return results
 
 

@@ -13,15 +13,19 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from forward.phase_plan import PhaseSpec
-from forward.weights import CostWeights, PhysicalWeights
+from forward.weights import LIBRARY_NAMES, CostWeights, PhysicalWeights
 
 # What an item measures, with its activation:
 #   com_position          0.5 ||c(q) - target||^2
 #   point_position        0.5 ||p(q) - target||^2 of a heel/toe point (world frame)
 #   point_rotation        0.5 ||log3(target^T R(q))||^2 of a heel/toe point's frame (rad)
 #   point_above           0.5 min(z(q) - target, 0)^2 (quadratic barrier on a point's height)
-#   point_velocity        0.5 ||spatial velocity of a point||^2 (its local frame)
-#   control               0.5 ||tau||^2
+#   point_velocity        0.5 sum_i w_i v_i^2 of a point's spatial velocity (its local frame; w = 1 unless given)
+#   control               0.5 sum_i w_i tau_i^2 (w = 1 unless given)
+#   joint_acceleration    0.5 sum_i w_i a_i^2 of the generalized acceleration (running knots)
+#   joint_power           sum_j sqrt(target^2 + (tau_j v_j)^2): smooth |power| per actuated joint (W)
+#   angular_momentum      0.5 ||angular momentum about the CoM||^2 (world-aligned axes)
+#   landing_impulse       0.5 ||impulse||^2 of the landing points of an impulse knot (N s)
 #   posture               0.5 sum_i w_i (x (-) target)_i^2: the per-DoF profile over q and v
 #   joint_limits          0.5 ||q_joint outside its range||^2
 #   velocity_limits       0.5 ||v_joint outside its admissible speed||^2
@@ -29,7 +33,8 @@ from forward.weights import CostWeights, PhysicalWeights
 #   contact_force         0.5 sum_i w_i (f - target)_i^2 of a contact's force/wrench (world-aligned axes, N, N m)
 #   contact_cone          0.5 ||cone rows of a contact's force/wrench outside the cone||^2
 KINDS = ("com_position", "point_position", "point_rotation", "point_above", "point_velocity", "control",
-         "posture", "joint_limits", "velocity_limits", "torque_limits", "contact_force", "contact_cone")
+         "posture", "joint_limits", "velocity_limits", "torque_limits", "contact_force", "contact_cone",
+         "joint_acceleration", "joint_power", "angular_momentum", "landing_impulse")
 ROTATION = "rotation"  # the suffix of the swing foot's orientation item: "a2_swing_foot:rotation"
 
 
@@ -43,6 +48,7 @@ class CostItem:
     target: np.ndarray | float | None = None
     multiplier: float = 1.0
     weights: np.ndarray | None = None  # per-component activation weights (the posture profile)
+    points: tuple[str, ...] = ()  # a landing_impulse item's landing points
 
     def __post_init__(self) -> None:
         if self.kind not in KINDS:
@@ -60,8 +66,9 @@ def term_of(item: str) -> str:
 
 
 def term_weights(weights: CostWeights, physical: PhysicalWeights, tracking: float = 0.0) -> dict[str, float]:
-    """Every term's weight by name: a1..a6, the physical extras and the tracking pull."""
-    return {**asdict(physical), **weights.as_dict(), "tracking": tracking}
+    """Every term's weight by name: a1..a6, the library's (0 where the weights' basis lacks one),
+    the physical extras and the tracking pull."""
+    return {**asdict(physical), **dict.fromkeys(LIBRARY_NAMES, 0.0), **weights.as_dict(), "tracking": tracking}
 
 
 def item_weight(item: str, multiplier: float, terms: dict[str, float]) -> float:

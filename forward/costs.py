@@ -1,7 +1,8 @@
 """The cost items of one knot: the paper's six criteria and the physical extras, as Crocoddyl terms.
 
-Each item is named `<term>` or `<term>:<point>`; the term is one of the six COST_NAMES or a
-physical extra, so a knot's cost can be read and re-weighted per criterion.
+Each item is named `<term>` or `<term>:<point>`; the term is one of the six COST_NAMES, a library
+criterion (forward.criteria) or a physical extra, so a knot's cost can be read and re-weighted per
+criterion.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ import numpy as np
 import pinocchio as pin
 
 from forward.cost_spec import CostItem
+from forward.residuals import ResidualJointPower, ResidualLandingImpulse
 
 _INF = 1e10  # "unbounded" for Crocoddyl's activation bounds
 
@@ -24,6 +26,11 @@ def state_bounds(nv: int, q_bounds: np.ndarray | None = None,
     lower = np.concatenate([np.full(6, -_INF), lower_q, np.full(6, -_INF), -speed])
     upper = np.concatenate([np.full(6, _INF), upper_q, np.full(6, _INF), speed])
     return lower, upper
+
+
+def _weighted(item: CostItem) -> crocoddyl.ActivationModelAbstract | None:
+    """The item's per-component weights as a weighted quadratic activation (None: the plain one)."""
+    return None if item.weights is None else crocoddyl.ActivationModelWeightedQuad(np.asarray(item.weights, dtype=float))
 
 
 class KnotCosts:
@@ -75,9 +82,18 @@ class KnotCosts:
             # of this pin/crocoddyl pair depend on the base position, which finite differences
             # refute (tests/test_forward_costs.py).
             return crocoddyl.ResidualModelFrameVelocity(state, self.frame(item.point), pin.Motion.Zero(),
-                                                        pin.LOCAL, nu), None
+                                                        pin.LOCAL, nu), _weighted(item)
         if kind == "control":
-            return crocoddyl.ResidualModelControl(state, nu), None
+            return crocoddyl.ResidualModelControl(state, nu), _weighted(item)
+        if kind == "joint_acceleration":
+            return crocoddyl.ResidualModelJointAcceleration(state, nu), _weighted(item)
+        if kind == "joint_power":
+            return ResidualJointPower(state, nu), crocoddyl.ActivationModelSmooth1Norm(nu, float(item.target) ** 2)
+        if kind == "angular_momentum":
+            return (crocoddyl.ResidualModelCentroidalMomentum(state, np.zeros(6), nu),
+                    crocoddyl.ActivationModelWeightedQuad(np.r_[np.zeros(3), np.ones(3)]))
+        if kind == "landing_impulse":
+            return ResidualLandingImpulse(state, item.points), None
         if kind == "torque_limits":
             bound = np.asarray(item.target, dtype=float)
             return (crocoddyl.ResidualModelControl(state, nu),

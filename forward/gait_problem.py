@@ -29,6 +29,7 @@ from forward.cost_spec import (
     term_weights,
 )
 from forward.contacts import contact_frame_name, with_sole_frames
+from forward.criteria import landing_items, running_items
 from forward.forefoot import has_toe_tip
 from forward.costs import KnotCosts
 from forward.limits import JointLimits
@@ -36,7 +37,7 @@ from forward.phase_plan import FOOT_POINTS, PhasePlan, PhaseSpec
 from forward.posture import PostureProfile
 from forward.target_paths import hermite_path, placement_path, posture_path
 from forward.toes import actuation_of, has_toes
-from forward.weights import PhaseWeights, PhysicalWeights, Weights
+from forward.weights import LIBRARY_NAMES, PhaseWeights, PhysicalWeights, Weights
 
 # Contact velocity damping only: a position gain would pull a foot to where the reference put it,
 # which the simulated foot need not be (Crocoddyl's biped uses the same [0, 50]). The drift the
@@ -95,8 +96,12 @@ class GaitProblem:
     def __init__(self, model: pin.Model, plan: PhasePlan, weights: Weights,
                  physical: PhysicalWeights | None = None, posture_final_factor: float = 100.0,
                  posture: PostureProfile | None = None, limits: JointLimits | None = None,
-                 tracking_xs: list[np.ndarray] | None = None, tracking_weight: float = 0.0) -> None:
+                 tracking_xs: list[np.ndarray] | None = None, tracking_weight: float = 0.0,
+                 criteria: tuple[str, ...] | None = None) -> None:
         self._given_model = model
+        # The library criteria with items on the knots: those the weights' basis names, or more
+        # (weighted 0 until re-weighted) if given.
+        self.criteria = tuple(n for n in LIBRARY_NAMES if n in (criteria or ()) or n in weights.names)
         self.limits = limits or JointLimits.from_model(model)
         self.model = self.limits.applied_to(with_sole_frames(model))
         self.posture = posture or PostureProfile.uniform(self.model)
@@ -141,7 +146,7 @@ class GaitProblem:
         # Crocoddyl's models do not pickle: a copy (e.g. for a worker process) is rebuilt from
         # what built this one, with its current weights.
         return (GaitProblem, (self._given_model, self.plan, self._weights, self.physical, self.posture_final_factor,
-                              self.posture, self.limits, self.tracking_xs, self.tracking_weight))
+                              self.posture, self.limits, self.tracking_xs, self.tracking_weight, self.criteria))
 
     @property
     def weights(self) -> Weights:
@@ -170,6 +175,10 @@ class GaitProblem:
             if missing:
                 raise ValueError(f"PhaseWeights for phases {', '.join(weights.phases)} leave this plan's "
                                  f"{', '.join(missing)} without weights")
+        missing = [n for n in weights.names if n in LIBRARY_NAMES and n not in self.criteria]
+        if missing:
+            raise ValueError(f"weights on {', '.join(missing)}: this problem was built without them; build it "
+                             "with weights (or `criteria`) that name them")
         self._weights = weights
         for knot, item_weights in zip(self.knots, self.item_weights()):
             for item, weight in item_weights.items():
@@ -273,8 +282,9 @@ class GaitProblem:
                       after: PhaseSpec | None = None) -> crocoddyl.ActionModelAbstract:
         """A knot of phase i; the phase's last knot (`after` the next phase) also unloads what that lets go."""
         items = control_items(phase, self.admissible, self.weight_n) + (release_items(phase, after) if after else [])
+        items += running_items(self.criteria, self.model.nv, self.limits.effort_nm)
         for item in items:
-            costs.add(item, self.contact_cone(item.point, phase.contacts[item.point]) if item.point else None)
+            costs.add(item, self.contact_cone(item.point, phase.contacts[item.point]) if item.point in phase.contacts else None)
         return self._integrated(i, "running", phase, costs, self.plan.dt_s)
 
     def contact_cone(self, point: str, kind: str) -> tuple[int, crocoddyl.FrictionCone | crocoddyl.WrenchCone]:
@@ -313,6 +323,8 @@ class GaitProblem:
         costs = KnotCosts(self.state, 0)
         previous = self.plan.phases[i - 1]
         for item in impulse_items(previous, self.rotation_scale_m(previous.swing_side), self.admissible):
+            costs.add(item)
+        for item in landing_items(self.criteria, previous, phase, self.plan.x0[: self.model.nq], self.model):
             costs.add(item)
         self._add_tracking(costs)
         self.knots.append(Knot(i, "impulse", costs))

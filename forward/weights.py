@@ -7,6 +7,9 @@ from dataclasses import asdict, dataclass, fields
 
 # The six criteria of Sec. V, in the paper's order; these names are the cost terms' names.
 COST_NAMES = ("a1_com", "a2_swing_foot", "a3_clearance", "a4_toe_velocity", "a5_torque", "a6_posture")
+# The library's candidate criteria (defined in forward.cost_spec.LIBRARY), in their one order.
+LIBRARY_NAMES = ("joint_acceleration", "effort_strength", "mechanical_power", "head_rotation",
+                 "angular_momentum", "landing_impulse", "knee_strike_extension")
 
 
 def _check(values: dict[str, float], names: tuple[str, ...], what: str) -> None:
@@ -21,7 +24,12 @@ def _check(values: dict[str, float], names: tuple[str, ...], what: str) -> None:
 
 @dataclass(frozen=True)
 class CostWeights:
-    """a1..a6 of the paper (Sec. V), one per named cost term."""
+    """One weight per criterion of a named basis: the paper's six (a1..a6, Sec. V), always there,
+    and any of the library's candidates (`forward.cost_spec.LIBRARY`), in `library` by name.
+
+    The paper's basis is the six alone (`library` empty): such weights read, print, hash and key
+    caches exactly as before the library existed.
+    """
 
     a1_com: float
     a2_swing_foot: float
@@ -29,32 +37,56 @@ class CostWeights:
     a4_toe_velocity: float
     a5_torque: float
     a6_posture: float
+    library: tuple[tuple[str, float], ...] = ()
 
     def __post_init__(self) -> None:
-        _check(asdict(self), COST_NAMES, "CostWeights")
+        _check({n: getattr(self, n) for n in COST_NAMES}, COST_NAMES, "CostWeights")
+        names = [name for name, _ in self.library]
+        unknown = [n for n in names if n not in LIBRARY_NAMES]
+        if unknown or len(set(names)) != len(names):
+            raise ValueError(f"CostWeights: unknown or repeated criteria {', '.join(unknown) or names}; "
+                             f"the library's are {', '.join(LIBRARY_NAMES)}")
+        _check(dict(self.library), tuple(names), "CostWeights")
+        # One order (the library's) whatever the order given, so equal weights compare equal.
+        ordered = tuple((n, float(dict(self.library)[n])) for n in LIBRARY_NAMES if n in names)
+        object.__setattr__(self, "library", ordered)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The basis: the six, then the library criteria these weights have."""
+        return COST_NAMES + tuple(name for name, _ in self.library)
+
+    def __getitem__(self, name: str) -> float:
+        return self.as_dict()[name]
 
     def as_dict(self) -> dict[str, float]:
-        """The six weights by name."""
-        return {name: float(getattr(self, name)) for name in COST_NAMES}
+        """Every weight of the basis by name (the six alone on the paper's basis)."""
+        return {**{name: float(getattr(self, name)) for name in COST_NAMES}, **dict(self.library)}
 
     @classmethod
     def from_dict(cls, values: dict, what: str = "weights") -> CostWeights:
-        """Weights from a mapping with exactly the six names (a clear ValueError otherwise)."""
-        unknown = sorted(set(values) - set(COST_NAMES))
+        """Weights from a mapping with the six names and any library criteria (a clear ValueError otherwise)."""
+        unknown = sorted(set(values) - set(COST_NAMES) - set(LIBRARY_NAMES))
         if unknown:
-            raise ValueError(f"{what}: unknown weight(s) {', '.join(unknown)}; expected {', '.join(COST_NAMES)}")
-        _check(values, COST_NAMES, what)
-        return cls(**{name: float(values[name]) for name in COST_NAMES})
+            raise ValueError(f"{what}: unknown weight(s) {', '.join(unknown)}; expected {', '.join(COST_NAMES)} "
+                             f"and any of the library's {', '.join(LIBRARY_NAMES)}")
+        _check(values, COST_NAMES + tuple(n for n in LIBRARY_NAMES if n in values), what)
+        return cls(**{name: float(values[name]) for name in COST_NAMES},
+                   library=tuple((n, float(values[n])) for n in LIBRARY_NAMES if n in values))
+
+    def with_criteria(self, values: dict[str, float]) -> CostWeights:
+        """A copy with these weights set (library criteria join the basis)."""
+        return CostWeights.from_dict({**self.as_dict(), **values})
 
     def scaled(self, factors: dict[str, float]) -> CostWeights:
         """A copy with some weights multiplied by the given factors."""
         values = self.as_dict()
         for name, factor in factors.items():
             values[name] *= factor
-        return CostWeights(**values)
+        return CostWeights.from_dict(values)
 
     def for_phase(self, phase: str) -> CostWeights:
-        """The weights of a contact phase's knots: the same six in every phase."""
+        """The weights of a contact phase's knots: the same in every phase."""
         return self
 
 
@@ -71,6 +103,9 @@ class PhaseWeights:
                              f"and {len(self.weights)} sets")
         if not all(isinstance(w, CostWeights) for w in self.weights):
             raise ValueError("PhaseWeights: every phase's weights must be CostWeights")
+        if len({w.names for w in self.weights}) != 1:
+            raise ValueError("PhaseWeights: every phase must weight the same criteria, got "
+                             + "; ".join(f"{p}: {', '.join(w.names)}" for p, w in zip(self.phases, self.weights)))
 
     @classmethod
     def uniform(cls, weights: CostWeights, phases: tuple[str, ...]) -> PhaseWeights:
@@ -83,6 +118,11 @@ class PhaseWeights:
         if not isinstance(values, dict) or not values:
             raise ValueError(f"{what}: per-phase weights are an object of phase name -> the six weights")
         return cls(tuple(values), tuple(CostWeights.from_dict(v, f"{what}, phase {p}") for p, v in values.items()))
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The basis every phase shares."""
+        return self.weights[0].names
 
     def as_dict(self) -> dict[str, dict[str, float]]:
         """The six weights of each phase, by phase name."""

@@ -14,7 +14,8 @@ from forward.casadi.derivatives import knot_derivatives
 from forward.casadi.problem import CasadiGaitProblem
 from forward.gait_problem import GaitProblem
 from forward.gait_solver import GaitSolver
-from ioc.estimators.kkt import KKTResidualIOC, _crocoddyl_derivatives, stationarity
+from ioc.estimators.kkt import KKTResidualIOC
+from ioc.estimators.stationarity import crocoddyl_derivatives, stationarity
 from ioc.assets import load_weights
 
 
@@ -109,7 +110,7 @@ def test_casadi_derivatives_are_crocoddyls(unfinished) -> None:
     """Per knot and cost item, the CasADi gradients and dynamics Jacobians equal calcDiff's."""
     problem, xs, us, _ = unfinished
     ours = knot_derivatives(CasadiGaitProblem(problem, build=False), xs, us)
-    theirs = _crocoddyl_derivatives(problem, xs, us)
+    theirs = crocoddyl_derivatives(problem, xs, us)
     kinds = set()
     for a, b in zip(theirs, ours):
         kinds.add(a.kind)

@@ -32,6 +32,10 @@ def _cached_fits() -> set[Path]:
     (("--subject", "s02", "--method", "single_level"), "invalid choice: 'single_level'"),
     (("--subject", "s02", "--weights-per", "phases"), "invalid choice: 'phases' (choose from 'cycle', 'phase')"),
     (("--subject", "s02", "--weights-per", "phase", "--method", "bilevel"), "use --method kkt or both"),
+    (("--subject", "s02", "--criteria", "angular_momentun"), "unknown criterion 'angular_momentun' (did you mean "
+                                                             "'angular_momentum'?)"),
+    (("--subject", "s02", "--criteria", "all", "--method", "single-level"), "searches the paper's six weights"),
+    (("--subject", "s02", "--outer", "newton"), "invalid choice: 'newton'"),
 ])
 def test_bad_input_is_refused_with_a_message(args, message) -> None:
     res = _ioc("fit", *args, timeout=60)

@@ -17,7 +17,8 @@ from forward.weights import CostWeights, PhaseWeights
 from ioc.estimators.bilevel import BilevelIOC
 from ioc.estimators.demonstration import (Demonstration, DemonstrationError, from_reference, from_solution,
                                           gait_loss)
-from ioc.estimators.kkt import FitError, KKTResidualIOC, stationarity
+from ioc.estimators.kkt import FitError, KKTResidualIOC
+from ioc.estimators.stationarity import stationarity
 from ioc.simulation.simulate import Simulation, build_simulation, gait_problem
 from ioc.assets import load_weights
 
@@ -188,6 +189,45 @@ def test_least_squares_bilevel_from_the_demonstration_recovers_the_weights(exact
     assert fitted["a1_com"] == pytest.approx(true["a1_com"], rel=0.10)
     a4 = bilevel.identifiability_["a4_toe_velocity"]  # no knot of its term in the piece
     assert (a4["identifiable"], a4["cause"], a4["loss_change_half"], a4["loss_change_double"]) == (False, "inactive", 0, 0)
+
+
+def test_sensitivity_bilevel_recovers_the_weights_in_a_solve_an_iteration(exact) -> None:
+    """Gauss-Newton on the Riccati sensitivities: each outer iteration is one solve, whatever the free weights."""
+    start = TRUE.scaled({"a1_com": 2.0, "a2_swing_foot": 0.6, "a3_clearance": 1.5, "a6_posture": 0.5})
+    bilevel = BilevelIOC(start=start, max_solves=20, max_iterations=60, th_stop=1e-9, warm_th_stop=1e-9,
+                         outer="sensitivity", warm_start="demonstration", progress=False).fit(exact)
+    assert bilevel.n_solves_ <= 20  # no solve for the Jacobians, none for the identifiability
+    assert bilevel.loss_ < 0.01 * bilevel.start_loss_
+    fitted, true = bilevel.weights_.as_dict(), TRUE.as_dict()
+    for name in ("a2_swing_foot", "a3_clearance", "a6_posture"):
+        assert bilevel.identifiability_[name]["identifiable"], name
+        assert fitted[name] == pytest.approx(true[name], rel=0.01), name
+
+
+def test_the_sensitivity_jacobian_follows_re_solves(exact) -> None:
+    """d(state)/d(log10 w) from one Riccati pass against central differences of converged re-solves.
+
+    The Riccati pass has the Gauss-Newton Hessians FDDP uses (no residual or dynamics second
+    derivatives: Crocoddyl computes none), so it is the optimum's sensitivity to within 28-42 % here
+    (a1, a2, a6), not to 1e-3: enough for the outer Gauss-Newton to descend, as the recovery above shows.
+    """
+    from ioc.estimators.sensitivity import weight_sensitivities
+
+    problem, h = exact.problem, 1e-2
+    names = ("a2_swing_foot", "a6_posture")
+    S = weight_sensitivities(problem, exact.xs, exact.us, names)
+    solver = GaitSolver(problem, max_iterations=200, th_stop=1e-14, warm_th_stop=1e-14)
+    initial = (exact.xs, exact.us)
+    try:
+        for j, name in enumerate(names):
+            up, down = (solver.solve(TRUE.scaled({name: 10.0**d}), initial=initial) for d in (h, -h))
+            assert up.converged and down.converged
+            change = np.array([problem.state.diff(a, b) for a, b in zip(down.xs, up.xs)]) / (2 * h)
+            assert np.linalg.norm(change - S[j]) < 0.5 * np.linalg.norm(change), name
+            cosine = np.sum(change * S[j]) / (np.linalg.norm(change) * np.linalg.norm(S[j]))
+            assert cosine > 0.9, (name, cosine)
+    finally:
+        problem.set_weights(TRUE)
 
 
 @pytest.mark.parametrize("kwargs, message", [

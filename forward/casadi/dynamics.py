@@ -329,6 +329,20 @@ class SymbolicModel:
             total += mass
         return acc / total
 
+    def centroidal_momentum(self, q: ca.SX, v: ca.SX) -> ca.SX:
+        """6x1 centroidal momentum (linear; angular about the CoM), world-aligned axes, as pin.computeCentroidalMomentum."""
+        zero = ca.DM.zeros(3, 1)
+        placements: list[SE3] = [(ca.DM.eye(3), zero)]
+        vel: list[Motion] = [(zero, zero)]
+        total: Motion = (ca.SX.zeros(3, 1), ca.SX.zeros(3, 1))
+        for i, j in enumerate(self._joints[1:], start=1):
+            li = self._local_placement(j, q)
+            placements.append(_compose(placements[j.parent], li))
+            vel.append(self._propagate(j, li, vel[j.parent], None, v, None)[0])
+            total = _add(total, _act_force(placements[i], _inertia_times(self._inertias[i], vel[i])))
+        linear, about_origin = total
+        return ca.vertcat(linear, about_origin - ca.cross(self.com(q), linear))
+
     def rnea(self, q: ca.SX, v: ca.SX, a: ca.SX) -> ca.SX:
         """nv x 1 joint torques of inverse dynamics, as pin.rnea (gravity from model.gravity)."""
         n = len(self._joints)

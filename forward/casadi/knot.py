@@ -45,7 +45,7 @@ class KnotFunctions:
         for p, s in zip(self.contacts, self.sizes):
             forces[p] = f[row: row + s]
             row += s
-        values = ca.vertcat(*[self._cost(sym, gp, item, q, v, tau, forces) for item in self.items])
+        values = ca.vertcat(*[self._cost(sym, gp, item, q, v, a, tau, forces) for item in self.items])
         scale = dt_s if kind == "running" else 1.0
         self.terms = ca.Function("terms", [qbar, dq, v, a, tau, f, r],
                                  [scale * values if self.items else ca.SX(0, 1)])
@@ -85,10 +85,13 @@ class KnotFunctions:
             rate = ca.vertcat(rate[:3] - ca.cross(velocity[3:], velocity[:3]), rate[3:])
         return rate[:size] + BAUMGARTE_GAINS[1] * velocity[:size]
 
-    def _cost(self, sym: SymbolicModel, gp: GaitProblem, item: CostItem, q, v, tau, forces) -> ca.SX:
-        """The item's unweighted activation value, as Crocoddyl computes it."""
+    def _cost(self, sym: SymbolicModel, gp: GaitProblem, item: CostItem, q, v, a, tau, forces) -> ca.SX:
+        """The item's unweighted activation value, as Crocoddyl computes it (`a`: v+ on an impulse knot)."""
         model = gp.model
         kind = item.kind
+        library = _library_cost(sym, gp, item, q, v, a, tau, forces)
+        if library is not None:
+            return library
         if kind == "com_position":
             return 0.5 * ca.sumsqr(sym.com(q) - self._target[item.name])
         if kind == "point_position":
@@ -101,9 +104,9 @@ class KnotFunctions:
             z = sym.frame_placement(q, model.getFrameId(item.point))[1][2]
             return 0.5 * ca.fmin(z - item.target, 0.0) ** 2
         if kind == "point_velocity":
-            return 0.5 * ca.sumsqr(sym.frame_velocity(q, v, model.getFrameId(item.point), "local"))
+            return _weighted_square(sym.frame_velocity(q, v, model.getFrameId(item.point), "local"), item.weights)
         if kind == "control":
-            return 0.5 * ca.sumsqr(tau)
+            return _weighted_square(tau, item.weights)
         if kind == "posture":
             r = ca.vertcat(sym.difference(self._target[item.name], q), v)
             return 0.5 * ca.dot(ca.DM(item.weights), r * r)
@@ -146,6 +149,24 @@ class KnotFunctions:
         if not rows:
             return ca.SX(0, 1), (np.zeros(0), np.zeros(0))
         return ca.vertcat(*rows), (np.concatenate(lower), np.concatenate(upper))
+
+
+def _library_cost(sym: SymbolicModel, gp: GaitProblem, item: CostItem, q, v, a, tau, forces) -> ca.SX | None:
+    """The value of a library criterion's own kinds (forward.criteria), None for the others."""
+    if item.kind == "joint_acceleration":
+        return _weighted_square(a, item.weights)
+    if item.kind == "joint_power":
+        return ca.sum1(ca.sqrt(float(item.target) ** 2 + (tau * v[sym.nv - tau.shape[0]:]) ** 2))
+    if item.kind == "angular_momentum":
+        return 0.5 * ca.sumsqr(sym.centroidal_momentum(q, v)[3:])
+    if item.kind == "landing_impulse":
+        return 0.5 * sum(ca.sumsqr(forces[p][:3]) for p in item.points)
+    return None
+
+
+def _weighted_square(x: ca.SX, weights: np.ndarray | None) -> ca.SX:
+    """Crocoddyl's (weighted) quadratic activation: 0.5 sum_i w_i x_i^2 (w = 1 without weights)."""
+    return 0.5 * (ca.sumsqr(x) if weights is None else ca.dot(ca.DM(weights), x * x))
 
 
 def _outside(x: ca.SX, lower, upper) -> ca.SX:

@@ -43,7 +43,8 @@ def _cmd_results(args: argparse.Namespace) -> int:
     from ioc.outputs.results_page import write_results_page
 
     path = write_results_page([Path(d) for d in args.report], [Path(d) for d in args.fit],
-                              Path(args.bench) if args.bench else None, Path(args.out))
+                              Path(args.bench) if args.bench else None, Path(args.out),
+                              [Path(d) for d in args.criteria])
     print(f"wrote {path}", file=sys.stderr)
     return 0
 
@@ -62,6 +63,7 @@ def _add_results(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--report", nargs="+", default=[], metavar="DIR", help="directories written by `ioc report --out`")
     p.add_argument("--fit", nargs="+", default=[], metavar="DIR", help="directories written by `ioc fit --out`")
+    p.add_argument("--criteria", nargs="+", default=[], metavar="DIR", help="directories written by `ioc criteria --out`")
     p.add_argument("--bench", metavar="FILE", help="the JSON that `ioc dev bench --json` printed")
     p.add_argument("--out", default=str(results_page()), help="the page to write")
     p.set_defaults(func=_cmd_results, out_is_file=True)

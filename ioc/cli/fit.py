@@ -6,12 +6,12 @@ import argparse
 import json
 import sys
 
-from forward.weights import COST_NAMES
+from forward.weights import COST_NAMES, LIBRARY_NAMES
 from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_model_argument, count,
                             print_json, write_out)
 from ioc.cli.study_data import add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
-from ioc.estimators.names import FIT_METHODS, WEIGHTS_PER
+from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS, OUTERS, WEIGHTS_PER
 
 
 def _options(args: argparse.Namespace):
@@ -19,7 +19,8 @@ def _options(args: argparse.Namespace):
 
     return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
                       final_iterations=args.max_iterations, weights_per=args.weights_per,
-                      ipopt_finish=args.ipopt_finish, contacts=args.contacts, model=args.model)
+                      ipopt_finish=args.ipopt_finish, contacts=args.contacts, model=args.model,
+                      criteria=args.criteria, outer=args.outer)
 
 
 def _print_fit(summary: dict) -> None:
@@ -32,18 +33,20 @@ def _print_fit(summary: dict) -> None:
     search = summary.get("bilevel_identifiability") or summary.get("single_level_identifiability") or {}
     kkt_weights = summary.get("kkt_weights") or {}
     model = f", model {summary['model']}" if summary.get("model", "human") != "human" else ""
+    if summary.get("criteria", "paper") != "paper":
+        model += f", criteria {summary['criteria']} (KKT proposed: {', '.join(summary.get('kkt_proposed', [])) or 'none'})"
     lines = [f"{summary['subject']} {summary['trial']}, method {summary['method']}, contacts "
              f"{summary['contacts']}{model}: final solves {status}"]
     if all(isinstance(v, dict) for v in summary["weights"].values()):
         lines += _phase_weight_lines(summary)
     else:
         searched = "single-level" if summary.get("single_level_identifiability") else "bilevel"
-        lines.append(f"  {'weight':<16} {'paper':>10} {'KKT':>10} {'fitted':>10}  identifiable (KKT, {searched})")
-        for name in COST_NAMES:
+        lines.append(f"  {'weight':<21} {'paper':>10} {'KKT':>10} {'fitted':>10}  identifiable (KKT, {searched})")
+        for name in summary["weights"]:
             flags = [_verdict(d[name]) if name in d else "-" for d in (kkt, search)]
             k = f"{kkt_weights[name]:10.3g}" if name in kkt_weights else f"{'-':>10}"
-            lines.append(f"  {name:<16} {summary['paper_weights'][name]:10.3g} {k} "
-                         f"{summary['weights'][name]:10.3g}  {', '.join(flags)}")
+            paper = summary["paper_weights"].get(name, 0.0)
+            lines.append(f"  {name:<21} {paper:10.3g} {k} {summary['weights'][name]:10.3g}  {', '.join(flags)}")
     if summary.get("chosen") and summary["chosen"] != "fitted":
         lines.append(f"  after the full solves the search's {summary['chosen']} weights did best: they are the result")
     lines.append(f"  RMSE of the 12 Table I rotations: fitted {summary['rmse_deg_fitted']:.1f} deg, "
@@ -76,13 +79,14 @@ def _verdict(entry: dict) -> str:
 def _phase_weight_lines(summary: dict) -> list[str]:
     """The fitted weights per phase (rows) and term (columns); * marks a weight the KKT fit did not identify."""
     kkt = (summary.get("identifiability") or {}).get("weights", {})
-    short = [n.split("_", 1)[0] for n in COST_NAMES]
+    names = list(next(iter(summary["weights"].values())))
+    short = [n.split("_", 1)[0] if n in COST_NAMES else n[:10] for n in names]
     lines = ["  weights per phase (* not identified by the KKT fit there):",
              f"  {'phase':<18}" + "".join(f"{s:>11}" for s in short),
-             f"  {'paper':<18}" + "".join(f"{summary['paper_weights'][n]:10.3g} " for n in COST_NAMES)]
+             f"  {'paper':<18}" + "".join(f"{summary['paper_weights'].get(n, 0.0):10.3g} " for n in names)]
     for phase, values in summary["weights"].items():
-        marks = ["*" if not kkt.get(f"{phase}/{n}", {}).get("identifiable", True) else " " for n in COST_NAMES]
-        lines.append(f"  {phase:<18}" + "".join(f"{values[n]:10.3g}{m}" for n, m in zip(COST_NAMES, marks)))
+        marks = ["*" if not kkt.get(f"{phase}/{n}", {}).get("identifiable", True) else " " for n in names]
+        lines.append(f"  {phase:<18}" + "".join(f"{values[n]:10.3g}{m}" for n, m in zip(names, marks)))
     return lines
 
 
@@ -170,6 +174,13 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--weights-per", default="cycle", choices=WEIGHTS_PER,
                    help="one set of six weights for the cycle, or one per contact phase (KKT per phase; "
                         "the bilevel search then moves each term's level over the KKT's phase profile)")
+    p.add_argument("--criteria", default="paper", metavar="paper|all|NAME,...",
+                   help="the costs fitted: the paper's six, or the six and all (or the named) candidates of the "
+                        f"library ({', '.join(LIBRARY_NAMES)}); the KKT fit proposes which the search refines")
+    p.add_argument("--outer", default=DEFAULT_OUTER, choices=OUTERS,
+                   help="the bilevel search's outer loop: Gauss-Newton with the Jacobian from the solver's "
+                        "Riccati sensitivities (one solve an iteration), Gauss-Newton by finite differences, "
+                        "or Nelder-Mead")
     add_contacts_argument(p)
     add_model_argument(p)
     p.add_argument("--max-solves", type=count(), default=20, help="bilevel budget of forward solves")

@@ -15,6 +15,7 @@ from collections.abc import Sequence
 
 from forward.threads import OPENMP_ONE_THREAD
 from ioc.cli.common import HelpFormatter
+from ioc.cli.criteria import add_criteria
 from ioc.cli.data import add_reference, add_subjects
 from ioc.cli.dev import add_dev
 from ioc.cli.export import add_export
@@ -63,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {package_version() or 'unknown (not installed)'}")
     subparsers = parser.add_subparsers(dest="command", metavar="<command>", required=True)
-    for add in (add_subjects, add_reference, add_simulate, add_report, add_fit, add_export, add_dev):
+    for add in (add_subjects, add_reference, add_simulate, add_report, add_fit, add_criteria, add_export, add_dev):
         add(subparsers)
     return parser
 

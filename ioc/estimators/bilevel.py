@@ -39,9 +39,10 @@ from ioc.estimators.demonstration import Demonstration, angle_residuals
 from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, verdict
 from ioc.estimators import nelder_mead
 from ioc.estimators.kkt import FitError, check_free_weights
+from ioc.estimators.names import OUTERS
 
 WARM_STARTS = ("start", "demonstration")
-OUTERS = ("nelder-mead", "least-squares")
+LIBRARY_FLOOR = 1e-2
 
 
 @dataclass
@@ -74,9 +75,12 @@ class BilevelIOC:
     warm_start: what every solve starts from, "start" (the best start's cold solution) or
     "demonstration" (its states and controls). outer: "nelder-mead" on the loss, or
     "least-squares" (trust-region Gauss-Newton on the angle residuals whose norm is the loss,
-    Jacobian by forward differences of fd_step_decades in log10 weight: one solve per free weight).
-    With assess_identifiability, each free weight is then halved and doubled (2 more solves per
-    weight, outside the budget): a weight is identifiable when either moves the loss by more than
+    Jacobian by forward differences of fd_step_decades in log10 weight: one solve per free weight),
+    or "sensitivity" (the same Gauss-Newton, its Jacobian from the Riccati sensitivities of the
+    solve at the point, `ioc.estimators.sensitivity`: one solve per outer iteration whatever the
+    number of free weights). With assess_identifiability, each free weight is then halved and
+    doubled (2 more solves per weight, outside the budget; on the linear model at the result under
+    "sensitivity", no solve): a weight is identifiable when either moves the loss by more than
     min_loss_change_deg (`ioc.estimators.identifiability`); a halved or doubled weight that lowers
     the loss becomes the result (its changes are those around the weights it beat).
     final_iterations: when given, the result's weights are also solved cold, from the standard
@@ -88,7 +92,7 @@ class BilevelIOC:
     (`_parametrisation`).
     """
 
-    def __init__(self, start: Weights, free: tuple[str, ...] = tuple(n for n in COST_NAMES if n != "a5_torque"),
+    def __init__(self, start: Weights, free: tuple[str, ...] | None = None,
                  extra_starts: tuple[Weights, ...] = (), max_solves: int = 20, max_iterations: int = 60,
                  th_stop: float = TH_STOP, warm_th_stop: float = WARM_TH_STOP, step_decades: float = 0.5,
                  warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
@@ -96,7 +100,9 @@ class BilevelIOC:
                  final_iterations: int | None = None, nthreads: int = 2, workers: int = 1,
                  progress: bool = True) -> None:
         self.start = start
-        self.free = tuple(free)
+        # By default every weight of the start's basis but the torque's, the scale the loss cannot fix.
+        basis = getattr(start, "names", COST_NAMES)  # a start that is not weights is refused by check_options
+        self.free = tuple(n for n in basis if n != "a5_torque") if free is None else tuple(free)
         self.extra_starts = tuple(extra_starts)
         self.max_solves = max_solves
         self.max_iterations = max_iterations
@@ -115,11 +121,14 @@ class BilevelIOC:
 
     def check_options(self) -> None:
         """Raise FitError on an option the search cannot run with (fit calls it first)."""
-        check_free_weights(self.free)
         starts = (self.start, *self.extra_starts)
         if not (all(isinstance(w, CostWeights) for w in starts) or all(isinstance(w, PhaseWeights) for w in starts)):
             raise FitError("start and extra_starts must be CostWeights, e.g. ioc.load_weights('paper'), or all "
                            "PhaseWeights (one set per phase)")
+        if len({w.names for w in starts}) != 1:
+            raise FitError("start and extra_starts must weight the same criteria, got "
+                           + "; ".join(", ".join(w.names) for w in starts))
+        check_free_weights(self.free, self.start.names)
         check_search_options(self.outer, self.warm_start)
         if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
             raise FitError(f"max_iterations={self.max_iterations!r}: use a whole number of FDDP iterations, at least 1")
@@ -137,6 +146,7 @@ class BilevelIOC:
                                 self.nthreads)
         self._known: dict[Weights, tuple[float, np.ndarray]] = {}
         self._guessed: dict[Weights, Future] = {}  # solving, or solved, before the search asked for them
+        self._solutions: dict[Weights, Solution] = {}  # what the sensitivity outer linearises at
         self.history_: list[Evaluation] = []
         self._best: tuple[float, Solution | None, Weights | None] = (np.inf, None, None)
         self.demonstration_ = demonstration
@@ -165,7 +175,11 @@ class BilevelIOC:
                 pass
             best = self._best[2]
             final = [SolveTask(best, None, self.final_iterations)] if self.final_iterations else []
-            self.identifiability_, solved = self._sensitivity(final) if self.assess_identifiability else ({}, [])
+            linear = self._linear_identifiability() if self.outer == "sensitivity" and self.assess_identifiability else None
+            if linear is not None:
+                self.identifiability_, solved = linear, []
+            else:
+                self.identifiability_, solved = self._sensitivity(final) if self.assess_identifiability else ({}, [])
             self.final_solution_ = None
             if final:
                 # A halved or doubled weight that became the result is solved after the others.
@@ -174,7 +188,7 @@ class BilevelIOC:
         finally:
             self._pool.close()  # the pool gives the problem back with the weights it had
             self.n_unused_guesses_ = sum(not future.cancelled() for future in self._guessed.values())
-            del self._pool, self._known, self._guessed
+            del self._pool, self._known, self._guessed, self._solutions
             if self.progress and sys.stderr.isatty():
                 sys.stderr.write("\n")
         self.loss_, self.solution_, self.weights_ = self._best
@@ -190,16 +204,19 @@ class BilevelIOC:
         profile (the start's, e.g. the per-phase KKT fit's): a budget of 20 solves cannot search
         one weight per term and phase.
         """
-        # A weight at zero (a KKT bound) starts eight decades under the largest start value,
-        # from where the search can still raise it.
-        largest = {n: max(v for w in starts for v in _term_values(w, n)) for n in COST_NAMES}
+        # A weight at zero (a KKT bound) starts eight decades under the largest start value, from
+        # where the search can still raise it; a library criterion at zero in every start at
+        # LIBRARY_FLOOR of a typical paper term (forward.criteria): in log10 weight a criterion
+        # eight decades down has no gradient to climb.
+        largest = {n: max(v for w in starts for v in _term_values(w, n)) for n in best.names}
 
         def lifted(w: CostWeights) -> dict[str, float]:
             values = w.as_dict()
-            return {n: (v if v > 0 or n not in self.free else 1e-8 * (largest[n] or 1.0)) for n, v in values.items()}
+            return {n: (v if v > 0 or n not in self.free else (1e-8 * largest[n] if largest[n] else LIBRARY_FLOOR))
+                    for n, v in values.items()}
 
         if isinstance(best, PhaseWeights):
-            profile = PhaseWeights(best.phases, tuple(CostWeights(**lifted(w)) for w in best.weights))
+            profile = PhaseWeights(best.phases, tuple(CostWeights.from_dict(lifted(w)) for w in best.weights))
             return np.zeros(len(self.free)), lambda x: profile.scaled({n: float(10.0**v) for n, v in zip(self.free, x)})
         base = lifted(best)
         x0 = np.log10([base[n] for n in self.free])
@@ -207,7 +224,7 @@ class BilevelIOC:
         def weights_at(x: np.ndarray) -> CostWeights:
             values = dict(base)
             values.update({n: float(10.0**v) for n, v in zip(self.free, x)})
-            return CostWeights(**values)
+            return CostWeights.from_dict(values)
 
         return x0, weights_at
 
@@ -223,6 +240,13 @@ class BilevelIOC:
 
         def jacobian(x: np.ndarray) -> np.ndarray:
             r0 = last["r"] if np.array_equal(last.get("x"), x) else residuals(x)
+            if self.outer == "sensitivity":
+                try:
+                    J = self._riccati_jacobian(weights_at(x), r0)
+                    if np.all(np.isfinite(J)):
+                        return J
+                except (np.linalg.LinAlgError, ValueError):
+                    pass  # a solve too far from converged for its sensitivities: this column set by re-solves
             h = self.fd_step_decades
             steps = [x + h * e for e in np.eye(len(x))]
             columns = self._evaluate_all([weights_at(xi) for xi in steps])  # one solve per column, side by side
@@ -230,6 +254,33 @@ class BilevelIOC:
 
         # xtol 1e-3 of |x| (log10 weights of order 1-5): steps under about 1 % of a weight.
         least_squares(residuals, x0, jac=jacobian, method="trf", xtol=1e-3, ftol=1e-4)
+
+    def _riccati_jacobian(self, weights: Weights, residuals: np.ndarray) -> np.ndarray:
+        """d(residuals)/d(log10 free weights) at a solved point, from its solution's Riccati sensitivities."""
+        from ioc.estimators.sensitivity import angle_jacobian
+
+        problem = self.demonstration_.problem
+        given = problem.weights
+        try:
+            problem.set_weights(weights)
+            return angle_jacobian(problem, self._solutions[weights], self.demonstration_, residuals, self.free)
+        finally:
+            problem.set_weights(given)
+
+    def _linear_identifiability(self) -> dict | None:
+        """Per free weight, identifiability on the linear model at the result (no solve); None where the
+        result's solve has no usable sensitivities (then it is measured by solves)."""
+        from ioc.estimators.identifiability import identifiability
+
+        best = self._best[2]
+        residuals = self._known[best][1]
+        try:
+            jacobian = self._riccati_jacobian(best, residuals)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        if not np.all(np.isfinite(jacobian)):
+            return None
+        return identifiability(residuals, jacobian, self.free, self.min_loss_change_deg)
 
     def _sensitivity(self, beside: list[SolveTask]) -> tuple[dict, list[Solution]]:
         """Per free weight: the loss change when it is halved and doubled around the best weights; beside's solutions."""
@@ -291,6 +342,8 @@ class BilevelIOC:
         residuals = angle_residuals(solution, self.demonstration_)
         loss = float(np.linalg.norm(residuals))
         self._known[weights] = (loss, residuals)
+        if self.outer == "sensitivity":
+            self._solutions[weights] = solution
         self.history_.append(Evaluation(weights.as_dict(), loss, solution.converged, solution.iterations,
                                         solution.solve_time_s))
         if loss < self._best[0]:

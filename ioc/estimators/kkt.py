@@ -22,22 +22,14 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse.linalg import splu
 
-from forward.cost_spec import term_of
-from forward.gait_problem import GaitProblem, ItemGradients, KnotDerivatives
 from forward.weights import COST_NAMES, CostWeights, PhaseWeights, Weights
 from ioc.estimators.demonstration import Demonstration
-from ioc.errors import IocError
 from ioc.estimators.names import WEIGHTS_PER
+from ioc.estimators.stationarity import FitError, Stationarity, stationarity
 
-# The physical extras that are barriers: inequality constraints in the KKT sense.
-BARRIERS = ("joint_limits", "velocity_limits", "torque_limits", "friction_cone", "floor")
 # An unidentifiable weight is held at its start value if that lies within this many standard
 # errors of its estimate (about 95 %), else at the nearest value that does.
 HOLD_WITHIN_SE = 2.0
-
-
-class FitError(IocError):
-    """An inverse problem that cannot be solved as posed (bad options, failed QP)."""
 
 
 def check_weights_per(weights_per: str) -> None:
@@ -52,142 +44,10 @@ def _term(name: str) -> str:
     return name.rsplit("/", 1)[-1]
 
 
-def check_free_weights(free: tuple[str, ...]) -> None:
-    """A FitError unless `free` is a non-empty subset of the six weights."""
-    if not free or any(n not in COST_NAMES for n in free):
-        raise FitError(f"free weights must be a non-empty subset of {', '.join(COST_NAMES)}; got {free}")
-
-
-def dynamics_gap(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray] | None = None) -> float:
-    """Largest |x_{k+1} - f(x_k, u_k)| over the knots (after problem.calc at xs, us if given)."""
-    shooting = problem.problem
-    if us is not None:
-        shooting.calc(xs, us)
-    return max(float(np.max(np.abs(m.state.diff(np.asarray(d.xnext), xs[k + 1]))))
-               for k, (m, d) in enumerate(zip(shooting.runningModels, shooting.runningDatas)))
-
-
-@dataclass
-class Stationarity:
-    """The first-order conditions at a trajectory: rows = G w + e + B lambda."""
-
-    G: np.ndarray  # (rows, 6): d(row)/d(weight) of each of the six costs
-    e: np.ndarray  # (rows,): the physical extras' part, whose weights are fixed
-    B: sp.csr_matrix  # (rows, N * ndx): d(row)/d(costates)
-    component: np.ndarray  # (rows,): 0..ndx-1 for state rows, ndx + j for the j-th control
-    # (rows, n_active): gradient of each barrier item that is active at its knot; with
-    # barriers="multipliers" each gets its own multiplier >= 0 instead of its weight, whose part
-    # of e is C @ barrier_weights.
-    C: sp.csc_matrix
-    barrier_weights: np.ndarray  # (n_active,)
-    dynamics_gap: float  # largest |x_{k+1} - f(x_k, u_k)| over the knots
-    n_knots: int  # costate blocks (one per non-terminal knot)
-    phase: np.ndarray  # (rows,): index in `phases` of each row's knot
-    phases: tuple[str, ...]  # the plan's contact phases in cycle order
-
-    def scaled(self, factor: float) -> Stationarity:
-        """The same conditions multiplied by a constant (they have the same solutions)."""
-        return Stationarity(factor * self.G, factor * self.e, factor * self.B, self.component, factor * self.C,
-                            self.barrier_weights, self.dynamics_gap, self.n_knots, self.phase, self.phases)
-
-    def per_phase(self) -> tuple[list[str], np.ndarray]:
-        """Columns "<phase>/<term>" of one weight per term and phase: each row keeps its knot's phase's part of G."""
-        names = [f"{p}/{n}" for p in self.phases for n in COST_NAMES]
-        G = np.zeros((self.G.shape[0], len(names)))
-        for i in range(len(self.phases)):
-            rows = self.phase == i
-            G[rows, i * len(COST_NAMES):(i + 1) * len(COST_NAMES)] = self.G[rows]
-        return names, G
-
-
-def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray],
-                 backend: str = "crocoddyl") -> Stationarity:
-    """Assemble the stationarity conditions of `problem` at (xs, us), per cost term.
-
-    backend: where the derivatives come from, Crocoddyl's calcDiff or the CasADi functions of
-    the same OCP (forward.casadi.derivatives); both must give the same conditions.
-    """
-    if backend == "crocoddyl":
-        knots = _crocoddyl_derivatives(problem, xs, us)
-    elif backend == "casadi":
-        from forward.casadi.derivatives import knot_derivatives
-        from forward.casadi.problem import CasadiGaitProblem
-
-        knots = knot_derivatives(CasadiGaitProblem(problem, build=False), xs, us)
-    else:
-        raise FitError(f"backend={backend!r}: use 'crocoddyl' or 'casadi'")
-    return _assemble(problem, knots, xs)
-
-
-def _crocoddyl_derivatives(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray]) -> list:
-    """Per knot, each item's unweighted gradients (times dt on running knots) and Fx, Fu."""
-    shooting = problem.problem
-    shooting.calc(xs, us)
-    shooting.calcDiff(xs, us)
-    datas = list(shooting.runningDatas) + [shooting.terminalData]
-    out = []
-    for knot, data in zip(problem.knots, datas):
-        if knot.kind == "running":
-            cost_datas, dt = data.differential.costs.costs, problem.plan.dt_s
-        else:  # impulse and terminal knots carry their costs unscaled
-            cost_datas = data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs
-            dt = 1.0
-        items = [ItemGradients(item, factor, dt * np.asarray(cost_datas[item].Lx),
-                               dt * np.asarray(cost_datas[item].Lu) if knot.kind == "running" else np.zeros(0))
-                 for item, factor in knot.costs.multipliers.items()]
-        dynamics = knot.kind != "terminal"
-        out.append(KnotDerivatives(knot.kind, items, np.asarray(data.Fx) if dynamics else None,
-                                   np.asarray(data.Fu) if knot.kind == "running" else None))
-    return out
-
-
-def _assemble(problem: GaitProblem, knots: list, xs: list[np.ndarray]) -> Stationarity:
-    ndx, n = problem.state.ndx, len(knots) - 1
-    item_weights = problem.item_weights()
-    column = {name: i for i, name in enumerate(COST_NAMES)}
-    G_rows, e_rows, components, blocks, phase_rows = [], [], [], [], []
-    barrier_cols: dict[tuple[int, str], list[tuple[int, np.ndarray]]] = {}
-    row = 0
-    for k, (knot, derivs) in enumerate(zip(problem.knots, knots)):
-        weight = item_weights[k]
-        # x_0 is given, so it has no condition; the terminal knot has no control.
-        grads = [("Lx", ndx)] if k > 0 else []
-        if derivs.Fu is not None:
-            grads.append(("Lu", derivs.Fu.shape[1]))
-        for attr, size in grads:
-            per_cost = np.zeros((size, len(COST_NAMES)))
-            rest = np.zeros(size)
-            for entry in derivs.items:
-                term, grad = term_of(entry.name), getattr(entry, attr)
-                if term in column:
-                    per_cost[:, column[term]] += entry.multiplier * grad
-                else:
-                    rest += weight[entry.name] * grad
-                    if term in BARRIERS and np.any(grad):
-                        barrier_cols.setdefault((k, entry.name), []).append((row, grad))
-            G_rows.append(per_cost)
-            e_rows.append(rest)
-            components.append(np.arange(size) + (0 if attr == "Lx" else ndx))
-            phase_rows.append(np.full(size, knot.phase))
-            # The costate blocks of these rows: (first row, costate block, matrix).
-            if attr == "Lu":
-                blocks.append((row, k, derivs.Fu.T))
-            else:
-                if k < n:
-                    blocks.append((row, k, derivs.Fx.T))
-                blocks.append((row, k - 1, -np.eye(ndx)))
-            row += size
-    B = sp.lil_matrix((row, n * ndx))
-    for r0, c, block in blocks:
-        B[r0:r0 + block.shape[0], c * ndx:(c + 1) * ndx] = block
-    C = sp.lil_matrix((row, len(barrier_cols)))
-    for j, parts in enumerate(barrier_cols.values()):
-        for r0, grad in parts:
-            C[r0:r0 + len(grad), j] = grad[:, None]
-    weights = np.array([item_weights[k][item] for k, item in barrier_cols])
-    return Stationarity(np.vstack(G_rows), np.concatenate(e_rows), B.tocsr(), np.concatenate(components),
-                        C.tocsc(), weights, dynamics_gap(problem, xs), n, np.concatenate(phase_rows),
-                        problem.phase_names())
+def check_free_weights(free: tuple[str, ...], basis: tuple[str, ...] = COST_NAMES) -> None:
+    """A FitError unless `free` is a non-empty subset of the basis (the six weights by default)."""
+    if not free or any(n not in basis for n in free):
+        raise FitError(f"free weights must be a non-empty subset of {', '.join(basis)}; got {free}")
 
 
 def _row_scale(G: np.ndarray, component: np.ndarray) -> np.ndarray:
@@ -276,10 +136,10 @@ class KKTResidualIOC:
     being unidentifiable there with the cause "inactive".
     """
 
-    def __init__(self, start: Weights, free: tuple[str, ...] = COST_NAMES,
+    def __init__(self, start: Weights, free: tuple[str, ...] | None = None,
                  normalise: str = "a5_torque", barriers: str = "multipliers",
                  max_relative_error: float = 0.1, backend: str = "crocoddyl", weights_per: str = "cycle") -> None:
-        self.free = tuple(free)
+        self.free = free
         self.weights_per = weights_per
         self.backend = backend
         self.start = start
@@ -287,15 +147,17 @@ class KKTResidualIOC:
         self.barriers = barriers
         self.max_relative_error = max_relative_error
 
-    def _check(self) -> None:
-        check_free_weights(self.free)
+    def _check(self, basis: tuple[str, ...] | None = None) -> None:
+        if basis is not None:
+            check_free_weights(self._free(basis), basis)
         if not isinstance(self.start, (CostWeights, PhaseWeights)):
             raise FitError(f"start={self.start!r}: give the six weights to start from, e.g. ioc.load_weights('paper')")
         check_weights_per(self.weights_per)
         if self.weights_per == "cycle" and isinstance(self.start, PhaseWeights):
             raise FitError("start is one set of weights per phase: fit with weights_per='phase'")
-        if self.normalise not in self.free:
-            raise FitError(f"normalise={self.normalise!r}: use one of the free weights ({', '.join(self.free)})")
+        if basis is not None and self.normalise not in self._free(basis):
+            raise FitError(f"normalise={self.normalise!r}: use one of the free weights "
+                           f"({', '.join(self._free(basis))})")
         if self.barriers not in ("multipliers", "fixed"):
             raise FitError(f"barriers={self.barriers!r}: use 'multipliers' or 'fixed'")
         if self.backend not in ("crocoddyl", "casadi"):
@@ -309,44 +171,66 @@ class KKTResidualIOC:
         self._check()
         st = stationarity(demonstration.problem, demonstration.xs, demonstration.us, self.backend)
         self.fit_stationarity(st, demonstration.label)
+        self.stationarity_ = st
         self.demonstration_ = demonstration
         self.fit_time_s_ = time.perf_counter() - started
         return self
 
+    def _free(self, basis: tuple[str, ...]) -> tuple[str, ...]:
+        """The free weights: those given, or the whole basis of the conditions fitted."""
+        return tuple(basis if self.free is None else self.free)
+
     def fit_stationarity(self, st: Stationarity, label: str = "demonstration") -> KKTResidualIOC:
-        """Fit the weights to assembled stationarity conditions (what `fit` does after assembling them)."""
-        self._check()
-        names, G = st.per_phase() if self.weights_per == "phase" else (list(COST_NAMES), st.G)
+        """Fit the weights to assembled stationarity conditions (what `fit` does after assembling them).
+
+        The conditions' basis is the problem's (the six, and the library criteria it was built with);
+        a library criterion the start lacks is scaled by 1, a typical paper term by its scale
+        (forward.criteria), and held at 0 if the data cannot identify it.
+        """
+        self._check(st.names)
+        free = self._free(st.names)
+        names, G = st.per_phase() if self.weights_per == "phase" else (list(st.names), st.G)
         start = (PhaseWeights.uniform(self.start, st.phases) if isinstance(self.start, CostWeights)
                  and self.weights_per == "phase" else self.start)
-        w0 = np.array([start.for_phase(n.split("/")[0]).as_dict()[_term(n)] for n in names])
+        w0 = np.array([start.for_phase(n.split("/")[0]).as_dict().get(_term(n), 1.0) for n in names])
         red = _reduce(st, G, w0, self.barriers == "multipliers")
-        held = {i for i, n in enumerate(names) if _term(n) not in self.free or _term(n) == self.normalise}
+        held = {i for i, n in enumerate(names) if _term(n) not in free or _term(n) == self.normalise}
         # A term with no item on a phase's knots has nothing to be fitted from there.
         inactive = [i for i in range(len(names)) if i not in held and not np.any(G[:, i])]
         var = [i for i in range(len(names)) if i not in held and i not in inactive]
         self._names = names
+        # Where a weight not fitted stays: its start value (z = 1), or 0 for a library criterion the start lacks.
+        self._held = np.array([1.0 if _term(n) in start.names else 0.0 for n in names])
         z, mu = self._solve(red, var, label)
         self.identifiability_ = self._identifiability(red, var, z, mu)
         per_weight = self.identifiability_["weights"]
         for i in inactive:
             per_weight[names[i]] = {"identifiable": False, "relative_standard_error": float("inf"),
                                     "standard_error": float("inf"), "cause": "inactive"}
-        unidentified = [i for i in var if not per_weight[names[i]]["identifiable"]]
+        # A library criterion the start lacks (forward.criteria) is selected when the data set it apart
+        # from 0, by more than HOLD_WITHIN_SE standard errors, however loosely they fix its value; it
+        # is then fitted as any weight, else left out (held at 0).
+        for i in var:
+            entry = per_weight[names[i]]
+            if self._held[i] == 0.0 and entry.get("cause") == "uncertain":
+                entry["significant"] = bool(z[i] * red.scale[i] > HOLD_WITHIN_SE * entry["standard_error"])
+        unidentified = [i for i in var if not per_weight[names[i]]["identifiable"]
+                        and not per_weight[names[i]].get("significant", False)]
         if unidentified:
             # Held at the start value where the data allow it, else at the allowed value nearest to it:
             # a weight the data bound to a few units must not go back to a start 1e5 times larger.
             held_at = {}
             for i in unidentified:
                 se = per_weight[names[i]]["standard_error"] / red.scale[i]
-                held_at[i] = float(np.clip(1.0, max(z[i] - HOLD_WITHIN_SE * se, 0.0), z[i] + HOLD_WITHIN_SE * se))
+                held_at[i] = float(np.clip(self._held[i], max(z[i] - HOLD_WITHIN_SE * se, 0.0),
+                                           z[i] + HOLD_WITHIN_SE * se))
             z, mu = self._solve(red, [i for i in var if i not in unidentified], label, held_at)
         values = dict(zip(names, (float(v) for v in z * red.scale)))
         if self.weights_per == "phase":
             self.weights_ = PhaseWeights(st.phases, tuple(
-                CostWeights(**{n: values[f"{p}/{n}"] for n in COST_NAMES}) for p in st.phases))
+                CostWeights.from_dict({n: values[f"{p}/{n}"] for n in st.names}) for p in st.phases))
         else:
-            self.weights_ = CostWeights(**values)
+            self.weights_ = CostWeights.from_dict(values)
         r = red.M @ z + red.Cm @ mu + red.m
         size = float(np.linalg.norm(red.gradients @ z))
         self.residual_ = float(np.linalg.norm(r) / size) if size > 0 else float("inf")
@@ -360,8 +244,8 @@ class KKTResidualIOC:
 
     def _solve(self, red: _Reduced, var: list[int], label: str,
                held_at: dict[int, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """z (every weight; those outside `var` at `held_at` or their start value, z = 1) and the barrier multipliers."""
-        z = np.ones(red.M.shape[1])
+        """z (every weight; those outside `var` at `held_at` or where `_held` puts them) and the barrier multipliers."""
+        z = self._held.copy()
         for i, value in (held_at or {}).items():
             z[i] = value
         held = [i for i in range(len(z)) if i not in var]

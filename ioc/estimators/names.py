@@ -4,3 +4,7 @@
 FIT_METHODS = ("kkt", "bilevel", "both", "single-level")
 # `ioc fit --weights-per`: one set of weights for the cycle, or one per contact phase.
 WEIGHTS_PER = ("cycle", "phase")
+# The bilevel search's outer loop (ioc.estimators.bilevel): Gauss-Newton with the Jacobian from the
+# solver's Riccati sensitivities, Gauss-Newton by finite differences, Nelder-Mead.
+OUTERS = ("sensitivity", "least-squares", "nelder-mead")
+DEFAULT_OUTER = "sensitivity"

@@ -49,7 +49,7 @@ def reconstruct(raw: Demonstration, start: Solution, max_iterations: int = 200, 
     from forward.gait_problem import GaitProblem
     from forward.gait_solver import GaitSolver
     from ioc.simulation.evaluation import rmse_deg, simulated_angles
-    from ioc.estimators.kkt import dynamics_gap
+    from ioc.estimators.stationarity import dynamics_gap
 
     built = raw.problem
     gap = dynamics_gap(built, raw.xs, raw.us)

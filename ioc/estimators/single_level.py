@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import sys
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -30,9 +30,7 @@ from forward.weights import COST_NAMES, CostWeights
 from ioc.estimators.demonstration import Demonstration, angle_residuals
 from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, identifiability
 from ioc.estimators.kkt import FitError, check_free_weights
-
-# Tangent-space length of the probe along a sensitivity: small against the gait, large against round-off.
-PROBE = 1e-3
+from ioc.estimators.sensitivity import angle_jacobian
 
 @dataclass
 class Iterate:
@@ -113,7 +111,7 @@ class SingleLevelIOC:
                                              bool(solution.converged), 0.0))
                 self._report(loss, best)
                 if accepted:
-                    jacobian = self._jacobian(problem, solution, demonstration, residuals)
+                    jacobian = angle_jacobian(problem, solution, demonstration, residuals, self.free)
                     best = (loss, x, solution, residuals, jacobian)
                     trajectory = solution.trajectory()
                     radius = min(2.0 * radius, self.trust_decades)
@@ -140,23 +138,6 @@ class SingleLevelIOC:
         values = dict(base)
         values.update({n: float(10.0**v) for n, v in zip(self.free, x)})
         return CostWeights(**values)
-
-    def _jacobian(self, problem, solution: Solution, demonstration: Demonstration,
-                  residuals: np.ndarray) -> np.ndarray:
-        """d(angle residuals)/d(log10 w) along the linearised KKT conditions at the solution."""
-        from ioc.estimators.sensitivity import moved_states, weight_sensitivities
-
-        xs, us = solution.trajectory()
-        columns = []
-        for dx in weight_sensitivities(problem, xs, us, self.free):
-            size = float(np.max(np.abs(dx)))
-            if size == 0.0:  # the term has no item on this gait: its weight moves nothing
-                columns.append(np.zeros_like(residuals))
-                continue
-            h = PROBE / size
-            moved = replace(solution, xs=moved_states(problem, solution.xs, dx, h))
-            columns.append((angle_residuals(moved, demonstration) - residuals) / h)
-        return np.column_stack(columns)
 
     @staticmethod
     def _step(residuals: np.ndarray, jacobian: np.ndarray, radius: float) -> np.ndarray:

@@ -26,14 +26,15 @@ HEADER = ("# Results\n\n*Written by `ioc dev results` ({provenance}) from measur
 
 
 def write_results_page(report_dirs: list[Path], fit_dirs: list[Path], bench_json: Path | None,
-                       out: Path) -> Path:
-    """Render the page from report and fit output directories and a bench JSON; written whole or not at all."""
-    if not report_dirs and not fit_dirs and bench_json is None:
-        raise IocError("nothing to render: give --report, --fit or --bench (the outputs of measured runs)")
+                       out: Path, criteria_dirs: list[Path] = ()) -> Path:
+    """Render the page from report, fit and criteria output directories and a bench JSON; written whole or not at all."""
+    if not report_dirs and not fit_dirs and bench_json is None and not criteria_dirs:
+        raise IocError("nothing to render: give --report, --fit, --criteria or --bench (the outputs of measured runs)")
     sections = [HEADER.format(provenance=code_version())]
     sections += [_report_section(_read_json(d / "report.json", "ioc report --out"), d) for d in report_dirs]
     sections += [_cohort_section(_read_json(d / "cohort.json", "ioc fit --cohort --out")) if (d / "cohort.json").exists()
                  else _fit_section(_read_json(d / "fit.json", "ioc fit --out")) for d in fit_dirs]
+    sections += [_criteria_section(_read_json(d / "criteria.json", "ioc criteria --out"), d) for d in criteria_dirs]
     if bench_json is not None:
         sections.append(_bench_section(_read_json(bench_json, "ioc dev bench --json")))
     text = "\n".join(sections)
@@ -141,7 +142,8 @@ def _cohort_section(cohort: dict) -> str:
               *(("KKT relative residual",) if kkt else ()), "converged", "fit s")
     who = f"--cohort {cohort['cohort']}" if "cohort" in cohort else f"({len(fits)} subjects)"
     plan = (f" --contacts {first['contacts']}" if first.get("contacts") else "") + (
-        f" --model {first['model']}" if first.get("model", "human") != "human" else "")
+        f" --model {first['model']}" if first.get("model", "human") != "human" else "") + (
+        f" --criteria {first['criteria']}" if first.get("criteria", "paper") != "paper" else "")
     lines = [f"## `ioc fit {who} --trial {first['trial']} --method {first['method']}{plan}"
              + (f" --test-trial {first['test_trial']}`\n" if test else "`\n"),
              f"{_measured_on(first).capitalize()}. {sum(f['converged'] for f in fits)}/{len(fits)} fits converged "
@@ -164,3 +166,15 @@ def _bench_section(bench: dict) -> str:
 
     return (f"## `ioc dev bench`\n\n{_measured_on(bench).capitalize()}, the machine otherwise idle.\n\n"
             + _table(("what", "value", "unit"), [(r["what"], value(r["value"]), r["unit"]) for r in bench["rows"]]))
+
+
+def _criteria_section(data: dict, directory: Path) -> str:
+    """`ioc criteria`'s table and summary, as its Markdown, under the command that measured it."""
+    import pandas as pd
+
+    from ioc.outputs.criteria import criteria_markdown
+
+    body = criteria_markdown(pd.DataFrame(data["criteria"]), data).split("\n", 1)[1]
+    who = f"--cohort {data['cohort']}" if data["cohort"] in COHORTS else f"--subjects {data['cohort']}"
+    return (f"## `ioc criteria {who} --out {directory.name}`\n\n"
+            f"{_measured_on(data).capitalize()}.\n" + body)

@@ -63,9 +63,11 @@ class Simulation:
 
 def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
                      max_iterations: int = 1000, nthreads: int = 2, reference: Reference | None = None,
-                     contacts: str = DEFAULT_CONTACTS, model_name: str = DEFAULT_MODEL) -> Simulation:
+                     contacts: str = DEFAULT_CONTACTS, model_name: str = DEFAULT_MODEL,
+                     criteria: tuple[str, ...] = ()) -> Simulation:
     """Reference (cached, or the one given), scaled model (`model_name`: with toes or not; toe tips for a plan
-    rolling onto them), phase plan (a named contact plan) and the FDDP problem for one trial."""
+    rolling onto them), phase plan (a named contact plan) and the FDDP problem for one trial (with items for
+    the library `criteria`)."""
     from forward.forefoot import forward_model, has_toe_tip
     from forward.gait_solver import GaitSolver
     from ioc.simulation.gait_plan import plan_from_reference
@@ -89,7 +91,7 @@ def build_simulation(subject_id: str, trial: str, weights: Weights, dt_s: float 
         from forward.toes import lift_plan
 
         plan, limits = lift_plan(model, plan), joint_limits(model, reference.body_mass_kg)
-    problem = gait_problem(model, plan, weights, reference.body_mass_kg, limits)
+    problem = gait_problem(model, plan, weights, reference.body_mass_kg, limits, criteria)
     solver = GaitSolver(problem, max_iterations=max_iterations, nthreads=nthreads)
     key = cache_key(get_subject(subject_id), trial, ReferenceOptions())
     return Simulation(reference, model, plan, problem, solver, key, model_name)
@@ -105,13 +107,15 @@ def check_solve_options(dt_s: float, max_iterations: int) -> None:
 
 
 def gait_problem(model: pin.Model, plan: PhasePlan, weights: Weights, mass_kg: float,
-                 limits: JointLimits | None = None) -> GaitProblem:
-    """The paper's OCP on a plan with the shipped model data: posture profile, admissible sets (read here unless given), physical terms."""
+                 limits: JointLimits | None = None, criteria: tuple[str, ...] = ()) -> GaitProblem:
+    """The paper's OCP on a plan with the shipped model data: posture profile, admissible sets (read here unless given),
+    physical terms; with items for the library `criteria` too (weighted 0 unless the weights name them)."""
     from forward.gait_problem import GaitProblem
     from ioc.assets import joint_limits, posture_final_factor, posture_profile
 
     return GaitProblem(model, plan, weights, PhysicalWeights(), posture_final_factor(),
-                       posture=posture_profile(model), limits=limits or joint_limits(model, mass_kg))
+                       posture=posture_profile(model), limits=limits or joint_limits(model, mass_kg),
+                       criteria=criteria)
 
 
 def solution_key(sim: Simulation, weights: Weights, finish: bool = False) -> str:
@@ -137,10 +141,10 @@ def solution_key(sim: Simulation, weights: Weights, finish: bool = False) -> str
 def simulate(subject_id: str, trial: str, weights: Weights, dt_s: float = 0.01,
              max_iterations: int = 1000, use_cache: bool = True, progress: bool = False,
              nthreads: int = 2, finish: bool = False, contacts: str = DEFAULT_CONTACTS,
-             model_name: str = DEFAULT_MODEL) -> tuple[Simulation, Solution]:
+             model_name: str = DEFAULT_MODEL, criteria: tuple[str, ...] = ()) -> tuple[Simulation, Solution]:
     """Solve the subject's cycle (a named contact plan and model) from the standard guess; a converged solution is cached."""
     sim = build_simulation(subject_id, trial, weights, dt_s, max_iterations, nthreads, contacts=contacts,
-                           model_name=model_name)
+                           model_name=model_name, criteria=criteria)
     return sim, cached_solve(sim, weights, use_cache, progress, finish)
 
 

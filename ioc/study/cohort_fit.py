@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from forward.weights import COST_NAMES, weight_columns
+from forward.weights import COST_NAMES, LIBRARY_NAMES, weight_columns
 
 
 def fitted_subjects(table: pd.DataFrame) -> pd.DataFrame:
@@ -46,7 +46,7 @@ def cohort_table(summaries: list[dict]) -> tuple[pd.DataFrame, dict]:
                 f"{name}_paired_t_test_p": float(stats.ttest_rel(fitted, paper).pvalue) if len(fitted) >= 3 else None}
 
     # The weight columns: a1..a6, or "<phase>/<term>" for weights per phase.
-    weights = [c for c in table if c.rsplit("/", 1)[-1] in COST_NAMES]
+    weights = [c for c in table if c.rsplit("/", 1)[-1] in COST_NAMES + LIBRARY_NAMES]
     rmse = paired("rmse_deg_fitted", "rmse_deg_paper", "rmse_deg")
     rom = paired("mean_abs_rom_diff_fitted_deg", "mean_abs_rom_diff_paper_deg", "abs_rom_diff_deg")
     out.update({

@@ -19,9 +19,10 @@ import numpy as np
 from forward.angles import TABLE_I
 from forward.model_variants import DEFAULT_MODEL, MODELS
 from forward.phase_plan import CONTACT_PLANS, DEFAULT_CONTACTS
-from forward.weights import CostWeights, PhaseWeights, Weights
+from forward.criteria import criteria_from_option
+from forward.weights import COST_NAMES, CostWeights, PhaseWeights, Weights
 from ioc.errors import IocError
-from ioc.estimators.names import FIT_METHODS
+from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS
 
 if TYPE_CHECKING:
     from forward.solution import Solution
@@ -46,7 +47,7 @@ class FitOptions:
     inner_iterations: int = 60  # FDDP iterations per bilevel solve
     final_iterations: int = 1000  # FDDP iterations of each final solve (as `ioc simulate`: s01 needed > 400)
     reconstruction_iterations: int = 200  # FDDP iterations of the MoCap reference's reconstruction
-    outer: str = "nelder-mead"  # the bilevel's outer method (ioc.estimators.bilevel.OUTERS)
+    outer: str = DEFAULT_OUTER  # the bilevel's outer method (ioc.estimators.names.OUTERS)
     warm_start: str = "start"  # the bilevel's solves from the start's solution, or the reconstructed MoCap
     single_level_iterations: int = 25  # SQP iterations of the single-level fit
     single_level_fddp_iterations: int = 20  # FDDP steps on the gait per single-level iteration
@@ -54,9 +55,19 @@ class FitOptions:
     ipopt_finish: bool = True  # IPOPT finishes the final solves FDDP stops short of (forward.ipopt_finish)
     contacts: str = DEFAULT_CONTACTS  # the forward problem's contact plan (forward.phase_plan.CONTACT_PLANS)
     model: str = DEFAULT_MODEL  # the subject model's variant (forward.model_variants.MODELS)
+    criteria: str = PAPER  # the basis: the paper's six, plus "all" or some of the library's (forward.criteria)
 
     def __post_init__(self) -> None:
+        from forward.criteria import criteria_from_option
         from ioc.estimators.kkt import check_weights_per
+
+        try:
+            criteria_from_option(self.criteria)
+        except ValueError as exc:
+            raise IocError(str(exc)) from None
+        if self.criteria != PAPER and self.method == "single-level":
+            raise IocError("the single-level fit searches the paper's six weights: use --method kkt, bilevel or "
+                           "both with --criteria")
 
         if self.method not in FIT_METHODS:
             raise IocError(f"unknown fit method {self.method!r}: use one of {', '.join(FIT_METHODS)}")
@@ -97,6 +108,8 @@ class SubjectFit:
     final_solved: tuple[str, ...] = ("fitted",)  # the candidates solved with the full budget here
     test: dict = field(default_factory=dict)
     single_level: SingleLevelIOC | None = None
+    proposed: tuple[str, ...] = ()  # the library criteria the KKT fit proposed (forward.criteria)
+    kkt_residuals_without: dict = field(default_factory=dict)  # the KKT residual without each library criterion
 
     def curves(self) -> dict[str, dict[str, np.ndarray]]:
         """Table I angles on the cycle axis of the reference, the paper-weight and the fitted gait."""
@@ -121,7 +134,7 @@ class SubjectFit:
 
         out = {
             "subject": self.subject, "trial": self.trial, "method": self.options.method, "code": code_version(),
-            "contacts": self.options.contacts, "model": self.options.model,
+            "contacts": self.options.contacts, "model": self.options.model, "criteria": self.options.criteria,
             "weights": self.weights.as_dict(), "paper_weights": self.paper_weights.as_dict(),
             **self.convergence(),
             "rmse_deg_fitted": fitted["rmse_deg"], "rmse_deg_paper": paper["rmse_deg"],
@@ -143,7 +156,8 @@ class SubjectFit:
         if self.kkt is not None:
             out.update(kkt_weights=self.kkt.weights_.as_dict(), kkt_residual=self.kkt.residual_,
                        identifiability=self.kkt.identifiability_, kkt_unidentifiable=self.kkt.unidentifiable_,
-                       kkt_at_bound=self.kkt.at_bound_, kkt_fit_time_s=self.kkt.fit_time_s_)
+                       kkt_at_bound=self.kkt.at_bound_, kkt_fit_time_s=self.kkt.fit_time_s_,
+                       kkt_proposed=list(self.proposed), kkt_residuals_without=self.kkt_residuals_without)
         if self.reconstruction is not None:
             r = self.reconstruction
             out["reconstruction"] = {"raw_dynamics_gap": r.raw_dynamics_gap, "dynamics_gap": r.dynamics_gap,
@@ -187,6 +201,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     from ioc.estimators.kkt import KKTResidualIOC
     from ioc.estimators.reconstruction import reconstruct
     from ioc.simulation.simulate import simulate
+    from ioc.study.criteria import kkt_residuals_without, proposed_weights
 
     options = options or FitOptions()
     if test_trial == trial:
@@ -195,14 +210,20 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     started = time.perf_counter()
     # The named weight sets are read once, here: the estimators are given weights, not names.
     paper = load_weights(PAPER)
+    library = criteria_from_option(options.criteria)
+    # The problem carries the library's items (weighted 0 by the paper's weights: the paper's gait is the same).
     sim, paper_solution = simulate(subject_id, trial, paper, max_iterations=options.final_iterations,
                                    nthreads=nthreads, finish=options.ipopt_finish, contacts=options.contacts,
-                                   model_name=options.model)
+                                   model_name=options.model, criteria=library)
     stage_times_s = {"paper_solve": time.perf_counter() - started}
     demonstration = from_reference(sim)
     kkt = reconstruction = bilevel = None
-    paper_start = (PhaseWeights.uniform(paper, sim.problem.phase_names()) if options.weights_per == "phase"
-                   else paper)  # the paper's weights as the fit's kind of weights
+    residuals_without: dict[str, float] = {}
+    proposed = library  # the library criteria the KKT fit proposes (all without a KKT fit)
+    # The paper's weights as the fit's kind of weights, over its basis.
+    paper_basis = paper.with_criteria(dict.fromkeys(library, 0.0))
+    paper_start = (PhaseWeights.uniform(paper_basis, sim.problem.phase_names()) if options.weights_per == "phase"
+                   else paper_basis)
     kkt_fitted, searched = options.method in ("kkt", "both"), options.method in ("bilevel", "both")
     if kkt_fitted or (searched and options.warm_start == "demonstration"):
         reconstruction = reconstruct(demonstration, paper_solution, options.reconstruction_iterations,
@@ -210,8 +231,12 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
         stage_times_s["reconstruction"] = reconstruction.solve_time_s
     if kkt_fitted:
         kkt = KKTResidualIOC(start=paper, weights_per=options.weights_per).fit(reconstruction.demonstration)
-        weights = kkt.weights_
+        weights, proposed = proposed_weights(kkt, library)
         stage_times_s["kkt"] = kkt.fit_time_s_
+        if library:
+            kkt_started = time.perf_counter()
+            residuals_without = kkt_residuals_without(kkt, library)
+            stage_times_s["kkt_without"] = time.perf_counter() - kkt_started
     single_level = None
     if options.method == "single-level":
         from ioc.estimators.single_level import SingleLevelIOC
@@ -225,8 +250,12 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
         stage_times_s["single_level"] = single_level.fit_time_s_
     if searched:
         # From the KKT weights, and from the paper's too (the search keeps the better).
-        first, extra = (kkt.weights_, (paper_start,)) if kkt is not None else (paper, ())
-        bilevel = BilevelIOC(start=first, extra_starts=extra, max_solves=options.max_solves,
+        first, extra = (weights, (paper_start,)) if kkt is not None else (paper_basis, ())
+        # The six but the torque's, and the whole library of the basis: an outer iteration costs one solve
+        # whatever their number (outer "sensitivity"), and the KKT fit, which proposes where they start,
+        # sets most of them apart from 0 on no MoCap gait (s07: none).
+        free = tuple(n for n in COST_NAMES if n != "a5_torque") + library
+        bilevel = BilevelIOC(start=first, free=free, extra_starts=extra, max_solves=options.max_solves,
                              max_iterations=options.inner_iterations, outer=options.outer,
                              warm_start=options.warm_start, final_iterations=options.final_iterations,
                              nthreads=nthreads, workers=workers, progress=progress)
@@ -266,11 +295,11 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     result = SubjectFit(subject_id, trial, options, sim, paper, weights, fitted, paper_solution, kkt, bilevel,
                         reconstruction, final_losses=losses, chosen=chosen,
                         final_solutions={k: sol for k, (_, sol) in candidates.items()}, final_solved=tuple(to_solve),
-                        single_level=single_level)
+                        single_level=single_level, proposed=proposed, kkt_residuals_without=residuals_without)
     if test_trial:
         test_started = time.perf_counter()
         result.test = transfer(subject_id, test_trial, weights, paper, options.final_iterations, nthreads, workers,
-                               options.ipopt_finish, options.contacts, options.model)
+                               options.ipopt_finish, options.contacts, options.model, library)
         stage_times_s["test_trial"] = time.perf_counter() - test_started
     result.stage_times_s = stage_times_s
     result.fit_time_s = time.perf_counter() - started
@@ -279,12 +308,12 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
 
 def transfer(subject_id: str, trial: str, weights: Weights, paper_weights: CostWeights, max_iterations: int,
              nthreads: int, workers: int = 1, finish: bool = False, contacts: str = DEFAULT_CONTACTS,
-             model_name: str = DEFAULT_MODEL) -> dict:
+             model_name: str = DEFAULT_MODEL, criteria: tuple[str, ...] = ()) -> dict:
     """Weights fitted on one trial predicting another (its own plan): RMSE fitted vs paper."""
     from ioc.simulation.simulate import build_simulation, cached_solves
 
     sim = build_simulation(subject_id, trial, paper_weights, max_iterations=max_iterations, nthreads=nthreads,
-                           contacts=contacts, model_name=model_name)
+                           contacts=contacts, model_name=model_name, criteria=criteria)
     paper, fitted = cached_solves(sim, [paper_weights, weights], workers, finish)
     solves = {"test_fitted": solve_status(fitted), "test_paper": solve_status(paper)}
     return {"test_trial": trial, "rmse_deg_test_fitted": sim.report(fitted)["rmse_deg"],
@@ -302,8 +331,11 @@ def fit_key(subject_id: str, trial: str, options: FitOptions, test_trial: str | 
     from ioc.assets import weight_sets
 
     settings = asdict(options)
-    if settings["model"] == DEFAULT_MODEL:  # the human model's fits keep the keys they were cached under
+    # The human model's and the paper basis's fits keep the keys they were cached under.
+    if settings["model"] == DEFAULT_MODEL:
         del settings["model"]
+    if settings["criteria"] == PAPER:
+        del settings["criteria"]
     payload = [cache_key(get_subject(subject_id), trial, ReferenceOptions()), settings, test_trial,
                weight_sets(), FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()

@@ -215,6 +215,7 @@ def test_the_sensitivity_jacobian_follows_re_solves(exact) -> None:
 
     problem, h = exact.problem, 1e-2
     names = ("a2_swing_foot", "a6_posture")
+    problem.set_weights(TRUE)  # the module's problem, as the other tests may have left it
     S = weight_sensitivities(problem, exact.xs, exact.us, names)
     solver = GaitSolver(problem, max_iterations=200, th_stop=1e-14, warm_th_stop=1e-14)
     initial = (exact.xs, exact.us)

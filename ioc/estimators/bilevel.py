@@ -242,11 +242,12 @@ class BilevelIOC:
             r0 = last["r"] if np.array_equal(last.get("x"), x) else residuals(x)
             if self.outer == "sensitivity":
                 try:
-                    J = self._riccati_jacobian(weights_at(x), r0)
+                    weights = weights_at(x)
+                    J = self._riccati_jacobian(weights, self._solutions[weights], r0)
                     if np.all(np.isfinite(J)):
                         return J
-                except (np.linalg.LinAlgError, ValueError):
-                    pass  # a solve too far from converged for its sensitivities: this column set by re-solves
+                except (np.linalg.LinAlgError, ValueError, KeyError):
+                    pass  # a solve too far from converged for its sensitivities: these columns by re-solves
             h = self.fd_step_decades
             steps = [x + h * e for e in np.eye(len(x))]
             columns = self._evaluate_all([weights_at(xi) for xi in steps])  # one solve per column, side by side
@@ -255,7 +256,7 @@ class BilevelIOC:
         # xtol 1e-3 of |x| (log10 weights of order 1-5): steps under about 1 % of a weight.
         least_squares(residuals, x0, jac=jacobian, method="trf", xtol=1e-3, ftol=1e-4)
 
-    def _riccati_jacobian(self, weights: Weights, residuals: np.ndarray) -> np.ndarray:
+    def _riccati_jacobian(self, weights: Weights, solution: Solution, residuals: np.ndarray) -> np.ndarray:
         """d(residuals)/d(log10 free weights) at a solved point, from its solution's Riccati sensitivities."""
         from ioc.estimators.sensitivity import angle_jacobian
 
@@ -263,7 +264,7 @@ class BilevelIOC:
         given = problem.weights
         try:
             problem.set_weights(weights)
-            return angle_jacobian(problem, self._solutions[weights], self.demonstration_, residuals, self.free)
+            return angle_jacobian(problem, solution, self.demonstration_, residuals, self.free)
         finally:
             problem.set_weights(given)
 
@@ -272,10 +273,10 @@ class BilevelIOC:
         result's solve has no usable sensitivities (then it is measured by solves)."""
         from ioc.estimators.identifiability import identifiability
 
-        best = self._best[2]
-        residuals = self._known[best][1]
+        _, solution, best = self._best  # a start's cold solve, if the budget ended before the search re-solved it
+        residuals = angle_residuals(solution, self.demonstration_)
         try:
-            jacobian = self._riccati_jacobian(best, residuals)
+            jacobian = self._riccati_jacobian(best, solution, residuals)
         except (np.linalg.LinAlgError, ValueError):
             return None
         if not np.all(np.isfinite(jacobian)):

@@ -50,7 +50,8 @@ def criteria_markdown(table: pd.DataFrame, stats: dict) -> str:
         lines.append(f"- KKT relative residual, median: with the library {stats['kkt_residual_median_library']:.3f}, "
                      f"the six alone {stats['kkt_residual_median_six']:.3f} (lower on {stats['kkt_library_lower_on']})")
     lines.append("- selected: a fitted weight of at least 1e-3 of a typical paper term; the removal is "
-                 f"cross-validated for those selected on a third of the subjects at least ({', '.join(stats['assessed']) or 'none'})")
+                 "cross-validated for the (at most three) most selected of those selected on a third of the subjects "
+                 f"at least: {', '.join(stats['assessed']) or 'none'}")
     return "\n".join(lines) + "\n"
 
 
@@ -74,7 +75,7 @@ def criteria_figure(table: pd.DataFrame, library_fits: list[dict], path: Path) -
         spread.plot(np.full((~kept).sum(), -3.0), i + jitter[~kept], "x", ms=4, color="0.6")
     spread.set_yticks(range(len(names)), names)
     spread.invert_yaxis()
-    spread.set_xlabel("log10 fitted weight (1 = a typical paper term; x: left out)")
-    fig.suptitle("The library's criteria, fitted subject by subject (bilevel search from the KKT proposal)")
+    spread.set_xlabel("log10 weight (0: a typical paper term; x: left out)")
+    fig.suptitle("The library's criteria, fitted subject by subject")
     fig.savefig(path, dpi=150)
     plt.close(fig)

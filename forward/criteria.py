@@ -14,7 +14,7 @@ two digits).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import pinocchio as pin
@@ -60,16 +60,12 @@ CRITERIA = {c.name: c for c in LIBRARY}
 
 def running_items(names: tuple[str, ...], nv: int, effort_nm: np.ndarray) -> list[CostItem]:
     """The library items of a running knot, for the criteria in `names`."""
-    joints = np.r_[np.zeros(6), np.ones(nv - 6)]
-    spec = {
-        "joint_acceleration": lambda: CostItem("joint_acceleration", "joint_acceleration", weights=joints),
-        "effort_strength": lambda: CostItem("effort_strength", "control", weights=1.0 / np.asarray(effort_nm) ** 2),
-        "mechanical_power": lambda: CostItem("mechanical_power", "joint_power", target=POWER_SMOOTHING_W),
-        "head_rotation": lambda: CostItem("head_rotation", "point_velocity", HEAD_FRAME,
-                                          weights=np.r_[np.zeros(3), np.ones(3)]),
-        "angular_momentum": lambda: CostItem("angular_momentum", "angular_momentum"),
-    }
-    return [_scaled(spec[n]()) for n in names if n in spec]
+    items = (CostItem("joint_acceleration", "joint_acceleration", weights=np.r_[np.zeros(6), np.ones(nv - 6)]),
+             CostItem("effort_strength", "control", weights=1.0 / np.asarray(effort_nm) ** 2),
+             CostItem("mechanical_power", "joint_power", target=POWER_SMOOTHING_W),
+             CostItem("head_rotation", "point_velocity", HEAD_FRAME, weights=np.r_[np.zeros(3), np.ones(3)]),
+             CostItem("angular_momentum", "angular_momentum"))
+    return [_scaled(item) for item in items if item.name in names]
 
 
 def landing_items(names: tuple[str, ...], before: PhaseSpec, now: PhaseSpec, q_ref: np.ndarray,
@@ -92,7 +88,7 @@ def landing_items(names: tuple[str, ...], before: PhaseSpec, now: PhaseSpec, q_r
 
 
 def _scaled(item: CostItem) -> CostItem:
-    return CostItem(item.name, item.kind, item.point, item.target, CRITERIA[item.name].scale, item.weights, item.points)
+    return replace(item, multiplier=CRITERIA[item.name].scale)
 
 
 def library_values(problem, xs: list[np.ndarray], us: list[np.ndarray]) -> dict[str, float]:
@@ -103,31 +99,9 @@ def library_values(problem, xs: list[np.ndarray], us: list[np.ndarray]) -> dict[
     datas = list(shooting.runningDatas) + [shooting.terminalData]
     values = dict.fromkeys(problem.criteria, 0.0)
     for knot, data in zip(problem.knots, datas):
-        if knot.kind == "running":
-            costs, dt = data.differential.costs.costs, problem.plan.dt_s
-        else:
-            costs, dt = (data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs), 1.0
+        costs, dt = problem.knot_cost_data(knot, data)
         for item in knot.costs.multipliers:
             if item in values:
                 values[item] += dt * float(costs[item].cost)
     return values
 
-
-def criteria_from_option(text: str) -> tuple[str, ...]:
-    """The library criteria an option names: "paper" (none), "all", or names separated by commas."""
-    import difflib
-
-    if text == "paper":
-        return ()
-    if text == "all":
-        return LIBRARY_NAMES
-    names = [n.strip() for n in text.split(",") if n.strip()]
-    for name in names:
-        if name not in LIBRARY_NAMES:
-            close = difflib.get_close_matches(name, LIBRARY_NAMES, n=1)
-            hint = f" (did you mean {close[0]!r}?)" if close else ""
-            raise ValueError(f"unknown criterion {name!r}{hint}: use paper, all, or some of "
-                             f"{', '.join(LIBRARY_NAMES)} separated by commas")
-    if not names:
-        raise ValueError("no criterion named: use paper, all, or library names separated by commas")
-    return tuple(n for n in LIBRARY_NAMES if n in names)

@@ -160,6 +160,13 @@ class GaitProblem:
         return [{item: item_weight(item, factor, terms[self.plan.phases[knot.phase].name])
                  for item, factor in knot.costs.multipliers.items()} for knot in self.knots]
 
+    def knot_cost_data(self, knot: Knot, data) -> tuple[dict, float]:
+        """A knot's cost items' data (by item name) in its action data, and the factor of their costs in the
+        problem's: dt on a running knot, 1 on an impulse or terminal knot, which carry their costs unscaled."""
+        if knot.kind == "running":
+            return data.differential.costs.costs, self.plan.dt_s
+        return (data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs), 1.0
+
     def terms_with_items(self) -> set[str]:
         """The criteria (a1..a6 and the physical terms) with a cost item on at least one knot."""
         return {term_of(item) for knot in self.knots for item in knot.costs.multipliers}

@@ -124,8 +124,8 @@ class GaitSolver:
         item_weights = gp.item_weights()
         for k, (knot, model, data) in enumerate(zip(gp.knots, models, datas)):
             time_s[k] = t
+            cost_datas, dt = gp.knot_cost_data(knot, data)
             if knot.kind == "running":
-                cost_datas, dt = data.differential.costs.costs, model.dt
                 self._contact_forces(contacts[k], data, k, forces)
                 us[k] = fddp.us[k]
                 t += model.dt
@@ -134,8 +134,6 @@ class GaitSolver:
                 # dynamics: neither has a contact force.
                 for f in forces.values():
                     f[k] = np.nan
-                cost_datas = data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs
-                dt = 1.0
             for item, weight in item_weights[k].items():
                 terms[term_of(item)] += dt * weight * cost_datas[item].cost
         gap = max((float(np.max(np.abs(f))) for f in fddp.fs if len(f)), default=0.0)

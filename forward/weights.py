@@ -2,14 +2,33 @@
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import asdict, dataclass, fields
 
 # The six criteria of Sec. V, in the paper's order; these names are the cost terms' names.
 COST_NAMES = ("a1_com", "a2_swing_foot", "a3_clearance", "a4_toe_velocity", "a5_torque", "a6_posture")
-# The library's candidate criteria (defined in forward.cost_spec.LIBRARY), in their one order.
+# The library's candidate criteria (defined in forward.criteria.LIBRARY), in their one order.
 LIBRARY_NAMES = ("joint_acceleration", "effort_strength", "mechanical_power", "head_rotation",
                  "angular_momentum", "landing_impulse", "knee_strike_extension")
+
+
+def criteria_from_option(text: str) -> tuple[str, ...]:
+    """The library criteria an option names: "paper" (none), "all", or names separated by commas."""
+    if text == "paper":
+        return ()
+    if text == "all":
+        return LIBRARY_NAMES
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    for name in names:
+        if name not in LIBRARY_NAMES:
+            close = difflib.get_close_matches(name, LIBRARY_NAMES, n=1)
+            hint = f" (did you mean {close[0]!r}?)" if close else ""
+            raise ValueError(f"unknown criterion {name!r}{hint}: use paper, all, or some of "
+                             f"{', '.join(LIBRARY_NAMES)} separated by commas")
+    if not names:
+        raise ValueError("no criterion named: use paper, all, or library names separated by commas")
+    return tuple(n for n in LIBRARY_NAMES if n in names)
 
 
 def _check(values: dict[str, float], names: tuple[str, ...], what: str) -> None:
@@ -25,7 +44,7 @@ def _check(values: dict[str, float], names: tuple[str, ...], what: str) -> None:
 @dataclass(frozen=True)
 class CostWeights:
     """One weight per criterion of a named basis: the paper's six (a1..a6, Sec. V), always there,
-    and any of the library's candidates (`forward.cost_spec.LIBRARY`), in `library` by name.
+    and any of the library's candidates (`forward.criteria.LIBRARY`), in `library` by name.
 
     The paper's basis is the six alone (`library` empty): such weights read, print, hash and key
     caches exactly as before the library existed.

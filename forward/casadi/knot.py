@@ -89,9 +89,6 @@ class KnotFunctions:
         """The item's unweighted activation value, as Crocoddyl computes it (`a`: v+ on an impulse knot)."""
         model = gp.model
         kind = item.kind
-        library = _library_cost(sym, gp, item, q, v, a, tau, forces)
-        if library is not None:
-            return library
         if kind == "com_position":
             return 0.5 * ca.sumsqr(sym.com(q) - self._target[item.name])
         if kind == "point_position":
@@ -107,6 +104,14 @@ class KnotFunctions:
             return _weighted_square(sym.frame_velocity(q, v, model.getFrameId(item.point), "local"), item.weights)
         if kind == "control":
             return _weighted_square(tau, item.weights)
+        if kind == "joint_acceleration":
+            return _weighted_square(a, item.weights)
+        if kind == "joint_power":
+            return ca.sum1(ca.sqrt(float(item.target) ** 2 + (tau * v[sym.nv - tau.shape[0]:]) ** 2))
+        if kind == "angular_momentum":
+            return 0.5 * ca.sumsqr(sym.centroidal_momentum(q, v)[3:])
+        if kind == "landing_impulse":
+            return 0.5 * sum(ca.sumsqr(forces[p][:3]) for p in item.points)
         if kind == "posture":
             r = ca.vertcat(sym.difference(self._target[item.name], q), v)
             return 0.5 * ca.dot(ca.DM(item.weights), r * r)
@@ -149,19 +154,6 @@ class KnotFunctions:
         if not rows:
             return ca.SX(0, 1), (np.zeros(0), np.zeros(0))
         return ca.vertcat(*rows), (np.concatenate(lower), np.concatenate(upper))
-
-
-def _library_cost(sym: SymbolicModel, gp: GaitProblem, item: CostItem, q, v, a, tau, forces) -> ca.SX | None:
-    """The value of a library criterion's own kinds (forward.criteria), None for the others."""
-    if item.kind == "joint_acceleration":
-        return _weighted_square(a, item.weights)
-    if item.kind == "joint_power":
-        return ca.sum1(ca.sqrt(float(item.target) ** 2 + (tau * v[sym.nv - tau.shape[0]:]) ** 2))
-    if item.kind == "angular_momentum":
-        return 0.5 * ca.sumsqr(sym.centroidal_momentum(q, v)[3:])
-    if item.kind == "landing_impulse":
-        return 0.5 * sum(ca.sumsqr(forces[p][:3]) for p in item.points)
-    return None
 
 
 def _weighted_square(x: ca.SX, weights: np.ndarray | None) -> ca.SX:

@@ -10,22 +10,15 @@ from ioc.mocap.subjects import cohort, get_subject
 
 
 def _cmd_criteria(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
-
-    from ioc.cli.fit import _fit_one
+    from ioc.cli.fit import fit_cohort
     from ioc.provenance import code_version
     from ioc.study.criteria import assessed_criteria, criteria_table, loso_prediction, loso_tasks
     from ioc.study.fit import FitOptions
-    from ioc.study.parallel import map_subjects, map_tasks
+    from ioc.study.parallel import map_tasks
 
     subjects = [get_subject(s).id for s in args.subjects] if args.subjects else [s.id for s in cohort(args.cohort)]
-    print(f"fitting {len(subjects)} subjects' normal trials with the library (cached fits are read)...",
-          file=sys.stderr)
-    summaries = map_subjects(_fit_one, subjects, args.workers, args.scheduler, trial="normal",
-                             options=asdict(FitOptions(criteria="all")), test_trial="fast")
+    summaries = fit_cohort(subjects, "normal", FitOptions(criteria="all"), "fast", args.workers, args.scheduler)
     failed = {s["subject"]: s.get("error") or s["reason"] for s in summaries if not s["converged"]}
-    for subject, reason in failed.items():
-        print(f"{subject}: {reason}", file=sys.stderr)
     fits = [s for s in summaries if s["converged"]]
     if len(fits) < 3:
         print("fewer than 3 subjects fitted: no cross-validation", file=sys.stderr)

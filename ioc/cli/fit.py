@@ -90,6 +90,24 @@ def _phase_weight_lines(summary: dict) -> list[str]:
     return lines
 
 
+def fit_cohort(subjects: list[str], trial: str, options, test_trial: str | None, workers: int,
+               scheduler: str | None) -> list[dict]:
+    """Every subject's fit summary (cached fits are read), one Dask task each; says which have none and why."""
+    from dataclasses import asdict
+
+    from ioc.study.parallel import map_subjects
+
+    where = scheduler or f"{workers} local processes"
+    basis = f", criteria {options.criteria}" if options.criteria != "paper" else ""
+    print(f"fitting {len(subjects)} subjects ({trial} trials{basis}) on {where}...", file=sys.stderr)
+    summaries = map_subjects(_fit_one, subjects, workers, scheduler, trial=trial, options=asdict(options),
+                             test_trial=test_trial)
+    for s in summaries:
+        if not s["converged"]:
+            print(f"{s['subject']}: {s.get('error') or s['reason']}", file=sys.stderr)
+    return summaries
+
+
 def _fit_one(subject_id: str, trial: str, options: dict, test_trial: str | None) -> dict:
     """One subject's fit summary (worker process, one thread; cached), or why it has none."""
     from ioc.errors import IocError
@@ -102,8 +120,6 @@ def _fit_one(subject_id: str, trial: str, options: dict, test_trial: str | None)
 
 
 def _cmd_fit(args: argparse.Namespace) -> int:
-    from dataclasses import asdict
-
     options = _options(args)
     if args.subject:
         from ioc.study.fit import fit_subject
@@ -122,18 +138,11 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         return 0 if summary["converged"] else 3
     from ioc.outputs.cohort import write_cohort
     from ioc.study.cohort_fit import cohort_table
-    from ioc.study.parallel import map_subjects
 
     subjects = [s.id for s in cohort(args.cohort)]
-    where = args.scheduler or f"{args.workers} local processes"
-    print(f"fitting {len(subjects)} subjects ({args.trial} trials) on {where}...", file=sys.stderr)
-    summaries = map_subjects(_fit_one, subjects, args.workers, args.scheduler, trial=args.trial,
-                             options=asdict(options), test_trial=args.test_trial)
+    summaries = fit_cohort(subjects, args.trial, options, args.test_trial, args.workers, args.scheduler)
     table, stats = cohort_table(summaries)
     unconverged = [s["subject"] for s in summaries if not s["converged"]]
-    for s in summaries:
-        if not s["converged"]:
-            print(f"{s['subject']}: {s.get('error') or s['reason']}", file=sys.stderr)
     if args.json:
         print_json({"cohort": args.cohort, "trial": args.trial, "method": args.method, **stats,
                      "subjects": table.to_dict(orient="records"), "fits": summaries})

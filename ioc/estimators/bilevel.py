@@ -241,13 +241,11 @@ class BilevelIOC:
         def jacobian(x: np.ndarray) -> np.ndarray:
             r0 = last["r"] if np.array_equal(last.get("x"), x) else residuals(x)
             if self.outer == "sensitivity":
-                try:
-                    weights = weights_at(x)
-                    J = self._riccati_jacobian(weights, self._solutions[weights], r0)
-                    if np.all(np.isfinite(J)):
-                        return J
-                except (np.linalg.LinAlgError, ValueError, KeyError):
-                    pass  # a solve too far from converged for its sensitivities: these columns by re-solves
+                weights = weights_at(x)
+                J = self._riccati_jacobian(weights, self._solutions.get(weights), r0)
+                if J is not None:
+                    return J
+                # A solve too far from converged for its sensitivities: this Jacobian by re-solves.
             h = self.fd_step_decades
             steps = [x + h * e for e in np.eye(len(x))]
             columns = self._evaluate_all([weights_at(xi) for xi in steps])  # one solve per column, side by side
@@ -256,17 +254,24 @@ class BilevelIOC:
         # xtol 1e-3 of |x| (log10 weights of order 1-5): steps under about 1 % of a weight.
         least_squares(residuals, x0, jac=jacobian, method="trf", xtol=1e-3, ftol=1e-4)
 
-    def _riccati_jacobian(self, weights: Weights, solution: Solution, residuals: np.ndarray) -> np.ndarray:
-        """d(residuals)/d(log10 free weights) at a solved point, from its solution's Riccati sensitivities."""
+    def _riccati_jacobian(self, weights: Weights, solution: Solution | None,
+                          residuals: np.ndarray) -> np.ndarray | None:
+        """d(residuals)/d(log10 free weights) at a solved point, from its solution's Riccati sensitivities;
+        None where they are not usable (no solution, a Riccati pass that fails, values that are not finite)."""
         from ioc.estimators.sensitivity import angle_jacobian
 
+        if solution is None:
+            return None
         problem = self.demonstration_.problem
         given = problem.weights
         try:
             problem.set_weights(weights)
-            return angle_jacobian(problem, solution, self.demonstration_, residuals, self.free)
+            jacobian = angle_jacobian(problem, solution, self.demonstration_, residuals, self.free)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
         finally:
             problem.set_weights(given)
+        return jacobian if np.all(np.isfinite(jacobian)) else None
 
     def _linear_identifiability(self) -> dict | None:
         """Per free weight, identifiability on the linear model at the result (no solve); None where the
@@ -275,13 +280,8 @@ class BilevelIOC:
 
         _, solution, best = self._best  # a start's cold solve, if the budget ended before the search re-solved it
         residuals = angle_residuals(solution, self.demonstration_)
-        try:
-            jacobian = self._riccati_jacobian(best, solution, residuals)
-        except (np.linalg.LinAlgError, ValueError):
-            return None
-        if not np.all(np.isfinite(jacobian)):
-            return None
-        return identifiability(residuals, jacobian, self.free, self.min_loss_change_deg)
+        jacobian = self._riccati_jacobian(best, solution, residuals)
+        return None if jacobian is None else identifiability(residuals, jacobian, self.free, self.min_loss_change_deg)
 
     def _sensitivity(self, beside: list[SolveTask]) -> tuple[dict, list[Solution]]:
         """Per free weight: the loss change when it is halved and doubled around the best weights; beside's solutions."""

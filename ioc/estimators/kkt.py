@@ -200,8 +200,8 @@ class KKTResidualIOC:
         var = [i for i in range(len(names)) if i not in held and i not in inactive]
         self._names = names
         # Where a weight not fitted stays: its start value (z = 1), or 0 for a library criterion the start lacks.
-        self._held = np.array([1.0 if _term(n) in start.names else 0.0 for n in names])
-        z, mu = self._solve(red, var, label)
+        anchor = np.array([1.0 if _term(n) in start.names else 0.0 for n in names])
+        z, mu = self._solve(red, var, anchor, label)
         self.identifiability_ = self._identifiability(red, var, z, mu)
         per_weight = self.identifiability_["weights"]
         for i in inactive:
@@ -212,19 +212,18 @@ class KKTResidualIOC:
         # is then fitted as any weight, else left out (held at 0).
         for i in var:
             entry = per_weight[names[i]]
-            if self._held[i] == 0.0 and entry.get("cause") == "uncertain":
+            if anchor[i] == 0.0 and entry.get("cause") == "uncertain":
                 entry["significant"] = bool(z[i] * red.scale[i] > HOLD_WITHIN_SE * entry["standard_error"])
         unidentified = [i for i in var if not per_weight[names[i]]["identifiable"]
                         and not per_weight[names[i]].get("significant", False)]
         if unidentified:
             # Held at the start value where the data allow it, else at the allowed value nearest to it:
             # a weight the data bound to a few units must not go back to a start 1e5 times larger.
-            held_at = {}
+            held_at = anchor.copy()
             for i in unidentified:
                 se = per_weight[names[i]]["standard_error"] / red.scale[i]
-                held_at[i] = float(np.clip(self._held[i], max(z[i] - HOLD_WITHIN_SE * se, 0.0),
-                                           z[i] + HOLD_WITHIN_SE * se))
-            z, mu = self._solve(red, [i for i in var if i not in unidentified], label, held_at)
+                held_at[i] = np.clip(anchor[i], max(z[i] - HOLD_WITHIN_SE * se, 0.0), z[i] + HOLD_WITHIN_SE * se)
+            z, mu = self._solve(red, [i for i in var if i not in unidentified], held_at, label)
         values = dict(zip(names, (float(v) for v in z * red.scale)))
         if self.weights_per == "phase":
             self.weights_ = PhaseWeights(st.phases, tuple(
@@ -242,12 +241,10 @@ class KKTResidualIOC:
         self.at_bound_ = [names[i] for i in var if i not in unidentified and z[i] < 1e-6]
         return self
 
-    def _solve(self, red: _Reduced, var: list[int], label: str,
-               held_at: dict[int, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
-        """z (every weight; those outside `var` at `held_at` or where `_held` puts them) and the barrier multipliers."""
-        z = self._held.copy()
-        for i, value in (held_at or {}).items():
-            z[i] = value
+    @staticmethod
+    def _solve(red: _Reduced, var: list[int], held_at: np.ndarray, label: str) -> tuple[np.ndarray, np.ndarray]:
+        """z (every weight; those outside `var` at `held_at`) and the barrier multipliers."""
+        z = held_at.copy()
         held = [i for i in range(len(z)) if i not in var]
         offset = red.m + red.M[:, held] @ z[held]
         x = _least_squares(np.column_stack([red.M[:, var], red.Cm]), offset, label)

@@ -26,8 +26,8 @@ if TYPE_CHECKING:
 # Added to every Quu: the Riccati recursion of the gait's Gauss-Newton model is positive definite
 # (the torque term), this only guards its factorisation against round-off.
 QUU_REGULARISATION = 1e-9
-# The regularisations a failed backward pass is restarted with (the first: none but the guard's).
-REGULARISATIONS = (QUU_REGULARISATION, 1e-6, 1e-3, 1.0, 1e3)
+# The regularisations of Quu and Vxx a failed backward pass is restarted with (the first: none but Quu's guard).
+REGULARISATIONS = (0.0, 1e-6, 1e-3, 1.0, 1e3)
 # Tangent-space length of the probe along a sensitivity: small against the gait, large against round-off.
 PROBE = 1e-3
 
@@ -93,7 +93,7 @@ def _backward(knots: list, datas: list, lin_x: list, lin_u: list, regularisation
             Qxx = np.asarray(data.Lxx) + A.T @ Vxx @ A
             Qx = lin_x[k] + A.T @ Vx
             if B is not None and B.shape[1]:
-                Quu = np.asarray(data.Luu) + B.T @ Vxx @ B + regularisation * np.eye(B.shape[1])
+                Quu = np.asarray(data.Luu) + B.T @ Vxx @ B + max(regularisation, QUU_REGULARISATION) * np.eye(B.shape[1])
                 Qux = np.asarray(data.Lxu).T + B.T @ Vxx @ A
                 try:
                     factor = cho_factor(Quu)
@@ -106,7 +106,9 @@ def _backward(knots: list, datas: list, lin_x: list, lin_u: list, regularisation
                 gains[k] = (K, kff)
             else:
                 Vxx, Vx = Qxx, Qx
-            Vxx = 0.5 * (Vxx + Vxx.T) + (regularisation if regularisation > QUU_REGULARISATION else 0.0) * np.eye(len(Vxx))
+            Vxx = 0.5 * (Vxx + Vxx.T)
+            if regularisation:
+                Vxx += regularisation * np.eye(len(Vxx))
             if not (np.all(np.isfinite(Vxx)) and np.all(np.isfinite(Vx))):
                 return None
     return gains

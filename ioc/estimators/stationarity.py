@@ -99,11 +99,7 @@ def crocoddyl_derivatives(problem: GaitProblem, xs: list[np.ndarray], us: list[n
     datas = list(shooting.runningDatas) + [shooting.terminalData]
     out = []
     for knot, data in zip(problem.knots, datas):
-        if knot.kind == "running":
-            cost_datas, dt = data.differential.costs.costs, problem.plan.dt_s
-        else:  # impulse and terminal knots carry their costs unscaled
-            cost_datas = data.costs.costs if knot.kind == "impulse" else data.differential.costs.costs
-            dt = 1.0
+        cost_datas, dt = problem.knot_cost_data(knot, data)
         items = [ItemGradients(item, factor, dt * np.asarray(cost_datas[item].Lx),
                                dt * np.asarray(cost_datas[item].Lu) if knot.kind == "running" else np.zeros(0))
                  for item, factor in knot.costs.multipliers.items()]

@@ -26,7 +26,7 @@ def proposed_weights(kkt: KKTResidualIOC, library: tuple[str, ...]) -> tuple[Wei
     """
     sets = kkt.weights_.weights if isinstance(kkt.weights_, PhaseWeights) else (kkt.weights_,)
     left_out = {n.rsplit("/", 1)[-1] for n in kkt.unidentifiable_}
-    proposed = tuple(n for n in library if n not in left_out and max(w[n] for w in sets) >= PROPOSE_AT_LEAST)
+    proposed = tuple(n for n in library if n not in left_out and any(selected(w.as_dict(), n) for w in sets))
     dropped = {n: 0.0 for n in library if n not in proposed}
     if isinstance(kkt.weights_, PhaseWeights):
         return PhaseWeights(kkt.weights_.phases, tuple(w.with_criteria(dropped) for w in sets)), proposed
@@ -41,7 +41,8 @@ def kkt_residuals_without(kkt: KKTResidualIOC, library: tuple[str, ...]) -> dict
     st = kkt.stationarity_
     out = {}
     for left_out in ("library", *library):
-        free = tuple(n for n in st.names if n != left_out and not (left_out == "library" and n in library))
+        dropped = library if left_out == "library" else (left_out,)
+        free = tuple(n for n in st.names if n not in dropped)
         refit = KKTResidualIOC(start=kkt.start, free=free, normalise=kkt.normalise, barriers=kkt.barriers,
                                max_relative_error=kkt.max_relative_error, weights_per=kkt.weights_per)
         out[left_out] = refit.fit_stationarity(st).residual_

@@ -19,8 +19,7 @@ import numpy as np
 from forward.angles import TABLE_I
 from forward.model_variants import DEFAULT_MODEL, MODELS
 from forward.phase_plan import CONTACT_PLANS, DEFAULT_CONTACTS
-from forward.criteria import criteria_from_option
-from forward.weights import COST_NAMES, CostWeights, PhaseWeights, Weights
+from forward.weights import CostWeights, PhaseWeights, Weights, criteria_from_option
 from ioc.errors import IocError
 from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS
 
@@ -58,7 +57,6 @@ class FitOptions:
     criteria: str = PAPER  # the basis: the paper's six, plus "all" or some of the library's (forward.criteria)
 
     def __post_init__(self) -> None:
-        from forward.criteria import criteria_from_option
         from ioc.estimators.kkt import check_weights_per
 
         try:
@@ -251,11 +249,10 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
     if searched:
         # From the KKT weights, and from the paper's too (the search keeps the better).
         first, extra = (weights, (paper_start,)) if kkt is not None else (paper_basis, ())
-        # The six but the torque's, and the whole library of the basis: an outer iteration costs one solve
-        # whatever their number (outer "sensitivity"), and the KKT fit, which proposes where they start,
-        # sets most of them apart from 0 on no MoCap gait (s07: none).
-        free = tuple(n for n in COST_NAMES if n != "a5_torque") + library
-        bilevel = BilevelIOC(start=first, free=free, extra_starts=extra, max_solves=options.max_solves,
+        # Free: the basis but the torque weight (BilevelIOC's default), the whole library with it: an outer
+        # iteration costs one solve whatever their number (outer "sensitivity"), and the KKT fit, which
+        # proposes where they start, sets most of them apart from 0 on no MoCap gait (s07: none).
+        bilevel = BilevelIOC(start=first, extra_starts=extra, max_solves=options.max_solves,
                              max_iterations=options.inner_iterations, outer=options.outer,
                              warm_start=options.warm_start, final_iterations=options.final_iterations,
                              nthreads=nthreads, workers=workers, progress=progress)

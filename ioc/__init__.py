@@ -34,7 +34,7 @@ _EXPORTS = {
     "reconstruct": "ioc.estimators.reconstruction",
     "KKTResidualIOC": "ioc.estimators.kkt",
     "BilevelIOC": "ioc.estimators.bilevel",
-    "FitOptions": "ioc.study.fit",
+    "FitOptions": "ioc.study.fit_options",
     "fit_subject": "ioc.study.fit",
     "table_i": "ioc.study.table_i",
     "CostWeights": "forward.weights",

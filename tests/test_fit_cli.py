@@ -98,6 +98,8 @@ def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weig
                          weights_per=weights_per, ipopt_finish=False)
     fit = fit_subject("s02", options=options)
     summary = fit.summary()
+    searches = ["reconstruction", "proposal", "search"] if method == "both" else ["single_level"]
+    assert list(summary["stage_times_s"]) == ["paper_solve", *searches, "final_solves", "choice"]
     _print_fit(summary)
     printed = capsys.readouterr().out
     if weights_per == "phase":
@@ -130,6 +132,17 @@ def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weig
     # The CSV keeps 6 significant digits (FLOAT_FORMAT): rounded by up to 5e-6 relative.
     assert list(history["rmse_deg"]) == pytest.approx([e["loss"] for e in summary[f"{searched}_history"]], rel=5e-6)
     assert json.loads((tmp_path / "fit" / "fit.json").read_text())["rmse_deg_fitted"] == summary["rmse_deg_fitted"]
+
+
+def test_a_fit_stage_without_its_inputs_is_refused() -> None:
+    """The stages say what they read: run out of order, a stage names the fields no stage wrote."""
+    from ioc.assets import load_weights
+    from ioc.study.fit import FitOptions
+    from ioc.study.fit_stages import STAGES, FitState, run_stages
+
+    final = next(stage for stage in STAGES if stage.name == "final_solves")
+    with pytest.raises(RuntimeError, match="'final_solves' reads weights, simulation, which no stage before it"):
+        run_stages(FitState("s02", "normal", FitOptions(), load_weights("paper"), ()), (final,))
 
 
 def test_the_notebook_runs_end_to_end() -> None:

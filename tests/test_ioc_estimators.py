@@ -207,16 +207,17 @@ def test_sensitivity_bilevel_recovers_the_weights_in_a_solve_an_iteration(exact)
 def test_the_sensitivity_jacobian_follows_re_solves(exact) -> None:
     """d(state)/d(log10 w) from one Riccati pass against central differences of converged re-solves.
 
-    The Riccati pass has the Gauss-Newton Hessians FDDP uses (no residual or dynamics second
-    derivatives: Crocoddyl computes none), so it is the optimum's sensitivity to within 28-42 % here
-    (a1, a2, a6), not to 1e-3: enough for the outer Gauss-Newton to descend, as the recovery above shows.
+    With the Lagrangian's exact Hessian it is the optimum's sensitivity (measured 1.8e-4 to 6.4e-4
+    here, the same at h = 3e-3); FDDP's Gauss-Newton Hessians, with no residual or dynamics second
+    derivatives, give it to within 28-42 %, still a descent direction for the outer Gauss-Newton.
     """
     from ioc.estimators.sensitivity import weight_sensitivities
 
     problem, h = exact.problem, 1e-2
-    names = ("a2_swing_foot", "a6_posture")
+    names = ("a1_com", "a2_swing_foot", "a6_posture")
     problem.set_weights(TRUE)  # the module's problem, as the other tests may have left it
-    S = weight_sensitivities(problem, exact.xs, exact.us, names)
+    S = weight_sensitivities(problem, exact.xs, exact.us, names, hessian="exact")
+    S_gn = weight_sensitivities(problem, exact.xs, exact.us, names)
     solver = GaitSolver(problem, max_iterations=200, th_stop=1e-14, warm_th_stop=1e-14)
     initial = (exact.xs, exact.us)
     try:
@@ -224,11 +225,19 @@ def test_the_sensitivity_jacobian_follows_re_solves(exact) -> None:
             up, down = (solver.solve(TRUE.scaled({name: 10.0**d}), initial=initial) for d in (h, -h))
             assert up.converged and down.converged
             change = np.array([problem.state.diff(a, b) for a, b in zip(down.xs, up.xs)]) / (2 * h)
-            assert np.linalg.norm(change - S[j]) < 0.5 * np.linalg.norm(change), name
-            cosine = np.sum(change * S[j]) / (np.linalg.norm(change) * np.linalg.norm(S[j]))
+            assert np.linalg.norm(change - S[j]) < 1e-3 * np.linalg.norm(change), name
+            assert np.linalg.norm(change - S_gn[j]) < 0.5 * np.linalg.norm(change), name
+            cosine = np.sum(change * S_gn[j]) / (np.linalg.norm(change) * np.linalg.norm(S_gn[j]))
             assert cosine > 0.9, (name, cosine)
     finally:
         problem.set_weights(TRUE)
+
+
+def test_an_unknown_sensitivity_hessian_is_refused(exact) -> None:
+    from ioc.estimators.sensitivity import weight_sensitivities
+
+    with pytest.raises(ValueError, match="hessian='newton': use one of gauss-newton, exact"):
+        weight_sensitivities(exact.problem, exact.xs, exact.us, ("a1_com",), hessian="newton")
 
 
 @pytest.mark.parametrize("kwargs, message", [
@@ -236,6 +245,7 @@ def test_the_sensitivity_jacobian_follows_re_solves(exact) -> None:
     ({"free": ()}, "subset of"),
     ({"outer": "newton"}, "unknown outer method"),
     ({"warm_start": "best"}, "unknown warm_start"),
+    ({"sensitivity_hessian": "newton"}, "unknown sensitivity_hessian 'newton': use one of gauss-newton, exact"),
     ({"start": "paper"}, "must be CostWeights"),
 ])
 def test_bilevel_bad_options(exact, kwargs, message) -> None:

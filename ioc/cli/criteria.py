@@ -13,7 +13,7 @@ def _cmd_criteria(args: argparse.Namespace) -> int:
     from ioc.cli.fit import fit_cohort
     from ioc.provenance import code_version
     from ioc.study.criteria import assessed_criteria, criteria_table, loso_prediction, loso_tasks
-    from ioc.study.fit import FitOptions
+    from ioc.study.fit_options import FitOptions
     from ioc.study.parallel import map_tasks
 
     subjects = [get_subject(s).id for s in args.subjects] if args.subjects else [s.id for s in cohort(args.cohort)]

@@ -15,7 +15,7 @@ from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS, OUTERS, WEIGHTS_PER
 
 
 def _options(args: argparse.Namespace):
-    from ioc.study.fit import FitOptions
+    from ioc.study.fit_options import FitOptions
 
     return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
                       final_iterations=args.max_iterations, weights_per=args.weights_per,

@@ -39,7 +39,7 @@ from ioc.estimators.demonstration import Demonstration, angle_residuals
 from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, verdict
 from ioc.estimators import nelder_mead
 from ioc.estimators.kkt import FitError, check_free_weights
-from ioc.estimators.names import OUTERS
+from ioc.estimators.names import HESSIANS, OUTERS
 
 WARM_STARTS = ("start", "demonstration")
 LIBRARY_FLOOR = 1e-2
@@ -78,7 +78,8 @@ class BilevelIOC:
     Jacobian by forward differences of fd_step_decades in log10 weight: one solve per free weight),
     or "sensitivity" (the same Gauss-Newton, its Jacobian from the Riccati sensitivities of the
     solve at the point, `ioc.estimators.sensitivity`: one solve per outer iteration whatever the
-    number of free weights). With assess_identifiability, each free weight is then halved and
+    number of free weights; sensitivity_hessian "gauss-newton", FDDP's, or "exact", the
+    Lagrangian's, which costs 2 ndx calcDiffs a knot and gives the optimum's own sensitivity). With assess_identifiability, each free weight is then halved and
     doubled (2 more solves per weight, outside the budget; on the linear model at the result under
     "sensitivity", no solve): a weight is identifiable when either moves the loss by more than
     min_loss_change_deg (`ioc.estimators.identifiability`); a halved or doubled weight that lowers
@@ -98,7 +99,7 @@ class BilevelIOC:
                  warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
                  assess_identifiability: bool = True, min_loss_change_deg: float = MIN_LOSS_CHANGE_DEG,
                  final_iterations: int | None = None, nthreads: int = 2, workers: int = 1,
-                 progress: bool = True) -> None:
+                 progress: bool = True, sensitivity_hessian: str = "gauss-newton") -> None:
         self.start = start
         # By default every weight of the start's basis but the torque's, the scale the loss cannot fix.
         basis = getattr(start, "names", COST_NAMES)  # a start that is not weights is refused by check_options
@@ -118,6 +119,7 @@ class BilevelIOC:
         self.nthreads = nthreads
         self.workers = workers
         self.progress = progress
+        self.sensitivity_hessian = sensitivity_hessian
 
     def check_options(self) -> None:
         """Raise FitError on an option the search cannot run with (fit calls it first)."""
@@ -130,6 +132,8 @@ class BilevelIOC:
                            + "; ".join(", ".join(w.names) for w in starts))
         check_free_weights(self.free, self.start.names)
         check_search_options(self.outer, self.warm_start)
+        if self.sensitivity_hessian not in HESSIANS:
+            raise FitError(f"unknown sensitivity_hessian {self.sensitivity_hessian!r}: use one of {', '.join(HESSIANS)}")
         if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
             raise FitError(f"max_iterations={self.max_iterations!r}: use a whole number of FDDP iterations, at least 1")
         if not isinstance(self.workers, int) or self.workers < 1:
@@ -266,7 +270,8 @@ class BilevelIOC:
         given = problem.weights
         try:
             problem.set_weights(weights)
-            jacobian = angle_jacobian(problem, solution, self.demonstration_, residuals, self.free)
+            jacobian = angle_jacobian(problem, solution, self.demonstration_, residuals, self.free,
+                                      self.sensitivity_hessian)
         except (np.linalg.LinAlgError, ValueError):
             return None
         finally:

@@ -8,3 +8,5 @@ WEIGHTS_PER = ("cycle", "phase")
 # solver's Riccati sensitivities, Gauss-Newton by finite differences, Nelder-Mead.
 OUTERS = ("sensitivity", "least-squares", "nelder-mead")
 DEFAULT_OUTER = "sensitivity"
+# The Hessians of the sensitivities' Riccati pass: FDDP's Gauss-Newton ones, or the Lagrangian's exact one.
+HESSIANS = ("gauss-newton", "exact")

@@ -1,11 +1,17 @@
 """How a gait that solves the OCP moves when one weight changes: the linearised KKT system, by Riccati.
 
 Differentiating the stationarity conditions (`ioc.estimators.kkt`) with respect to log10 of a
-weight gives a linear-quadratic problem on the knots: the OCP's Hessians (the Gauss-Newton ones
-FDDP uses), its dynamics Jacobians, zero gaps and, as linear terms, d(gradient)/d(log10 w_j), the
-term's own gradient times w_j ln 10. One Riccati recursion (the Hessian part shared by all the
-weights) and one linear rollout per weight give dx/d(log10 w_j) on every knot: the sensitivity a
-bilevel search would measure with one forward solve per weight, here for the cost of one calcDiff.
+weight gives a linear-quadratic problem on the knots: the OCP's Hessians, its dynamics Jacobians,
+zero gaps and, as linear terms, d(gradient)/d(log10 w_j), the term's own gradient times w_j ln 10.
+One Riccati recursion (the Hessian part shared by all the weights) and one linear rollout per
+weight give dx/d(log10 w_j) on every knot: the sensitivity a bilevel search would measure with one
+forward solve per weight.
+
+Two Hessians: "gauss-newton", the ones FDDP uses (no residual or dynamics second derivatives, which
+Crocoddyl does not compute), for the cost of one calcDiff; "exact", the Hessian of the Lagrangian
+(cost plus costates times dynamics) by central differences of Crocoddyl's exact gradients in each
+knot's chart, for 2 ndx calcDiffs of a knot. The first is close enough for a Gauss-Newton
+search to descend; the second is the optimum's own sensitivity (what re-solves measure).
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from scipy.linalg import cho_factor, cho_solve
 
 from forward.cost_spec import term_of
 from forward.gait_problem import GaitProblem
+from ioc.estimators.names import HESSIANS
 
 if TYPE_CHECKING:
     from forward.solution import Solution
@@ -30,20 +37,31 @@ QUU_REGULARISATION = 1e-9
 REGULARISATIONS = (0.0, 1e-6, 1e-3, 1.0, 1e3)
 # Tangent-space length of the probe along a sensitivity: small against the gait, large against round-off.
 PROBE = 1e-3
+# Central-difference step on the gradients (tangent space and controls): truncation and round-off
+# are both ~1e-10 of the Hessian at this step on the gait's knots.
+HESSIAN_STEP = 1e-6
 
 
 def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray],
-                         names: tuple[str, ...]) -> np.ndarray:
+                         names: tuple[str, ...], hessian: str = "gauss-newton") -> np.ndarray:
     """d(state)/d(log10 weight) for each named term: (len(names), knots, ndx), tangent space, x_0 fixed.
 
     Under weights per phase, a name stands for a factor on its term in every phase at once.
+    hessian: "gauss-newton" (FDDP's) or "exact" (the Lagrangian's, by differences of gradients).
     """
     from ioc.estimators.stationarity import crocoddyl_derivatives
 
+    if hessian not in HESSIANS:
+        raise ValueError(f"hessian={hessian!r}: use one of {', '.join(HESSIANS)}")
     item_weights = problem.item_weights()
+    if hessian == "exact":
+        hessians = lagrangian_hessians(problem, xs, us)
     knots = crocoddyl_derivatives(problem, xs, us)  # calc + calcDiff at (xs, us)
-    shooting = problem.problem
-    datas = list(shooting.runningDatas) + [shooting.terminalData]
+    if hessian == "gauss-newton":
+        shooting = problem.problem
+        datas = list(shooting.runningDatas) + [shooting.terminalData]
+        hessians = [_blocks(np.asarray(d.Lxx), np.asarray(d.Luu) if k.Fu is not None else None,
+                            np.asarray(d.Lxu) if k.Fu is not None else None) for k, d in zip(knots, datas)]
     n_w, ndx = len(names), problem.state.ndx
     # The linear terms: d(Lx, Lu)/d(log10 w_j) per knot.
     lin_x, lin_u = [], []
@@ -63,7 +81,7 @@ def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np
     # As FDDP does, a backward pass that fails (Quu not positive definite, or values running off)
     # is restarted with a larger regularisation of Quu and Vxx; at a converged gait the first holds.
     for regularisation in REGULARISATIONS:
-        gains = _backward(knots, datas, lin_x, lin_u, regularisation)
+        gains = _backward(knots, hessians, lin_x, lin_u, regularisation)
         if gains is not None:
             break
     else:
@@ -81,20 +99,24 @@ def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np
     return np.moveaxis(dx, 2, 0)
 
 
-def _backward(knots: list, datas: list, lin_x: list, lin_u: list, regularisation: float) -> list | None:
+def _blocks(Lxx: np.ndarray, Luu: np.ndarray | None, Lxu: np.ndarray | None) -> dict:
+    return {"Lxx": Lxx, "Luu": Luu, "Lxu": Lxu}
+
+
+def _backward(knots: list, hessians: list[dict], lin_x: list, lin_u: list, regularisation: float) -> list | None:
     """The Riccati gains (K, k) of every knot with a control, or None if the pass fails."""
     n = len(knots) - 1
-    Vxx = np.asarray(datas[n].Lxx).copy()
+    Vxx = hessians[n]["Lxx"].copy()
     Vx = lin_x[n].copy()
     gains: list[tuple | None] = [None] * n
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(n - 1, -1, -1):
-            A, B, data = knots[k].Fx, knots[k].Fu, datas[k]
-            Qxx = np.asarray(data.Lxx) + A.T @ Vxx @ A
+            A, B, H = knots[k].Fx, knots[k].Fu, hessians[k]
+            Qxx = H["Lxx"] + A.T @ Vxx @ A
             Qx = lin_x[k] + A.T @ Vx
             if B is not None and B.shape[1]:
-                Quu = np.asarray(data.Luu) + B.T @ Vxx @ B + max(regularisation, QUU_REGULARISATION) * np.eye(B.shape[1])
-                Qux = np.asarray(data.Lxu).T + B.T @ Vxx @ A
+                Quu = H["Luu"] + B.T @ Vxx @ B + max(regularisation, QUU_REGULARISATION) * np.eye(B.shape[1])
+                Qux = H["Lxu"].T + B.T @ Vxx @ A
                 try:
                     factor = cho_factor(Quu)
                 except (np.linalg.LinAlgError, ValueError):
@@ -114,6 +136,76 @@ def _backward(knots: list, datas: list, lin_x: list, lin_u: list, regularisation
     return gains
 
 
+def lagrangian_hessians(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray]) -> list[dict]:
+    """Per knot, the exact Hessian of the Lagrangian in the knot's chart x = x_k (+) dx: blocks Lxx, Luu, Lxu.
+
+    The Hessian of a cost item a(r(x, u)) is Rx^T a''(r) Rx, FDDP's own (a barrier's curvature on
+    the side it is on), plus a'(r) . r'': the second part and the costates' lambda . f'' are central
+    differences of Rx^T a'(r) and Fx^T lambda along the state with a'(r) held at the knot, so no
+    difference crosses the kink of a barrier the gait touches. The costates are the adjoint
+    recursion's (lambda_N = Lx_N, lambda_k = Lx_k + Fx_k^T lambda_k+1), a converged gait's
+    multipliers; the next state is read in the chart at x_k+1, so the free flyer's group operations'
+    second derivatives are in too. The contact dynamics and every residual are linear in the
+    torques: Luu is FDDP's, exact.
+    """
+    from crocoddyl import Jcomponent
+
+    shooting, state, ndx = problem.problem, problem.state, problem.state.ndx
+    models = list(shooting.runningModels) + [shooting.terminalModel]
+    shooting.calc(xs, us)
+    shooting.calcDiff(xs, us)
+    datas = list(shooting.runningDatas) + [shooting.terminalData]
+    n = len(models) - 1
+    costates = [None] * (n + 1)
+    costates[n] = np.asarray(datas[n].Lx).copy()
+    for k in range(n - 1, 0, -1):
+        costates[k] = np.asarray(datas[k].Lx) + np.asarray(datas[k].Fx).T @ costates[k + 1]
+    out = []
+    for k, (knot, model) in enumerate(zip(problem.knots, models)):
+        nominal = datas[k]
+        cost_datas, dt = problem.knot_cost_data(knot, nominal)
+        slopes = {item: dt * knot.costs.sum.costs[item].weight * np.asarray(cost_datas[item].activation.Ar).copy()
+                  for item in knot.costs.multipliers}
+        data, x_k, nu = model.createData(), np.asarray(xs[k]), model.nu if k < n else 0
+
+        def gradient(dx: np.ndarray) -> np.ndarray:
+            x = state.integrate(x_k, dx)
+            if k < n:
+                model.calc(data, x, np.asarray(us[k]))
+                model.calcDiff(data, x, np.asarray(us[k]))
+                adjoint = _first(state.Jdiff(np.asarray(xs[k + 1]), data.xnext, Jcomponent.second)).T @ costates[k + 1]
+                gx, gu = np.asarray(data.Fx).T @ adjoint, np.asarray(data.Fu).T @ adjoint
+            else:
+                model.calc(data, x)
+                model.calcDiff(data, x)
+                gx, gu = np.zeros(ndx), np.zeros(0)
+            items = problem.knot_cost_data(knot, data)[0]
+            for item, slope in slopes.items():
+                residual = items[item].residual
+                gx = gx + np.asarray(residual.Rx).T @ slope
+                if nu:
+                    gu = gu + np.asarray(residual.Ru).T @ slope
+            return np.concatenate([_first(state.Jintegrate(x_k, dx, Jcomponent.second)).T @ gx, gu])
+
+        columns = np.empty((ndx + nu, ndx))
+        for i in range(ndx):
+            step = np.zeros(ndx)
+            step[i] = HESSIAN_STEP
+            columns[:, i] = (gradient(step) - gradient(-step)) / (2 * HESSIAN_STEP)
+        Lxx = np.asarray(nominal.Lxx) + 0.5 * (columns[:ndx] + columns[:ndx].T)
+        if nu:
+            out.append(_blocks(Lxx, np.asarray(nominal.Luu).copy(), np.asarray(nominal.Lxu) + columns[ndx:].T))
+        else:
+            out.append(_blocks(Lxx, None, None))
+    return out
+
+
+def _first(matrices) -> np.ndarray:
+    """A copy of the first matrix of a Crocoddyl Jacobian list, taken while the list holds its memory
+    (an element read off a temporary list points into freed memory)."""
+    return np.array(matrices[0])
+
+
 def moved_states(problem: GaitProblem, xs: np.ndarray, dx: np.ndarray, step: float) -> np.ndarray:
     """The states x_k (+) step * dx_k on the state manifold."""
     state = problem.state
@@ -121,7 +213,7 @@ def moved_states(problem: GaitProblem, xs: np.ndarray, dx: np.ndarray, step: flo
 
 
 def angle_jacobian(problem: GaitProblem, solution: Solution, demonstration: Demonstration, residuals: np.ndarray,
-                   names: tuple[str, ...]) -> np.ndarray:
+                   names: tuple[str, ...], hessian: str = "gauss-newton") -> np.ndarray:
     """d(angle residuals)/d(log10 w) of the named terms along the linearised KKT conditions at a solution.
 
     `problem` must be weighted as the solution was solved; each column costs an angle evaluation,
@@ -131,7 +223,7 @@ def angle_jacobian(problem: GaitProblem, solution: Solution, demonstration: Demo
 
     xs, us = solution.trajectory()
     columns = []
-    for dx in weight_sensitivities(problem, xs, us, names):
+    for dx in weight_sensitivities(problem, xs, us, names, hessian):
         size = float(np.max(np.abs(dx)))
         if size == 0.0:  # the term has no item on this gait: its weight moves nothing
             columns.append(np.zeros_like(residuals))

@@ -36,6 +36,8 @@ def _cached_fits() -> set[Path]:
                                                              "'angular_momentum'?)"),
     (("--subject", "s02", "--criteria", "all", "--method", "single-level"), "searches the paper's six weights"),
     (("--subject", "s02", "--outer", "newton"), "invalid choice: 'newton'"),
+    (("--subject", "s02", "--sensitivity-hessian", "newton"), "invalid choice: 'newton' (choose from 'gauss-newton', "
+                                                              "'exact')"),
 ])
 def test_bad_input_is_refused_with_a_message(args, message) -> None:
     res = _ioc("fit", *args, timeout=60)
@@ -132,6 +134,17 @@ def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weig
     # The CSV keeps 6 significant digits (FLOAT_FORMAT): rounded by up to 5e-6 relative.
     assert list(history["rmse_deg"]) == pytest.approx([e["loss"] for e in summary[f"{searched}_history"]], rel=5e-6)
     assert json.loads((tmp_path / "fit" / "fit.json").read_text())["rmse_deg_fitted"] == summary["rmse_deg_fitted"]
+
+
+def test_the_fit_options_refuse_an_unknown_sensitivity_hessian_and_keep_the_default_key() -> None:
+    from ioc.errors import IocError
+    from ioc.study.fit import FitOptions, fit_key
+
+    with pytest.raises(IocError, match="unknown sensitivity Hessian 'newton': use one of gauss-newton, exact"):
+        FitOptions(sensitivity_hessian="newton")
+    # The default's fits keep the keys they were cached under; the exact one's are its own.
+    assert fit_key("s02", "normal", FitOptions(sensitivity_hessian="gauss-newton"), None) == \
+        fit_key("s02", "normal", FitOptions(), None) != fit_key("s02", "normal", FitOptions(sensitivity_hessian="exact"), None)
 
 
 def test_a_fit_stage_without_its_inputs_is_refused() -> None:

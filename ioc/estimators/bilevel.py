@@ -261,7 +261,11 @@ class BilevelIOC:
     def _riccati_jacobian(self, weights: Weights, solution: Solution | None,
                           residuals: np.ndarray) -> np.ndarray | None:
         """d(residuals)/d(log10 free weights) at a solved point, from its solution's Riccati sensitivities;
-        None where they are not usable (no solution, a Riccati pass that fails, values that are not finite)."""
+        None where they are not usable (no solution, a Riccati pass that fails, values that are not finite).
+
+        An exact-Hessian pass that fails (an inner solve stopped short of stationarity, where the
+        Lagrangian's Hessian need not be positive on the controls) falls back to Gauss-Newton's.
+        """
         from ioc.estimators.sensitivity import angle_jacobian
 
         if solution is None:
@@ -270,13 +274,16 @@ class BilevelIOC:
         given = problem.weights
         try:
             problem.set_weights(weights)
-            jacobian = angle_jacobian(problem, solution, self.demonstration_, residuals, self.free,
-                                      self.sensitivity_hessian)
-        except (np.linalg.LinAlgError, ValueError):
+            for hessian in dict.fromkeys((self.sensitivity_hessian, "gauss-newton")):
+                try:
+                    jacobian = angle_jacobian(problem, solution, self.demonstration_, residuals, self.free, hessian)
+                except (np.linalg.LinAlgError, ValueError):
+                    continue
+                if np.all(np.isfinite(jacobian)):
+                    return jacobian
             return None
         finally:
             problem.set_weights(given)
-        return jacobian if np.all(np.isfinite(jacobian)) else None
 
     def _linear_identifiability(self) -> dict | None:
         """Per free weight, identifiability on the linear model at the result (no solve); None where the

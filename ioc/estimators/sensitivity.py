@@ -103,12 +103,16 @@ def _blocks(Lxx: np.ndarray, Luu: np.ndarray | None, Lxu: np.ndarray | None) -> 
     return {"Lxx": Lxx, "Luu": Luu, "Lxu": Lxu}
 
 
-def _backward(knots: list, hessians: list[dict], lin_x: list, lin_u: list, regularisation: float) -> list | None:
-    """The Riccati gains (K, k) of every knot with a control, or None if the pass fails."""
+def _backward(knots: list, hessians: list[dict], lin_x: list, lin_u: list, regularisation: float,
+              values: list | None = None) -> list | None:
+    """The Riccati gains (K, k) of every knot with a control, or None if the pass fails; values, if given,
+    gets the value's gradient Vx of every knot."""
     n = len(knots) - 1
     Vxx = hessians[n]["Lxx"].copy()
     Vx = lin_x[n].copy()
     gains: list[tuple | None] = [None] * n
+    if values is not None:
+        values[:] = [None] * n + [Vx]
     with np.errstate(over="ignore", invalid="ignore"):
         for k in range(n - 1, -1, -1):
             A, B, H = knots[k].Fx, knots[k].Fu, hessians[k]
@@ -133,6 +137,8 @@ def _backward(knots: list, hessians: list[dict], lin_x: list, lin_u: list, regul
                 Vxx += regularisation * np.eye(len(Vxx))
             if not (np.all(np.isfinite(Vxx)) and np.all(np.isfinite(Vx))):
                 return None
+            if values is not None:
+                values[k] = Vx
     return gains
 
 
@@ -142,10 +148,9 @@ def lagrangian_hessians(problem: GaitProblem, xs: list[np.ndarray], us: list[np.
     The Hessian of a cost item a(r(x, u)) is Rx^T a''(r) Rx, FDDP's own (a barrier's curvature on
     the side it is on), plus a'(r) . r'': the second part and the costates' lambda . f'' are central
     differences of Rx^T a'(r) and Fx^T lambda along the state with a'(r) held at the knot, so no
-    difference crosses the kink of a barrier the gait touches. The costates are the adjoint
-    recursion's (lambda_N = Lx_N, lambda_k = Lx_k + Fx_k^T lambda_k+1), a converged gait's
-    multipliers; the next state is read in the chart at x_k+1, so the free flyer's group operations'
-    second derivatives are in too. The contact dynamics and every residual are linear in the
+    difference crosses the kink of a barrier the gait touches. The costates are `_costates`'; the
+    next state is read in the chart at x_k+1, so the free flyer's group operations' second
+    derivatives are in too. The contact dynamics and every residual are linear in the
     torques: Luu is FDDP's, exact.
     """
     from crocoddyl import Jcomponent
@@ -156,10 +161,7 @@ def lagrangian_hessians(problem: GaitProblem, xs: list[np.ndarray], us: list[np.
     shooting.calcDiff(xs, us)
     datas = list(shooting.runningDatas) + [shooting.terminalData]
     n = len(models) - 1
-    costates = [None] * (n + 1)
-    costates[n] = np.asarray(datas[n].Lx).copy()
-    for k in range(n - 1, 0, -1):
-        costates[k] = np.asarray(datas[k].Lx) + np.asarray(datas[k].Fx).T @ costates[k + 1]
+    costates = _costates(problem, datas)
     out = []
     for k, (knot, model) in enumerate(zip(problem.knots, models)):
         nominal = datas[k]
@@ -198,6 +200,32 @@ def lagrangian_hessians(problem: GaitProblem, xs: list[np.ndarray], us: list[np.
         else:
             out.append(_blocks(Lxx, None, None))
     return out
+
+
+def _costates(problem: GaitProblem, datas: list) -> list[np.ndarray | None]:
+    """The multipliers of the dynamics at a (nearly) stationary gait: the value gradients Vx of FDDP's
+    Gauss-Newton backward pass (None at x_0, which is given).
+
+    At an exact optimum they equal the adjoint recursion's lambda_k = Lx_k + Fx_k^T lambda_k+1, but
+    the recursion carries a converged solve's small residual in Lu back through the contacts'
+    stabilised dynamics, which amplify it about twofold a knot (s02, four phases: the controls'
+    stationarity off by 240 times |Lu| at x_0); the backward pass takes out each knot's residual
+    with its Newton step, as FDDP does.
+    """
+    from forward.gait_problem import KnotDerivatives
+
+    knots = [KnotDerivatives(knot.kind, [], np.asarray(d.Fx) if knot.kind != "terminal" else None,
+                             np.asarray(d.Fu) if knot.kind == "running" else None)
+             for knot, d in zip(problem.knots, datas)]
+    hessians = [_blocks(np.asarray(d.Lxx), np.asarray(d.Luu) if k.Fu is not None else None,
+                        np.asarray(d.Lxu) if k.Fu is not None else None) for k, d in zip(knots, datas)]
+    values: list = []
+    for regularisation in REGULARISATIONS:
+        if _backward(knots, hessians, [np.asarray(d.Lx)[:, None] for d in datas],
+                     [np.asarray(d.Lu)[:, None] if k.Fu is not None else np.zeros((0, 1)) for k, d in zip(knots, datas)],
+                     regularisation, values) is not None:
+            return [None if v is None else v[:, 0] for v in values]
+    raise np.linalg.LinAlgError("the Gauss-Newton backward pass for the costates fails even regularised")
 
 
 def _first(matrices) -> np.ndarray:

@@ -8,7 +8,7 @@ from forward.model_variants import DEFAULT_MODEL, MODELS
 from forward.phase_plan import CONTACT_PLANS, DEFAULT_CONTACTS
 from forward.weights import criteria_from_option
 from ioc.errors import IocError
-from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS
+from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS, HESSIANS
 
 PAPER = "paper"
 
@@ -31,6 +31,7 @@ class FitOptions:
     contacts: str = DEFAULT_CONTACTS  # the forward problem's contact plan (forward.phase_plan.CONTACT_PLANS)
     model: str = DEFAULT_MODEL  # the subject model's variant (forward.model_variants.MODELS)
     criteria: str = PAPER  # the basis: the paper's six, plus "all" or some of the library's (forward.criteria)
+    sensitivity_hessian: str = HESSIANS[0]  # the search's sensitivities: FDDP's Gauss-Newton Hessian or the exact one
 
     def __post_init__(self) -> None:
         from ioc.estimators.kkt import check_weights_per
@@ -48,6 +49,8 @@ class FitOptions:
         check_weights_per(self.weights_per)
         if self.contacts not in CONTACT_PLANS:
             raise IocError(f"unknown contact plan {self.contacts!r}: use one of {', '.join(CONTACT_PLANS)}")
+        if self.sensitivity_hessian not in HESSIANS:
+            raise IocError(f"unknown sensitivity Hessian {self.sensitivity_hessian!r}: use one of {', '.join(HESSIANS)}")
         if self.model not in MODELS:
             raise IocError(f"unknown model {self.model!r}: use one of {', '.join(MODELS)}")
         if self.weights_per == "phase" and self.method in ("bilevel", "single-level"):

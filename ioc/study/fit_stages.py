@@ -143,7 +143,8 @@ def search(state: FitState) -> None:
     state.bilevel = BilevelIOC(start=first, extra_starts=extra, max_solves=o.max_solves,
                                max_iterations=o.inner_iterations, outer=o.outer, warm_start=o.warm_start,
                                final_iterations=o.final_iterations, nthreads=state.nthreads,
-                               workers=state.workers, progress=state.progress)
+                               workers=state.workers, progress=state.progress,
+                               sensitivity_hessian=o.sensitivity_hessian)
     # Solves start from the MoCap reconstructed on the model's dynamics; the loss is against the MoCap.
     state.bilevel.fit(state.reconstruction.demonstration if o.warm_start == "demonstration"
                       else state.demonstration)

@@ -154,8 +154,19 @@ class PhaseWeights:
         return self.weights[self.phases.index(phase)]
 
     def scaled(self, factors: dict[str, float]) -> PhaseWeights:
-        """A copy with some terms multiplied by the given factors in every phase."""
-        return PhaseWeights(self.phases, tuple(w.scaled(factors) for w in self.weights))
+        """A copy with some terms multiplied by the given factors: "term" in every phase, "phase/term" in that one."""
+        unknown = sorted({n.split("/")[0] for n in factors if "/" in n} - set(self.phases))
+        if unknown:
+            raise ValueError(f"PhaseWeights: no phase {', '.join(unknown)}; they cover {', '.join(self.phases)}")
+        sets = []
+        for phase, weights in zip(self.phases, self.weights):
+            mine: dict[str, float] = {}
+            for name, factor in factors.items():
+                where, _, term = name.rpartition("/")
+                if where in ("", phase):
+                    mine[term] = mine.get(term, 1.0) * factor
+            sets.append(weights.scaled(mine))
+        return PhaseWeights(self.phases, tuple(sets))
 
 
 Weights = CostWeights | PhaseWeights  # what a problem can be weighted with

@@ -36,6 +36,7 @@ def _cached_fits() -> set[Path]:
                                                              "'angular_momentum'?)"),
     (("--subject", "s02", "--criteria", "all", "--method", "single-level"), "searches the paper's six weights"),
     (("--subject", "s02", "--outer", "newton"), "invalid choice: 'newton'"),
+    (("--subject", "s02", "--phase-search", "each"), "use it with --weights-per phase and --outer sensitivity"),
     (("--subject", "s02", "--sensitivity-hessian", "newton"), "invalid choice: 'newton' (choose from 'gauss-newton', "
                                                               "'exact')"),
 ])
@@ -143,8 +144,10 @@ def test_the_fit_options_refuse_an_unknown_sensitivity_hessian_and_keep_the_defa
     with pytest.raises(IocError, match="unknown sensitivity Hessian 'newton': use one of gauss-newton, exact"):
         FitOptions(sensitivity_hessian="newton")
     # The default's fits keep the keys they were cached under; the exact one's are its own.
-    assert fit_key("s02", "normal", FitOptions(sensitivity_hessian="gauss-newton"), None) == \
+    assert fit_key("s02", "normal", FitOptions(sensitivity_hessian="gauss-newton", phase_search="level"), None) == \
         fit_key("s02", "normal", FitOptions(), None) != fit_key("s02", "normal", FitOptions(sensitivity_hessian="exact"), None)
+    each = FitOptions(weights_per="phase", phase_search="each")
+    assert fit_key("s02", "normal", each, None) != fit_key("s02", "normal", FitOptions(weights_per="phase"), None)
 
 
 def test_a_fit_stage_without_its_inputs_is_refused() -> None:

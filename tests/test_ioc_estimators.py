@@ -246,6 +246,8 @@ def test_an_unknown_sensitivity_hessian_is_refused(exact) -> None:
     ({"outer": "newton"}, "unknown outer method"),
     ({"warm_start": "best"}, "unknown warm_start"),
     ({"sensitivity_hessian": "newton"}, "unknown sensitivity_hessian 'newton': use one of gauss-newton, exact"),
+    ({"phase_search": "all"}, "unknown phase_search 'all': use one of level, each"),
+    ({"phase_search": "each", "outer": "sensitivity"}, "give PhaseWeights starts"),
     ({"start": "paper"}, "must be CostWeights"),
 ])
 def test_bilevel_bad_options(exact, kwargs, message) -> None:
@@ -321,6 +323,35 @@ def test_a_per_phase_bilevel_moves_each_term_over_its_phase_profile(exact_per_ph
     assert bilevel.loss_ < bilevel.start_loss_
     with pytest.raises(FitError, match="or all PhaseWeights"):
         BilevelIOC(start=start, extra_starts=(TRUE,)).fit(demonstration)
+
+
+def test_a_search_of_each_phase_s_weights_recovers_a_profile_the_start_lacks(exact_per_phase) -> None:
+    """From the same weights in both phases, the sensitivity search over phase x term finds the change between them.
+
+    The solves start from the start's gait: from the demonstration, which is the true gait here, a
+    solve whose weights leave FDDP no step stays on it and scores 0.
+    """
+    true, demonstration = exact_per_phase
+    start = PhaseWeights.uniform(TRUE.scaled({"a1_com": 2.0, "a6_posture": 0.5}), true.phases)
+    bilevel = BilevelIOC(start=start, free=("a1_com", "a6_posture"), max_solves=20, max_iterations=60, th_stop=1e-9,
+                         warm_th_stop=1e-9, outer="sensitivity", phase_search="each", progress=False).fit(demonstration)
+    first, second = true.phases
+    assert bilevel.parameters_ == (f"{first}/a1_com", f"{first}/a6_posture", f"{second}/a1_com", f"{second}/a6_posture")
+    assert set(bilevel.identifiability_) == set(bilevel.parameters_)
+    assert bilevel.loss_ < 0.01 * bilevel.start_loss_
+    for phase in true.phases:
+        fitted, expected = bilevel.weights_.for_phase(phase).as_dict(), true.for_phase(phase).as_dict()
+        for name in ("a1_com", "a6_posture"):
+            assert fitted[name] == pytest.approx(expected[name], rel=0.05), (phase, name)
+
+
+def test_phase_weights_scale_a_term_in_one_phase_or_in_all() -> None:
+    weights = PhaseWeights(("a", "b"), (TRUE, TRUE))
+    scaled = weights.scaled({"b/a1_com": 3.0, "a6_posture": 0.5})
+    assert scaled.for_phase("a").a1_com == TRUE.a1_com and scaled.for_phase("b").a1_com == 3.0 * TRUE.a1_com
+    assert scaled.for_phase("a").a6_posture == scaled.for_phase("b").a6_posture == 0.5 * TRUE.a6_posture
+    with pytest.raises(ValueError, match="no phase c; they cover a, b"):
+        weights.scaled({"c/a1_com": 2.0})
 
 
 def test_the_weight_sensitivities_are_the_solvers_own_newton_step(exact) -> None:

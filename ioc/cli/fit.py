@@ -11,7 +11,7 @@ from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_arg
                             print_json, write_out)
 from ioc.cli.study_data import add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
-from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS, HESSIANS, OUTERS, WEIGHTS_PER
+from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS, HESSIANS, OUTERS, PHASE_SEARCHES, WEIGHTS_PER
 
 
 def _options(args: argparse.Namespace):
@@ -20,7 +20,8 @@ def _options(args: argparse.Namespace):
     return FitOptions(method=args.method, max_solves=args.max_solves, inner_iterations=args.inner_iterations,
                       final_iterations=args.max_iterations, weights_per=args.weights_per,
                       ipopt_finish=args.ipopt_finish, contacts=args.contacts, model=args.model,
-                      criteria=args.criteria, outer=args.outer, sensitivity_hessian=args.sensitivity_hessian)
+                      criteria=args.criteria, outer=args.outer, sensitivity_hessian=args.sensitivity_hessian,
+                      phase_search=args.phase_search)
 
 
 def _print_fit(summary: dict) -> None:
@@ -193,6 +194,9 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--sensitivity-hessian", default=HESSIANS[0], choices=HESSIANS,
                    help="the Hessian of the sensitivities the search's Jacobian comes from: FDDP's Gauss-Newton "
                         "one (one calcDiff), or the Lagrangian's exact one (2 x state size calcDiffs a knot)")
+    p.add_argument("--phase-search", default=PHASE_SEARCHES[0], choices=PHASE_SEARCHES,
+                   help="with --weights-per phase: the search moves each term's level over the KKT's phase profile, "
+                        "or every phase's weight of every term on its own (--outer sensitivity)")
     add_contacts_argument(p)
     add_model_argument(p)
     p.add_argument("--max-solves", type=count(), default=20, help="bilevel budget of forward solves")

@@ -39,7 +39,7 @@ from ioc.estimators.demonstration import Demonstration, angle_residuals
 from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, verdict
 from ioc.estimators import nelder_mead
 from ioc.estimators.kkt import FitError, check_free_weights
-from ioc.estimators.names import HESSIANS, OUTERS
+from ioc.estimators.names import HESSIANS, OUTERS, PHASE_SEARCHES
 
 WARM_STARTS = ("start", "demonstration")
 LIBRARY_FLOOR = 1e-2
@@ -89,7 +89,9 @@ class BilevelIOC:
     processes for the independent solves (1: all in this process, on nthreads OpenMP threads).
     The search builds its own solvers on the demonstration's problem and gives the problem back
     with the weights it had. Starts that are PhaseWeights (all of them) make a per-phase search:
-    each free term's level moves in every phase at once, over the best start's phase profile
+    with phase_search "level", each free term's level moves in every phase at once, over the best
+    start's phase profile; with "each" (outer "sensitivity" only), every phase's weight of every
+    free term moves on its own, "<phase>/<term>" in parameters_ and identifiability_
     (`_parametrisation`).
     """
 
@@ -99,7 +101,7 @@ class BilevelIOC:
                  warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
                  assess_identifiability: bool = True, min_loss_change_deg: float = MIN_LOSS_CHANGE_DEG,
                  final_iterations: int | None = None, nthreads: int = 2, workers: int = 1,
-                 progress: bool = True, sensitivity_hessian: str = "gauss-newton") -> None:
+                 progress: bool = True, sensitivity_hessian: str = "gauss-newton", phase_search: str = "level") -> None:
         self.start = start
         # By default every weight of the start's basis but the torque's, the scale the loss cannot fix.
         basis = getattr(start, "names", COST_NAMES)  # a start that is not weights is refused by check_options
@@ -120,6 +122,7 @@ class BilevelIOC:
         self.workers = workers
         self.progress = progress
         self.sensitivity_hessian = sensitivity_hessian
+        self.phase_search = phase_search
 
     def check_options(self) -> None:
         """Raise FitError on an option the search cannot run with (fit calls it first)."""
@@ -132,6 +135,13 @@ class BilevelIOC:
                            + "; ".join(", ".join(w.names) for w in starts))
         check_free_weights(self.free, self.start.names)
         check_search_options(self.outer, self.warm_start)
+        if self.phase_search not in PHASE_SEARCHES:
+            raise FitError(f"unknown phase_search {self.phase_search!r}: use one of {', '.join(PHASE_SEARCHES)}")
+        if self.phase_search == "each" and not isinstance(self.start, PhaseWeights):
+            raise FitError("phase_search='each' searches one weight per term and phase: give PhaseWeights starts")
+        if self.phase_search == "each" and self.outer != "sensitivity":
+            raise FitError("phase_search='each' needs outer='sensitivity': a Jacobian by re-solves would cost a solve "
+                           "per phase and term")
         if self.sensitivity_hessian not in HESSIANS:
             raise FitError(f"unknown sensitivity_hessian {self.sensitivity_hessian!r}: use one of {', '.join(HESSIANS)}")
         if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
@@ -164,6 +174,8 @@ class BilevelIOC:
             if self.warm_start == "start":
                 self._initial = self.start_solution_.trajectory()
                 self._known.clear()  # the starts' cold solves are not solves from that trajectory
+            self.parameters_ = (tuple(f"{p}/{n}" for p in self.start.phases for n in self.free)
+                                if self.phase_search == "each" else self.free)
             x0, weights_at = self._parametrisation(self._best[2], starts)
 
             # The start too is solved again from the search's fixed trajectory, so that every
@@ -182,6 +194,8 @@ class BilevelIOC:
             linear = self._linear_identifiability() if self.outer == "sensitivity" and self.assess_identifiability else None
             if linear is not None:
                 self.identifiability_, solved = linear, []
+            elif self.phase_search == "each":  # two solves per phase and term: not measured without sensitivities
+                self.identifiability_, solved = {}, []
             else:
                 self.identifiability_, solved = self._sensitivity(final) if self.assess_identifiability else ({}, [])
             self.final_solution_ = None
@@ -203,10 +217,11 @@ class BilevelIOC:
     def _parametrisation(self, best: Weights, starts: tuple[Weights, ...]) -> tuple[np.ndarray, Callable]:
         """Where the search starts (x0) and the weights at a point x of its space.
 
-        One set of weights: x is log10 of each free weight. Per phase: x is log10 of a factor on
-        each free term in every phase, so the search moves each term's level and keeps its phase
-        profile (the start's, e.g. the per-phase KKT fit's): a budget of 20 solves cannot search
-        one weight per term and phase.
+        One set of weights: x is log10 of each free weight. Per phase, "level": x is log10 of a
+        factor on each free term in every phase, so the search moves each term's level and keeps
+        its phase profile (the start's, e.g. the per-phase KKT fit's): a Jacobian by re-solves
+        cannot afford one weight per term and phase. "each": x is log10 of every phase's weight of
+        every free term, which the sensitivities' Jacobian affords (one solve an iteration).
         """
         # A weight at zero (a KKT bound) starts eight decades under the largest start value, from
         # where the search can still raise it; a library criterion at zero in every start at
@@ -221,6 +236,10 @@ class BilevelIOC:
 
         if isinstance(best, PhaseWeights):
             profile = PhaseWeights(best.phases, tuple(CostWeights.from_dict(lifted(w)) for w in best.weights))
+            if self.phase_search == "each":
+                x0 = np.log10([profile.for_phase(p).as_dict()[t] for p, t in (n.split("/") for n in self.parameters_)])
+                return x0, lambda x: profile.scaled({n: float(10.0**(v - v0))
+                                                     for n, v, v0 in zip(self.parameters_, x, x0)})
             return np.zeros(len(self.free)), lambda x: profile.scaled({n: float(10.0**v) for n, v in zip(self.free, x)})
         base = lifted(best)
         x0 = np.log10([base[n] for n in self.free])
@@ -276,7 +295,8 @@ class BilevelIOC:
             problem.set_weights(weights)
             for hessian in dict.fromkeys((self.sensitivity_hessian, "gauss-newton")):
                 try:
-                    jacobian = angle_jacobian(problem, solution, self.demonstration_, residuals, self.free, hessian)
+                    jacobian = angle_jacobian(problem, solution, self.demonstration_, residuals, self.parameters_,
+                                              hessian)
                 except (np.linalg.LinAlgError, ValueError):
                     continue
                 if np.all(np.isfinite(jacobian)):
@@ -293,7 +313,8 @@ class BilevelIOC:
         _, solution, best = self._best  # a start's cold solve, if the budget ended before the search re-solved it
         residuals = angle_residuals(solution, self.demonstration_)
         jacobian = self._riccati_jacobian(best, solution, residuals)
-        return None if jacobian is None else identifiability(residuals, jacobian, self.free, self.min_loss_change_deg)
+        return None if jacobian is None else identifiability(residuals, jacobian, self.parameters_,
+                                                             self.min_loss_change_deg)
 
     def _sensitivity(self, beside: list[SolveTask]) -> tuple[dict, list[Solution]]:
         """Per free weight: the loss change when it is halved and doubled around the best weights; beside's solutions."""

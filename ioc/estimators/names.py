@@ -10,3 +10,6 @@ OUTERS = ("sensitivity", "least-squares", "nelder-mead")
 DEFAULT_OUTER = "sensitivity"
 # The Hessians of the sensitivities' Riccati pass: FDDP's Gauss-Newton ones, or the Lagrangian's exact one.
 HESSIANS = ("gauss-newton", "exact")
+# How a search over weights per phase moves them: each term's level over its phase profile, or every
+# phase's weight of every term on its own (with the sensitivities' Jacobian: no solve per weight).
+PHASE_SEARCHES = ("level", "each")

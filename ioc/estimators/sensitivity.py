@@ -46,8 +46,8 @@ def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np
                          names: tuple[str, ...], hessian: str = "gauss-newton") -> np.ndarray:
     """d(state)/d(log10 weight) for each named term: (len(names), knots, ndx), tangent space, x_0 fixed.
 
-    Under weights per phase, a name stands for a factor on its term in every phase at once.
-    hessian: "gauss-newton" (FDDP's) or "exact" (the Lagrangian's, by differences of gradients).
+    A name is a term ("a1_com": under weights per phase, a factor on it in every phase at once) or a
+    term in one contact phase ("flexing_RF/a1_com", the knots of that phase only). hessian: "gauss-newton" (FDDP's) or "exact" (the Lagrangian's, by differences of gradients).
     """
     from ioc.estimators.stationarity import crocoddyl_derivatives
 
@@ -63,15 +63,15 @@ def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np
         hessians = [_blocks(np.asarray(d.Lxx), np.asarray(d.Luu) if k.Fu is not None else None,
                             np.asarray(d.Lxu) if k.Fu is not None else None) for k, d in zip(knots, datas)]
     n_w, ndx = len(names), problem.state.ndx
+    phases = problem.phase_names()
     # The linear terms: d(Lx, Lu)/d(log10 w_j) per knot.
     lin_x, lin_u = [], []
-    for derivs, weights in zip(knots, item_weights):
+    for knot, derivs, weights in zip(problem.knots, knots, item_weights):
         gx = np.zeros((ndx, n_w))
         gu = np.zeros((derivs.Fu.shape[1] if derivs.Fu is not None else 0, n_w))
         for item in derivs.items:
             term = term_of(item.name)
-            if term in names:
-                j = names.index(term)
+            for j in (names.index(n) for n in (term, f"{phases[knot.phase]}/{term}") if n in names):
                 scale = np.log(10.0) * weights[item.name]
                 gx[:, j] += scale * item.Lx
                 if gu.shape[0]:

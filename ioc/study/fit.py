@@ -20,7 +20,7 @@ from forward.angles import TABLE_I
 from forward.model_variants import DEFAULT_MODEL
 from forward.weights import CostWeights, Weights, criteria_from_option
 from ioc.errors import IocError
-from ioc.estimators.names import HESSIANS
+from ioc.estimators.names import HESSIANS, PHASE_SEARCHES
 from ioc.study.fit_options import PAPER, FitOptions
 from ioc.study.fit_stages import solve_status
 
@@ -172,13 +172,14 @@ def fit_key(subject_id: str, trial: str, options: FitOptions, test_trial: str | 
     from ioc.assets import weight_sets
 
     settings = asdict(options)
-    # The human model's, the paper basis's and the Gauss-Newton search's fits keep the keys they were cached under.
+    # The human model's, the paper basis's and the default search's fits keep the keys they were cached under.
     if settings["model"] == DEFAULT_MODEL:
         del settings["model"]
     if settings["criteria"] == PAPER:
         del settings["criteria"]
-    if settings["sensitivity_hessian"] == HESSIANS[0]:
-        del settings["sensitivity_hessian"]
+    for name, default in (("sensitivity_hessian", HESSIANS[0]), ("phase_search", PHASE_SEARCHES[0])):
+        if settings[name] == default:
+            del settings[name]
     payload = [cache_key(get_subject(subject_id), trial, ReferenceOptions()), settings, test_trial,
                weight_sets(), FIT_VERSION, FORWARD_VERSION, crocoddyl.__version__]
     return hashlib.sha256(json.dumps(payload, sort_keys=True).encode()).hexdigest()

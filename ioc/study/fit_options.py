@@ -8,7 +8,7 @@ from forward.model_variants import DEFAULT_MODEL, MODELS
 from forward.phase_plan import CONTACT_PLANS, DEFAULT_CONTACTS
 from forward.weights import criteria_from_option
 from ioc.errors import IocError
-from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS, HESSIANS
+from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS, HESSIANS, PHASE_SEARCHES
 
 PAPER = "paper"
 
@@ -32,6 +32,7 @@ class FitOptions:
     model: str = DEFAULT_MODEL  # the subject model's variant (forward.model_variants.MODELS)
     criteria: str = PAPER  # the basis: the paper's six, plus "all" or some of the library's (forward.criteria)
     sensitivity_hessian: str = HESSIANS[0]  # the search's sensitivities: FDDP's Gauss-Newton Hessian or the exact one
+    phase_search: str = PHASE_SEARCHES[0]  # weights per phase: each term's level over the KKT profile, or each weight
 
     def __post_init__(self) -> None:
         from ioc.estimators.kkt import check_weights_per
@@ -49,6 +50,11 @@ class FitOptions:
         check_weights_per(self.weights_per)
         if self.contacts not in CONTACT_PLANS:
             raise IocError(f"unknown contact plan {self.contacts!r}: use one of {', '.join(CONTACT_PLANS)}")
+        if self.phase_search not in PHASE_SEARCHES:
+            raise IocError(f"unknown phase search {self.phase_search!r}: use one of {', '.join(PHASE_SEARCHES)}")
+        if self.phase_search == "each" and (self.weights_per != "phase" or self.outer != "sensitivity"):
+            raise IocError("--phase-search each searches every phase's weights on their own: use it with "
+                           "--weights-per phase and --outer sensitivity")
         if self.sensitivity_hessian not in HESSIANS:
             raise IocError(f"unknown sensitivity Hessian {self.sensitivity_hessian!r}: use one of {', '.join(HESSIANS)}")
         if self.model not in MODELS:

@@ -144,7 +144,7 @@ def search(state: FitState) -> None:
                                max_iterations=o.inner_iterations, outer=o.outer, warm_start=o.warm_start,
                                final_iterations=o.final_iterations, nthreads=state.nthreads,
                                workers=state.workers, progress=state.progress,
-                               sensitivity_hessian=o.sensitivity_hessian)
+                               sensitivity_hessian=o.sensitivity_hessian, phase_search=o.phase_search)
     # Solves start from the MoCap reconstructed on the model's dynamics; the loss is against the MoCap.
     state.bilevel.fit(state.reconstruction.demonstration if o.warm_start == "demonstration"
                       else state.demonstration)

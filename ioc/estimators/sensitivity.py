@@ -54,14 +54,10 @@ def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np
     if hessian not in HESSIANS:
         raise ValueError(f"hessian={hessian!r}: use one of {', '.join(HESSIANS)}")
     item_weights = problem.item_weights()
-    if hessian == "exact":
-        hessians = lagrangian_hessians(problem, xs, us)
     knots = crocoddyl_derivatives(problem, xs, us)  # calc + calcDiff at (xs, us)
-    if hessian == "gauss-newton":
-        shooting = problem.problem
-        datas = list(shooting.runningDatas) + [shooting.terminalData]
-        hessians = [_blocks(np.asarray(d.Lxx), np.asarray(d.Luu) if k.Fu is not None else None,
-                            np.asarray(d.Lxu) if k.Fu is not None else None) for k, d in zip(knots, datas)]
+    datas = _datas(problem)
+    hessians = (lagrangian_hessians(problem, xs, us, datas) if hessian == "exact"
+                else _gauss_newton_hessians(knots, datas))
     n_w, ndx = len(names), problem.state.ndx
     phases = problem.phase_names()
     # The linear terms: d(Lx, Lu)/d(log10 w_j) per knot.
@@ -78,15 +74,7 @@ def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np
                     gu[:, j] += scale * item.Lu
         lin_x.append(gx)
         lin_u.append(gu)
-    # As FDDP does, a backward pass that fails (Quu not positive definite, or values running off)
-    # is restarted with a larger regularisation of Quu and Vxx; at a converged gait the first holds.
-    for regularisation in REGULARISATIONS:
-        gains = _backward(knots, hessians, lin_x, lin_u, regularisation)
-        if gains is not None:
-            break
-    else:
-        raise np.linalg.LinAlgError(f"the Riccati pass fails even regularised by {REGULARISATIONS[-1]:g}: the "
-                                    "trajectory is too far from a solve for its sensitivities")
+    gains = _regularised_backward(knots, hessians, lin_x, lin_u)
     n = len(knots) - 1
     dx = np.zeros((n + 1, ndx, n_w))
     for k in range(n):
@@ -101,6 +89,29 @@ def weight_sensitivities(problem: GaitProblem, xs: list[np.ndarray], us: list[np
 
 def _blocks(Lxx: np.ndarray, Luu: np.ndarray | None, Lxu: np.ndarray | None) -> dict:
     return {"Lxx": Lxx, "Luu": Luu, "Lxu": Lxu}
+
+
+def _datas(problem: GaitProblem) -> list:
+    shooting = problem.problem
+    return list(shooting.runningDatas) + [shooting.terminalData]
+
+
+def _gauss_newton_hessians(knots: list, datas: list) -> list[dict]:
+    """FDDP's Hessians of every knot, as calcDiff left them in the action datas."""
+    return [_blocks(np.asarray(d.Lxx), np.asarray(d.Luu) if k.Fu is not None else None,
+                    np.asarray(d.Lxu) if k.Fu is not None else None) for k, d in zip(knots, datas)]
+
+
+def _regularised_backward(knots: list, hessians: list[dict], lin_x: list, lin_u: list,
+                          values: list | None = None) -> list:
+    """_backward restarted, as FDDP does, with a larger regularisation of Quu and Vxx while it fails (Quu
+    not positive definite, or values running off); at a converged gait the first holds."""
+    for regularisation in REGULARISATIONS:
+        gains = _backward(knots, hessians, lin_x, lin_u, regularisation, values)
+        if gains is not None:
+            return gains
+    raise np.linalg.LinAlgError(f"the Riccati pass fails even regularised by {REGULARISATIONS[-1]:g}: the "
+                                "trajectory is too far from a solve for its sensitivities")
 
 
 def _backward(knots: list, hessians: list[dict], lin_x: list, lin_u: list, regularisation: float,
@@ -142,7 +153,7 @@ def _backward(knots: list, hessians: list[dict], lin_x: list, lin_u: list, regul
     return gains
 
 
-def lagrangian_hessians(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray]) -> list[dict]:
+def lagrangian_hessians(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray], datas: list) -> list[dict]:
     """Per knot, the exact Hessian of the Lagrangian in the knot's chart x = x_k (+) dx: blocks Lxx, Luu, Lxu.
 
     The Hessian of a cost item a(r(x, u)) is Rx^T a''(r) Rx, FDDP's own (a barrier's curvature on
@@ -151,15 +162,12 @@ def lagrangian_hessians(problem: GaitProblem, xs: list[np.ndarray], us: list[np.
     difference crosses the kink of a barrier the gait touches. The costates are `_costates`'; the
     next state is read in the chart at x_k+1, so the free flyer's group operations' second
     derivatives are in too. The contact dynamics and every residual are linear in the
-    torques: Luu is FDDP's, exact.
+    torques: Luu is FDDP's, exact. datas: the action datas of a calc and calcDiff at (xs, us).
     """
     from crocoddyl import Jcomponent
 
     shooting, state, ndx = problem.problem, problem.state, problem.state.ndx
     models = list(shooting.runningModels) + [shooting.terminalModel]
-    shooting.calc(xs, us)
-    shooting.calcDiff(xs, us)
-    datas = list(shooting.runningDatas) + [shooting.terminalData]
     n = len(models) - 1
     costates = _costates(problem, datas)
     out = []
@@ -217,15 +225,11 @@ def _costates(problem: GaitProblem, datas: list) -> list[np.ndarray | None]:
     knots = [KnotDerivatives(knot.kind, [], np.asarray(d.Fx) if knot.kind != "terminal" else None,
                              np.asarray(d.Fu) if knot.kind == "running" else None)
              for knot, d in zip(problem.knots, datas)]
-    hessians = [_blocks(np.asarray(d.Lxx), np.asarray(d.Luu) if k.Fu is not None else None,
-                        np.asarray(d.Lxu) if k.Fu is not None else None) for k, d in zip(knots, datas)]
     values: list = []
-    for regularisation in REGULARISATIONS:
-        if _backward(knots, hessians, [np.asarray(d.Lx)[:, None] for d in datas],
-                     [np.asarray(d.Lu)[:, None] if k.Fu is not None else np.zeros((0, 1)) for k, d in zip(knots, datas)],
-                     regularisation, values) is not None:
-            return [None if v is None else v[:, 0] for v in values]
-    raise np.linalg.LinAlgError("the Gauss-Newton backward pass for the costates fails even regularised")
+    _regularised_backward(knots, _gauss_newton_hessians(knots, datas), [np.asarray(d.Lx)[:, None] for d in datas],
+                          [np.asarray(d.Lu)[:, None] if k.Fu is not None else np.zeros((0, 1))
+                           for k, d in zip(knots, datas)], values)
+    return [None if v is None else v[:, 0] for v in values]
 
 
 def _first(matrices) -> np.ndarray:

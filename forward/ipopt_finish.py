@@ -24,7 +24,8 @@ def finish(problem: GaitProblem, weights: Weights, solution: Solution,
     """The solution itself when FDDP converged; else IPOPT's from it (converged when IPOPT succeeds), or FDDP's with the reason."""
     if solution.converged:
         return solution
-    from forward.casadi.problem import CasadiGaitProblem, NlpTooLarge
+    from forward.casadi.memory import NlpTooLarge
+    from forward.casadi.problem import CasadiGaitProblem
 
     try:
         result = CasadiGaitProblem(problem, "soft", max_iterations=max_iterations).solve(weights, warm=solution)

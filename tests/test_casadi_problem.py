@@ -137,10 +137,10 @@ def test_kkt_fits_agree_across_derivative_backends(unfinished) -> None:
 
 
 def test_an_nlp_larger_than_the_memory_is_refused_up_front(fddp, monkeypatch) -> None:
-    import forward.casadi.problem as cp
+    import forward.casadi.memory as memory
 
-    monkeypatch.setattr(cp, "available_memory_gb", lambda: 1.0)
-    with pytest.raises(cp.NlpTooLarge, match=r"needs about \d+\.\d GB .* 1\.0 GB are available"):
+    monkeypatch.setattr(memory, "available_memory_gb", lambda: 1.0)
+    with pytest.raises(memory.NlpTooLarge, match=r"needs about \d+\.\d GB .* 1\.0 GB are available"):
         CasadiGaitProblem(fddp[0], "soft")
 
 

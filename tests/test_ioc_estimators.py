@@ -204,6 +204,20 @@ def test_sensitivity_bilevel_recovers_the_weights_in_a_solve_an_iteration(exact)
         assert fitted[name] == pytest.approx(true[name], rel=0.01), name
 
 
+def test_the_search_stops_at_its_ceiling(exact) -> None:
+    """A weight whose truth lies above the ceiling is searched up to the ceiling, never past it."""
+    start = TRUE.scaled({"a6_posture": 0.1})
+    bilevel = BilevelIOC(start=start, free=("a6_posture",), max_solves=10, max_iterations=60, th_stop=1e-9,
+                         warm_th_stop=1e-9, outer="sensitivity", warm_start="demonstration", max_decades=0.5,
+                         assess_identifiability=False, progress=False).fit(exact)
+    ceiling = 10**0.5 * start.a6_posture  # a third of the true weight
+    assert max(e.weights["a6_posture"] for e in bilevel.history_) <= ceiling * (1 + 1e-12)
+    assert bilevel.weights_.a6_posture == pytest.approx(ceiling, rel=0.02)
+    assert bilevel.loss_ < bilevel.start_loss_
+    with pytest.raises(FitError, match="positive number of decades"):
+        BilevelIOC(start=start, max_decades=0).fit(exact)
+
+
 def test_the_sensitivity_jacobian_follows_re_solves(exact) -> None:
     """d(state)/d(log10 w) from one Riccati pass against central differences of converged re-solves.
 

@@ -21,6 +21,7 @@ import numpy as np
 
 from forward.casadi.dynamics import SymbolicModel
 from forward.casadi.knot import KnotFunctions
+from forward.casadi.memory import check_memory
 from forward.cost_spec import item_weight, term_weights
 from forward.gait_problem import GaitProblem, interpolated_guess
 from forward.phase_plan import FOOT_POINTS
@@ -28,9 +29,6 @@ from forward.solution import Solution
 from forward.weights import Weights
 
 MODES = ("soft", "hard")
-# Peak memory of building and solving the NLP, measured on s02 (60 knots of 20 ms: 3.1 GB).
-MEMORY_BASE_GB = 0.5
-MEMORY_PER_KNOT_GB = 0.045
 
 
 @dataclass
@@ -44,34 +42,6 @@ class IpoptResult:
     setup_time_s: float = 0.0  # expanding and differentiating the NLP: paid by the first solve only
 
 
-class NlpTooLarge(MemoryError):
-    """An NLP that would not fit in this machine's memory."""
-
-
-def check_memory(n_knots: int) -> None:
-    """Refuse, with the estimate, a knot count whose NLP would need more memory than is available."""
-    need_gb = MEMORY_BASE_GB + MEMORY_PER_KNOT_GB * n_knots
-    available_gb = available_memory_gb()
-    if need_gb > available_gb:
-        raise NlpTooLarge(f"the CasADi NLP of {n_knots} knots needs about {need_gb:.1f} GB "
-                          f"({MEMORY_PER_KNOT_GB * 1000:.0f} MB per knot) and {available_gb:.1f} GB are "
-                          "available: use a longer --dt or fewer phases")
-
-
-def available_memory_gb() -> float:
-    """MemAvailable from /proc/meminfo (physical memory where that file does not exist)."""
-    import os
-
-    try:
-        with open("/proc/meminfo") as fh:
-            for line in fh:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) / 2**20
-    except OSError:
-        pass
-    return os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE") / 2**30
-
-
 class CasadiGaitProblem:
     """A built GaitProblem's OCP as an IPOPT NLP; weights are parameters, so re-solving never rebuilds."""
 
@@ -80,7 +50,7 @@ class CasadiGaitProblem:
         if constraints not in MODES:
             raise ValueError(f"constraints must be one of {', '.join(MODES)}, got {constraints!r}")
         if build:
-            check_memory(problem.plan.n_action_models)
+            check_memory(problem.plan.n_action_models, problem.criteria)
         self.source = problem
         self.mode = constraints
         self.sym = SymbolicModel(problem.model)

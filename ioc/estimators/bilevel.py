@@ -40,9 +40,9 @@ from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, verdict
 from ioc.estimators import nelder_mead
 from ioc.estimators.kkt import FitError, check_free_weights
 from ioc.estimators.names import HESSIANS, OUTERS, PHASE_SEARCHES
+from ioc.estimators.search_space import MAX_DECADES, SearchSpace, search_space
 
 WARM_STARTS = ("start", "demonstration")
-LIBRARY_FLOOR = 1e-2
 
 
 @dataclass
@@ -92,7 +92,8 @@ class BilevelIOC:
     with phase_search "level", each free term's level moves in every phase at once, over the best
     start's phase profile; with "each" (outer "sensitivity" only), every phase's weight of every
     free term moves on its own, "<phase>/<term>" in parameters_ and identifiability_
-    (`_parametrisation`).
+    (`ioc.estimators.search_space`). No free weight goes more than max_decades above its typical
+    scale (the largest start value for the six, 1 for a library criterion): the search's ceiling.
     """
 
     def __init__(self, start: Weights, free: tuple[str, ...] | None = None,
@@ -101,7 +102,8 @@ class BilevelIOC:
                  warm_start: str = "start", outer: str = "nelder-mead", fd_step_decades: float = 0.01,
                  assess_identifiability: bool = True, min_loss_change_deg: float = MIN_LOSS_CHANGE_DEG,
                  final_iterations: int | None = None, nthreads: int = 2, workers: int = 1,
-                 progress: bool = True, sensitivity_hessian: str = "gauss-newton", phase_search: str = "level") -> None:
+                 progress: bool = True, sensitivity_hessian: str = "gauss-newton", phase_search: str = "level",
+                 max_decades: float = MAX_DECADES) -> None:
         self.start = start
         # By default every weight of the start's basis but the torque's, the scale the loss cannot fix.
         basis = getattr(start, "names", COST_NAMES)  # a start that is not weights is refused by check_options
@@ -123,6 +125,7 @@ class BilevelIOC:
         self.progress = progress
         self.sensitivity_hessian = sensitivity_hessian
         self.phase_search = phase_search
+        self.max_decades = max_decades
 
     def check_options(self) -> None:
         """Raise FitError on an option the search cannot run with (fit calls it first)."""
@@ -144,6 +147,9 @@ class BilevelIOC:
                            "per phase and term")
         if self.sensitivity_hessian not in HESSIANS:
             raise FitError(f"unknown sensitivity_hessian {self.sensitivity_hessian!r}: use one of {', '.join(HESSIANS)}")
+        if not self.max_decades > 0:
+            raise FitError(f"max_decades={self.max_decades!r}: the ceiling must lie above the typical scales, use "
+                           f"a positive number of decades (default {MAX_DECADES:g})")
         if not isinstance(self.max_iterations, int) or self.max_iterations < 1:
             raise FitError(f"max_iterations={self.max_iterations!r}: use a whole number of FDDP iterations, at least 1")
         if not isinstance(self.workers, int) or self.workers < 1:
@@ -176,17 +182,20 @@ class BilevelIOC:
                 self._known.clear()  # the starts' cold solves are not solves from that trajectory
             self.parameters_ = (tuple(f"{p}/{n}" for p in self.start.phases for n in self.free)
                                 if self.phase_search == "each" else self.free)
-            x0, weights_at = self._parametrisation(self._best[2], starts)
+            space = search_space(self._best[2], starts, self.free, self.parameters_, self.phase_search,
+                                 self.max_decades)
 
             # The start too is solved again from the search's fixed trajectory, so that every
             # point of the search has had the same iterations.
             try:
                 if self.outer == "nelder-mead":
+                    x0 = space.x0
                     simplex = np.vstack([x0] + [x0 + self.step_decades * e for e in np.eye(len(x0))])
-                    nelder_mead.minimize(lambda x: self._evaluate(weights_at(x))[0], simplex, xatol=0.02, fatol=0.01,
-                                         prefetch=lambda points: self._prefetch([weights_at(x) for x in points]))
+                    nelder_mead.minimize(lambda x: self._evaluate(space.weights_at(x))[0], simplex, xatol=0.02,
+                                         fatol=0.01,
+                                         prefetch=lambda points: self._prefetch([space.weights_at(x) for x in points]))
                 else:
-                    self._least_squares(x0, weights_at)
+                    self._least_squares(space)
             except _BudgetSpent:
                 pass
             best = self._best[2]
@@ -214,68 +223,36 @@ class BilevelIOC:
         self.fit_time_s_ = time.perf_counter() - started
         return self
 
-    def _parametrisation(self, best: Weights, starts: tuple[Weights, ...]) -> tuple[np.ndarray, Callable]:
-        """Where the search starts (x0) and the weights at a point x of its space.
-
-        One set of weights: x is log10 of each free weight. Per phase, "level": x is log10 of a
-        factor on each free term in every phase, so the search moves each term's level and keeps
-        its phase profile (the start's, e.g. the per-phase KKT fit's): a Jacobian by re-solves
-        cannot afford one weight per term and phase. "each": x is log10 of every phase's weight of
-        every free term, which the sensitivities' Jacobian affords (one solve an iteration).
-        """
-        # A weight at zero (a KKT bound) starts eight decades under the largest start value, from
-        # where the search can still raise it; a library criterion at zero in every start at
-        # LIBRARY_FLOOR of a typical paper term (forward.criteria): in log10 weight a criterion
-        # eight decades down has no gradient to climb.
-        largest = {n: max(v for w in starts for v in _term_values(w, n)) for n in best.names}
-
-        def lifted(w: CostWeights) -> dict[str, float]:
-            values = w.as_dict()
-            return {n: (v if v > 0 or n not in self.free else (1e-8 * largest[n] if largest[n] else LIBRARY_FLOOR))
-                    for n, v in values.items()}
-
-        if isinstance(best, PhaseWeights):
-            profile = PhaseWeights(best.phases, tuple(CostWeights.from_dict(lifted(w)) for w in best.weights))
-            if self.phase_search == "each":
-                x0 = np.log10([profile.for_phase(p).as_dict()[t] for p, t in (n.split("/") for n in self.parameters_)])
-                return x0, lambda x: profile.scaled({n: float(10.0**(v - v0))
-                                                     for n, v, v0 in zip(self.parameters_, x, x0)})
-            return np.zeros(len(self.free)), lambda x: profile.scaled({n: float(10.0**v) for n, v in zip(self.free, x)})
-        base = lifted(best)
-        x0 = np.log10([base[n] for n in self.free])
-
-        def weights_at(x: np.ndarray) -> CostWeights:
-            values = dict(base)
-            values.update({n: float(10.0**v) for n, v in zip(self.free, x)})
-            return CostWeights.from_dict(values)
-
-        return x0, weights_at
-
-    def _least_squares(self, x0: np.ndarray, weights_at: Callable[[np.ndarray], Weights]) -> None:
-        """Trust-region Gauss-Newton (scipy) on the angle residuals over log10 of the free weights."""
+    def _least_squares(self, space: SearchSpace) -> None:
+        """Trust-region Gauss-Newton (scipy) on the angle residuals over log10 of the free weights, under the ceiling."""
         from scipy.optimize import least_squares
 
         last: dict[str, np.ndarray] = {}
 
         def residuals(x: np.ndarray) -> np.ndarray:
-            last["x"], last["r"] = x.copy(), self._evaluate(weights_at(x))[1]
+            if np.any(x > space.upper):
+                # Not solved: scipy's trust region shrinks on a non-finite residual and steps again. Bounds
+                # in least_squares would rescale every step (trf's reflective variant), in the box too.
+                return np.full_like(last["r"], np.nan)
+            last["x"], last["r"] = x.copy(), self._evaluate(space.weights_at(x))[1]
             return last["r"]
 
         def jacobian(x: np.ndarray) -> np.ndarray:
             r0 = last["r"] if np.array_equal(last.get("x"), x) else residuals(x)
             if self.outer == "sensitivity":
-                weights = weights_at(x)
+                weights = space.weights_at(x)
                 J = self._riccati_jacobian(weights, self._solutions.get(weights), r0)
                 if J is not None:
                     return J
                 # A solve too far from converged for its sensitivities: this Jacobian by re-solves.
-            h = self.fd_step_decades
-            steps = [x + h * e for e in np.eye(len(x))]
-            columns = self._evaluate_all([weights_at(xi) for xi in steps])  # one solve per column, side by side
-            return np.column_stack([(r - r0) / h for _, r in columns])
+            # Backward differences where a forward step would cross the ceiling.
+            h = np.where(x + self.fd_step_decades <= space.upper, self.fd_step_decades, -self.fd_step_decades)
+            steps = [x + hi * e for hi, e in zip(h, np.eye(len(x)))]
+            columns = self._evaluate_all([space.weights_at(xi) for xi in steps])  # one solve per column, side by side
+            return np.column_stack([(r - r0) / hi for hi, (_, r) in zip(h, columns)])
 
         # xtol 1e-3 of |x| (log10 weights of order 1-5): steps under about 1 % of a weight.
-        least_squares(residuals, x0, jac=jacobian, method="trf", xtol=1e-3, ftol=1e-4)
+        least_squares(residuals, space.x0, jac=jacobian, method="trf", xtol=1e-3, ftol=1e-4)
 
     def _riccati_jacobian(self, weights: Weights, solution: Solution | None,
                           residuals: np.ndarray) -> np.ndarray | None:
@@ -386,12 +363,6 @@ class BilevelIOC:
             sys.stderr.write(f"\r  bilevel solve {len(self.history_):3d}/{self.max_solves}  loss {loss:8.3f}  "
                              f"best {self._best[0]:8.3f}")
             sys.stderr.flush()
-
-
-def _term_values(weights: Weights, term: str) -> list[float]:
-    """A term's weight in every phase (one value for one set of weights)."""
-    sets = weights.weights if isinstance(weights, PhaseWeights) else (weights,)
-    return [w.as_dict()[term] for w in sets]
 
 
 class _BudgetSpent(Exception):

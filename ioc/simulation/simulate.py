@@ -204,14 +204,16 @@ def simulate_ipopt(subject_id: str, trial: str, weights: Weights, dt_s: float = 
     violation, active inequalities, start); a converged solution is cached with its extras. An
     NLP larger than the machine's memory is refused before anything is built.
     """
-    from forward.casadi.problem import CasadiGaitProblem, NlpTooLarge, check_memory
+    from forward.casadi.memory import NlpTooLarge, check_memory
+    from forward.casadi.problem import CasadiGaitProblem
     from ioc.errors import IocError
     from ioc.simulation.gait_plan import plan_from_reference
     from ioc.mocap.pipeline import build_reference
 
     reference = build_reference(subject_id, trial)
     try:
-        check_memory(plan_from_reference(reference, dt_s, contacts=contacts).n_action_models)
+        check_memory(plan_from_reference(reference, dt_s, contacts=contacts).n_action_models,
+                     tuple(name for name, _ in getattr(weights, "library", ())))
     except NlpTooLarge as exc:
         raise IocError(f"{subject_id} {trial}: {exc}") from exc
     if start not in IPOPT_STARTS:

@@ -34,7 +34,7 @@ if TYPE_CHECKING:
 
 SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexion"), ("knee", "flexion"),
                                                                    ("ankle", "dorsiflexion")))
-FIT_VERSION = 5
+FIT_VERSION = 6  # 6: the bilevel search under its ceiling (ioc.estimators.search_space)
 
 
 @dataclass

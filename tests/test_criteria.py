@@ -143,7 +143,7 @@ def test_the_kkt_fit_recovers_two_library_criteria_and_proposes_them_alone(s02) 
     from ioc.estimators.demonstration import Demonstration
     from ioc.estimators.kkt import KKTResidualIOC
     from ioc.simulation.simulate import gait_problem
-    from ioc.study.criteria import proposed_weights
+    from ioc.study.criteria import kept_criteria, kkt_residual_dropping, proposed_weights
 
     model, plan = s02
     true = CostWeights(a1_com=1.7e3, a2_swing_foot=1e3, a3_clearance=5e3, a4_toe_velocity=1e3, a5_torque=1e-3,
@@ -162,6 +162,14 @@ def test_the_kkt_fit_recovers_two_library_criteria_and_proposes_them_alone(s02) 
     weights, proposed = proposed_weights(kkt, LIBRARY_NAMES)
     assert proposed == ("joint_acceleration", "angular_momentum")
     assert all(weights[n] == 0.0 for n in LIBRARY_NAMES if n not in proposed)
+    # The residual with the selected criteria (the fit's `selection` stage): the two switched on explain
+    # the gait as the whole library does; the six alone, or without one of the two, do not.
+    assert kept_criteria(weights, LIBRARY_NAMES) == proposed
+    dropped = tuple(n for n in LIBRARY_NAMES if n not in proposed)
+    assert kkt_residual_dropping(kkt, dropped) < 1e-3
+    assert kkt_residual_dropping(kkt, ()) == pytest.approx(kkt.residual_, rel=1e-9)
+    assert kkt_residual_dropping(kkt, (*dropped, "angular_momentum")) > 10 * kkt.residual_
+    assert kkt_residual_dropping(kkt, LIBRARY_NAMES) > 10 * kkt.residual_
 
 
 def test_the_docs_table_lists_every_criterion_with_its_scale() -> None:

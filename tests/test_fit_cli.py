@@ -137,6 +137,28 @@ def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weig
     assert json.loads((tmp_path / "fit" / "fit.json").read_text())["rmse_deg_fitted"] == summary["rmse_deg_fitted"]
 
 
+def test_a_fit_with_library_criteria_reports_the_kkt_residual_with_those_it_selected() -> None:
+    """The `selection` stage: the criteria the chosen weights keep, the KKT residual with the six and them alone."""
+    from ioc.study.criteria import kept_criteria
+    from ioc.study.fit import FitOptions, fit_subject
+
+    options = FitOptions(max_solves=4, inner_iterations=3, final_iterations=3, reconstruction_iterations=3,
+                         ipopt_finish=False, criteria="angular_momentum,knee_strike_extension")
+    fit = fit_subject("s02", options=options)
+    summary = fit.summary()
+    assert list(summary["stage_times_s"])[-2:] == ["choice", "selection"]
+    assert summary["kkt_selected"] == list(kept_criteria(fit.weights, ("angular_momentum", "knee_strike_extension")))
+    residuals = summary["kkt_residuals_without"]
+    assert set(residuals) == {"library", "angular_momentum", "knee_strike_extension", "selected"}
+    if not summary["kkt_selected"]:
+        assert residuals["selected"] == residuals["library"]  # the six alone, refitted the same way
+    elif len(summary["kkt_selected"]) == 2:
+        assert residuals["selected"] == pytest.approx(summary["kkt_residual"], rel=1e-9)
+    else:
+        left_out = ({"angular_momentum", "knee_strike_extension"} - set(summary["kkt_selected"])).pop()
+        assert residuals["selected"] == residuals[left_out]
+
+
 def test_the_fit_options_refuse_an_unknown_sensitivity_hessian_and_keep_the_default_key() -> None:
     from ioc.errors import IocError
     from ioc.study.fit import FitOptions, fit_key

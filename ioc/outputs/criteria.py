@@ -49,6 +49,10 @@ def criteria_markdown(table: pd.DataFrame, stats: dict) -> str:
     if stats.get("kkt_residual_median_library") is not None:
         lines.append(f"- KKT relative residual, median: with the library {stats['kkt_residual_median_library']:.3f}, "
                      f"the six alone {stats['kkt_residual_median_six']:.3f} (lower on {stats['kkt_library_lower_on']})")
+    if stats.get("kkt_residual_median_selected") is not None:
+        lines.append(f"- KKT relative residual with the six and the criteria each fit selected, median "
+                     f"{stats['kkt_residual_median_selected']:.3f} (lower than the six alone on "
+                     f"{stats['kkt_selected_lower_on']}/{stats['kkt_selected_subjects']})")
     lines.append("- selected: a fitted weight of at least 1e-3 of a typical paper term; the removal is "
                  "cross-validated for the (at most three) most selected of those selected on a third of the subjects "
                  f"at least: {', '.join(stats['assessed']) or 'none'}")

@@ -24,11 +24,11 @@ def proposed_weights(kkt: KKTResidualIOC, library: tuple[str, ...]) -> tuple[Wei
     at PROPOSE_AT_LEAST of a typical paper term at least (their scale makes that 1) in some phase; on
     an exact synthetic gait the criteria switched off come out at 2e-6 to 1e-5, the solver's tolerance.
     """
-    sets = kkt.weights_.weights if isinstance(kkt.weights_, PhaseWeights) else (kkt.weights_,)
     left_out = {n.rsplit("/", 1)[-1] for n in kkt.unidentifiable_}
-    proposed = tuple(n for n in library if n not in left_out and any(selected(w.as_dict(), n) for w in sets))
+    proposed = tuple(n for n in kept_criteria(kkt.weights_, library) if n not in left_out)
     dropped = {n: 0.0 for n in library if n not in proposed}
     if isinstance(kkt.weights_, PhaseWeights):
+        sets = kkt.weights_.weights
         return PhaseWeights(kkt.weights_.phases, tuple(w.with_criteria(dropped) for w in sets)), proposed
     return kkt.weights_.with_criteria(dropped), proposed
 
@@ -36,17 +36,27 @@ def proposed_weights(kkt: KKTResidualIOC, library: tuple[str, ...]) -> tuple[Wei
 def kkt_residuals_without(kkt: KKTResidualIOC, library: tuple[str, ...]) -> dict[str, float]:
     """The KKT fit's relative residual on the same conditions with each library criterion left out (held at 0),
     and with all of them ("library": the paper's six alone)."""
+    out = {}
+    for left_out in ("library", *library):
+        out[left_out] = kkt_residual_dropping(kkt, library if left_out == "library" else (left_out,))
+    return out
+
+
+def kkt_residual_dropping(kkt: KKTResidualIOC, dropped: tuple[str, ...]) -> float:
+    """The KKT fit's relative residual refitted on the same conditions with the `dropped` criteria held at 0."""
     from ioc.estimators.kkt import KKTResidualIOC
 
     st = kkt.stationarity_
-    out = {}
-    for left_out in ("library", *library):
-        dropped = library if left_out == "library" else (left_out,)
-        free = tuple(n for n in st.names if n not in dropped)
-        refit = KKTResidualIOC(start=kkt.start, free=free, normalise=kkt.normalise, barriers=kkt.barriers,
-                               max_relative_error=kkt.max_relative_error, weights_per=kkt.weights_per)
-        out[left_out] = refit.fit_stationarity(st).residual_
-    return out
+    free = tuple(n for n in st.names if n not in dropped)
+    refit = KKTResidualIOC(start=kkt.start, free=free, normalise=kkt.normalise, barriers=kkt.barriers,
+                           max_relative_error=kkt.max_relative_error, weights_per=kkt.weights_per)
+    return refit.fit_stationarity(st).residual_
+
+
+def kept_criteria(weights: Weights, library: tuple[str, ...]) -> tuple[str, ...]:
+    """The library criteria a fit's weights keep (`selected` in some phase)."""
+    sets = weights.weights if isinstance(weights, PhaseWeights) else (weights,)
+    return tuple(n for n in library if any(selected(w.as_dict(), n) for w in sets))
 
 
 def selected(weights: dict[str, float], name: str) -> bool:
@@ -139,6 +149,9 @@ def criteria_table(fits: list[dict], loso: list[dict], assessed: tuple[str, ...]
 
     tested = [f for f in fits if "rmse_deg_test_fitted" in f]
     kkt = [(f["kkt_residual"], f["kkt_residuals_without"]["library"]) for f in with_kkt]
+    # The bar's comparison: the six with the criteria each fit selected, against the six alone.
+    chosen = [(f["kkt_residuals_without"]["selected"], f["kkt_residuals_without"]["library"])
+              for f in with_kkt if "selected" in f["kkt_residuals_without"]]
     stats = {
         "subjects": len(fits),
         "mean_rmse_deg_paper": mean("rmse_deg_paper"), "mean_rmse_deg_fitted": mean("rmse_deg_fitted"),
@@ -149,6 +162,9 @@ def criteria_table(fits: list[dict], loso: list[dict], assessed: tuple[str, ...]
         "kkt_residual_median_library": float(np.median([a for a, _ in kkt])) if kkt else None,
         "kkt_residual_median_six": float(np.median([b for _, b in kkt])) if kkt else None,
         "kkt_library_lower_on": sum(a < b for a, b in kkt),
+        "kkt_residual_median_selected": float(np.median([a for a, _ in chosen])) if chosen else None,
+        "kkt_selected_subjects": len(chosen),
+        "kkt_selected_lower_on": sum(a < b for a, b in chosen),
         "loso_subjects": len(predicted),
         "loso_rmse_deg": float(np.mean(list(predicted.values()))) if predicted else float("nan"),
         "loso_rmse_deg_paper": float(np.mean([paper[s] for s in predicted])) if predicted else float("nan"),

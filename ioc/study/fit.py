@@ -62,6 +62,7 @@ class SubjectFit:
     single_level: SingleLevelIOC | None = None
     proposed: tuple[str, ...] = ()  # the library criteria the KKT fit proposed (forward.criteria)
     kkt_residuals_without: dict = field(default_factory=dict)  # the KKT residual without each library criterion
+    selected: tuple[str, ...] = ()  # the library criteria the chosen weights keep
 
     def curves(self) -> dict[str, dict[str, np.ndarray]]:
         """Table I angles on the cycle axis of the reference, the paper-weight and the fitted gait."""
@@ -109,7 +110,8 @@ class SubjectFit:
             out.update(kkt_weights=self.kkt.weights_.as_dict(), kkt_residual=self.kkt.residual_,
                        identifiability=self.kkt.identifiability_, kkt_unidentifiable=self.kkt.unidentifiable_,
                        kkt_at_bound=self.kkt.at_bound_, kkt_fit_time_s=self.kkt.fit_time_s_,
-                       kkt_proposed=list(self.proposed), kkt_residuals_without=self.kkt_residuals_without)
+                       kkt_proposed=list(self.proposed), kkt_residuals_without=self.kkt_residuals_without,
+                       kkt_selected=list(self.selected))
         if self.reconstruction is not None:
             r = self.reconstruction
             out["reconstruction"] = {"raw_dynamics_gap": r.raw_dynamics_gap, "dynamics_gap": r.dynamics_gap,
@@ -157,6 +159,7 @@ def fit_subject(subject_id: str, trial: str = "normal", options: FitOptions | No
                         final_solutions={k: sol for k, (_, sol) in state.candidates.items()},
                         final_solved=tuple(state.to_solve), single_level=state.single_level,
                         proposed=state.proposed, kkt_residuals_without=state.kkt_residuals_without,
+                        selected=state.selected,
                         test=state.test, stage_times_s=state.stage_times_s)
     result.fit_time_s = time.perf_counter() - started
     return result

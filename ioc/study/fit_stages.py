@@ -1,7 +1,7 @@
 """`ioc fit` as a sequence of named stages, each reading and writing named fields of one FitState.
 
 paper_solve -> reconstruction -> proposal -> single_level -> search -> final_solves -> choice ->
-transfer. A stage runs when its `runs` test on the options holds; its wall time goes to the
+selection -> transfer. A stage runs when its `runs` test on the options holds; its wall time goes to the
 summary's stage_times_s under its name. A new estimator or basis is one more Stage in STAGES.
 """
 
@@ -45,7 +45,8 @@ class FitState:
     reconstruction: Reconstruction | None = None
     kkt: KKTResidualIOC | None = None
     proposed: tuple[str, ...] = ()  # the library criteria the KKT fit proposes (all without a KKT fit)
-    kkt_residuals_without: dict = field(default_factory=dict)
+    kkt_residuals_without: dict = field(default_factory=dict)  # and "selected": the six with `selected` alone
+    selected: tuple[str, ...] = ()  # the library criteria the chosen weights keep (ioc.study.criteria.selected)
     single_level: SingleLevelIOC | None = None
     bilevel: BilevelIOC | None = None
     weights: Weights | None = None  # the latest stage's weights
@@ -192,6 +193,15 @@ def choice(state: FitState) -> None:
     state.weights = state.candidates[state.chosen][0]
 
 
+def selection(state: FitState) -> None:
+    """The library criteria the chosen weights keep, and the KKT fit's residual with the six and those alone."""
+    from ioc.study.criteria import kept_criteria, kkt_residual_dropping
+
+    state.selected = kept_criteria(state.weights, state.library)
+    dropped = tuple(n for n in state.library if n not in state.selected)
+    state.kkt_residuals_without["selected"] = kkt_residual_dropping(state.kkt, dropped)
+
+
 def transfer(state: FitState) -> None:
     """The chosen weights predicting the held-out trial (its own plan): RMSE fitted vs paper."""
     from ioc.simulation.simulate import build_simulation, cached_solves
@@ -216,6 +226,8 @@ STAGES = (
     Stage("search", search, ("demonstration", "paper_start"), ("bilevel", "weights"), _searched),
     Stage("final_solves", final_solves, ("weights", "simulation"), ("to_solve", "candidates")),
     Stage("choice", choice, ("candidates", "demonstration"), ("losses", "chosen", "weights")),
+    Stage("selection", selection, ("kkt", "weights"), ("selected", "kkt_residuals_without"),
+          lambda s: s.kkt is not None and bool(s.library)),
     Stage("transfer", transfer, ("weights",), ("test",), lambda s: bool(s.test_trial)),
 )
 

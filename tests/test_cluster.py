@@ -99,6 +99,27 @@ def test_a_trial_that_fails_is_reported_and_the_others_go_on(tmp_path, monkeypat
     assert [s["subject"] for s in failed] == ["s02"] and "damaged" in failed[0]["error"]
 
 
+def _dies_on_s02(subject: str) -> dict:
+    if subject == "s02":
+        os._exit(1)  # as a worker the kernel kills for its memory, or a crash in a solver, leaves
+    return {"subject": subject}
+
+
+def test_a_task_that_kills_its_workers_is_its_row_and_the_others_go_on() -> None:
+    import dask
+
+    from ioc.errors import IocError
+
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):  # one death is the last
+        rows = map_tasks(_dies_on_s02, [("s01",), ("s02",), ("s03",)], workers=2,
+                         on_killed=lambda task, why: {"subject": task[0], "error": why})
+        assert [r["subject"] for r in rows] == ["s01", "s02", "s03"]
+        assert "error" not in rows[0] and "error" not in rows[2]
+        assert rows[1]["error"].startswith("s02: every Dask worker that ran it died")
+        with pytest.raises(IocError, match="s02: every Dask worker that ran it died .* run it alone"):
+            map_tasks(_dies_on_s02, [("s02",)], workers=1)
+
+
 def test_an_unreachable_scheduler_is_a_clear_error() -> None:
     res = subprocess.run([sys.executable, "-m", "ioc", "reference", "--cohort", "paper9",
                           "--scheduler", "tcp://127.0.0.1:9"], capture_output=True, text=True, timeout=120)

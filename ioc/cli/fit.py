@@ -61,6 +61,11 @@ def _print_fit(summary: dict) -> None:
     if summary.get("kkt_residual") is not None:
         lines.append(f"  KKT relative residual {summary['kkt_residual']:.3g}; weights at their bound: "
                      f"{', '.join(summary['kkt_at_bound']) or 'none'}")
+    without = summary.get("kkt_residuals_without") or {}
+    if "selected" in without:
+        lines.append(f"  KKT relative residual with the six and the selected criteria "
+                     f"({', '.join(summary['kkt_selected']) or 'none'}) {without['selected']:.3g}; "
+                     f"the six alone {without['library']:.3g}")
     if "test_trial" in summary:
         lines.append(f"  {summary['test_trial']} trial (never seen by the fit): RMSE fitted "
                      f"{summary['rmse_deg_test_fitted']:.1f} deg, paper {summary['rmse_deg_test_paper']:.1f} deg")
@@ -101,8 +106,12 @@ def fit_cohort(subjects: list[str], trial: str, options, test_trial: str | None,
     where = scheduler or f"{workers} local processes"
     basis = f", criteria {options.criteria}" if options.criteria != "paper" else ""
     print(f"fitting {len(subjects)} subjects ({trial} trials{basis}) on {where}...", file=sys.stderr)
-    summaries = map_subjects(_fit_one, subjects, workers, scheduler, trial=trial, options=asdict(options),
-                             test_trial=test_trial)
+    def killed(task: tuple[str, ...], why: str) -> dict:
+        return {"subject": task[0], "trial": trial, "converged": False,
+                "error": f"{why}: ioc fit --subject {task[0]} with the same options"}
+
+    summaries = map_subjects(_fit_one, subjects, workers, scheduler, on_killed=killed, trial=trial,
+                             options=asdict(options), test_trial=test_trial)
     for s in summaries:
         if not s["converged"]:
             print(f"{s['subject']}: {s.get('error') or s['reason']}", file=sys.stderr)

@@ -1,7 +1,8 @@
 """Per-subject work as Dask distributed tasks: on a cluster given by its address, or a local one.
 
 One task per subject (and trial); the scheduler reruns a task whose worker dies (on another
-worker, from its start: a task is a pure function of its inputs, so the result is the same).
+worker, from its start: a task is a pure function of its inputs, so the result is the same), and
+reports one whose workers all die (`map_tasks`'s on_killed) instead of losing the others' results.
 Results are returned in subject order whatever the order they finish in. Each task caches its own
 result as it finishes (`ioc.storage.cache`), so a rerun after an interruption computes only what
 is missing.
@@ -60,15 +61,20 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[obje
 
 
 def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: int = 2,
-              scheduler: str | None = None, **kwargs) -> list[dict]:
-    """func(*task, **kwargs) for every task (e.g. (subject,) or (subject, trial)) on Dask, in task order."""
+              scheduler: str | None = None, on_killed: Callable[[tuple[str, ...], str], dict] | None = None,
+              **kwargs) -> list[dict]:
+    """func(*task, **kwargs) for every task (e.g. (subject,) or (subject, trial)) on Dask, in task order.
+
+    A task whose workers all died while running it (Dask's KilledWorker: out of memory, or a crash)
+    is on_killed(task, why)'s row, the others going on; without on_killed, an IocError that names it.
+    """
     # Ctrl-C is caught from before the first progress bar: a user (or a test) answering the bar
     # may not land in a window where Python's own KeyboardInterrupt can be swallowed.
     with dask_client(workers, scheduler) as client, interrupt_flag() as stop:
         progress_bar(0, len(tasks), "")
         interrupted = False
         try:
-            results = _gather(client, func, tasks, kwargs, stop)
+            results = _gather(client, func, tasks, kwargs, stop, on_killed)
         except KeyboardInterrupt:
             interrupted = True
         # Raised outside the handler, so that no traceback keeps _gather's futures alive: freed after
@@ -97,12 +103,13 @@ def interrupt_flag() -> Iterator[threading.Event]:
 
 
 def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwargs: dict,
-            stop: threading.Event) -> dict:
+            stop: threading.Event, on_killed: Callable[[tuple[str, ...], str], dict] | None = None) -> dict:
     """Submit every task and collect the results as they finish, with a progress bar; `stop` (Ctrl-C) cancels the rest.
 
     The loop reads `stop` between short waits.
     """
     from distributed import wait
+    from distributed.scheduler import KilledWorker
 
     results: dict[tuple[str, ...], dict] = {}
     futures: dict = {}
@@ -121,8 +128,16 @@ def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwa
             if stop.is_set():
                 raise KeyboardInterrupt
             for future in done:
-                results[futures[future]] = future.result()
-                progress_bar(len(results), len(tasks), " ".join(futures[future]))
+                task = futures[future]
+                try:
+                    results[task] = future.result()
+                except KilledWorker:
+                    why = (f"{' '.join(task)}: every Dask worker that ran it died (a worker dies when it outgrows "
+                           "its memory limit or its process crashes); run it alone to see why")
+                    if on_killed is None:
+                        raise IocError(why) from None
+                    results[task] = on_killed(task, why)
+                progress_bar(len(results), len(tasks), " ".join(task))
     except BaseException:
         client.cancel(list(futures))  # Ctrl-C or a failed task: the rest would only delay the exit
         raise
@@ -130,6 +145,7 @@ def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwa
 
 
 def map_subjects(func: Callable[..., dict], subject_ids: list[str], workers: int = 2,
-                 scheduler: str | None = None, **kwargs) -> list[dict]:
+                 scheduler: str | None = None, on_killed: Callable[[tuple[str, ...], str], dict] | None = None,
+                 **kwargs) -> list[dict]:
     """func(subject_id, **kwargs) for every subject (map_tasks of one-subject tasks), in subject order."""
-    return map_tasks(func, [(s,) for s in subject_ids], workers, scheduler, **kwargs)
+    return map_tasks(func, [(s,) for s in subject_ids], workers, scheduler, on_killed, **kwargs)

@@ -27,7 +27,8 @@ def _cmd_criteria(args: argparse.Namespace) -> int:
     tasks = loso_tasks(fits, assessed)
     print(f"leave one subject out: {len(tasks)} forward solves (the others' weights, and without "
           f"{', '.join(assessed[:3]) or 'no criterion'} in turn)...", file=sys.stderr)
-    loso = map_tasks(loso_prediction, tasks, args.workers, args.scheduler)
+    # A task's third part is its weights as JSON: the bar names the subject and the variant.
+    loso = map_tasks(loso_prediction, tasks, args.workers, args.scheduler, label=lambda task: " ".join(task[:2]))
     table, stats = criteria_table(fits, loso, assessed)
     stats.update(cohort=" ".join(subjects) if args.subjects else args.cohort, failed=failed, code=code_version())
     if args.json:

@@ -193,7 +193,10 @@ class KKTResidualIOC:
         start = (PhaseWeights.uniform(self.start, st.phases) if isinstance(self.start, CostWeights)
                  and self.weights_per == "phase" else self.start)
         w0 = np.array([start.for_phase(n.split("/")[0]).as_dict().get(_term(n), 1.0) for n in names])
-        red = _reduce(st, G, w0, self.barriers == "multipliers")
+        key = (self.weights_per, self.barriers, w0.tobytes())
+        if key not in st.reductions:
+            st.reductions[key] = _reduce(st, G, w0, self.barriers == "multipliers")
+        red = st.reductions[key]
         held = {i for i, n in enumerate(names) if _term(n) not in free or _term(n) == self.normalise}
         # A term with no item on a phase's knots has nothing to be fitted from there.
         inactive = [i for i in range(len(names)) if i not in held and not np.any(G[:, i])]

@@ -9,7 +9,7 @@ physical terms, B the costates' blocks.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
@@ -54,6 +54,9 @@ class Stationarity:
     phase: np.ndarray  # (rows,): index in `phases` of each row's knot
     phases: tuple[str, ...]  # the plan's contact phases in cycle order
     names: tuple[str, ...] = COST_NAMES  # the basis: G's columns
+    # The KKT fit's eliminations of the costates (ioc.estimators.kkt), by how they were made: refits
+    # on the same conditions with other free weights share them (the elimination is 70 % of a fit).
+    reductions: dict = field(default_factory=dict, repr=False, compare=False)
 
     def scaled(self, factor: float) -> Stationarity:
         """The same conditions multiplied by a constant (they have the same solutions)."""

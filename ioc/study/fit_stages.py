@@ -141,9 +141,12 @@ def search(state: FitState) -> None:
     # Free: the basis but the torque weight (BilevelIOC's default), the whole library with it: an outer
     # iteration costs one solve whatever their number (outer "sensitivity"), and the KKT fit, which
     # proposes where they start, sets most of them apart from 0 on no MoCap gait (s07: none).
+    # The result's full solve waits for the final solves' pool, beside the start's, unless the search
+    # solves its identifiability (outers other than "sensitivity"), where it runs beside those.
+    final = None if o.outer == "sensitivity" else o.final_iterations
     state.bilevel = BilevelIOC(start=first, extra_starts=extra, max_solves=o.max_solves,
                                max_iterations=o.inner_iterations, outer=o.outer, warm_start=o.warm_start,
-                               final_iterations=o.final_iterations, nthreads=state.nthreads,
+                               final_iterations=final, nthreads=state.nthreads,
                                workers=state.workers, progress=state.progress,
                                sensitivity_hessian=o.sensitivity_hessian, phase_search=o.phase_search)
     # Solves start from the MoCap reconstructed on the model's dynamics; the loss is against the MoCap.
@@ -166,7 +169,8 @@ def final_solves(state: FitState) -> None:
     state.to_solve = {"fitted": state.weights}
     if bilevel is not None and bilevel.start_weights_ not in (state.weights, state.paper_start):
         state.to_solve["start"] = bilevel.start_weights_
-    solved = {"fitted": bilevel.final_solution_} if bilevel is not None else {}  # solved beside its identifiability
+    # Solved beside the search's identifiability solves when it had some; else here, beside the start.
+    solved = {"fitted": bilevel.final_solution_} if bilevel is not None and bilevel.final_solution_ is not None else {}
     unsolved = [name for name in state.to_solve if name not in solved]
     if unsolved:  # no pool (its solver, its workers) for nothing to solve
         with SolverPool(state.simulation.problem, state.workers, state.options.final_iterations,

@@ -62,8 +62,9 @@ def dask_client(workers: int = 2, scheduler: str | None = None) -> Iterator[obje
 
 def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: int = 2,
               scheduler: str | None = None, on_killed: Callable[[tuple[str, ...], str], dict] | None = None,
-              **kwargs) -> list[dict]:
-    """func(*task, **kwargs) for every task (e.g. (subject,) or (subject, trial)) on Dask, in task order.
+              label: Callable[[tuple[str, ...]], str] = " ".join, **kwargs) -> list[dict]:
+    """func(*task, **kwargs) for every task (e.g. (subject,) or (subject, trial)) on Dask, in task order;
+    the progress bar names each task finished by label(task).
 
     A task whose workers all died while running it (Dask's KilledWorker: out of memory, or a crash)
     is on_killed(task, why)'s row, the others going on; without on_killed, an IocError that names it.
@@ -74,7 +75,7 @@ def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: 
         progress_bar(0, len(tasks), "")
         interrupted = False
         try:
-            results = _gather(client, func, tasks, kwargs, stop, on_killed)
+            results = _gather(client, func, tasks, kwargs, stop, on_killed, label)
         except KeyboardInterrupt:
             interrupted = True
         # Raised outside the handler, so that no traceback keeps _gather's futures alive: freed after
@@ -103,7 +104,8 @@ def interrupt_flag() -> Iterator[threading.Event]:
 
 
 def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwargs: dict,
-            stop: threading.Event, on_killed: Callable[[tuple[str, ...], str], dict] | None = None) -> dict:
+            stop: threading.Event, on_killed: Callable[[tuple[str, ...], str], dict] | None = None,
+            label: Callable[[tuple[str, ...]], str] = " ".join) -> dict:
     """Submit every task and collect the results as they finish, with a progress bar; `stop` (Ctrl-C) cancels the rest.
 
     The loop reads `stop` between short waits.
@@ -137,7 +139,7 @@ def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwa
                     if on_killed is None:
                         raise IocError(why) from None
                     results[task] = on_killed(task, why)
-                progress_bar(len(results), len(tasks), " ".join(task))
+                progress_bar(len(results), len(tasks), label(task))
     except BaseException:
         client.cancel(list(futures))  # Ctrl-C or a failed task: the rest would only delay the exit
         raise

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -86,6 +87,44 @@ def test_a_budget_too_small_writes_nothing_and_says_so(tmp_path) -> None:
     assert _cached_fits() == cached
 
 
+def test_a_fit_in_a_log_names_each_stage_and_quiet_prints_the_result_only() -> None:
+    short = ("fit", "--subject", "s02", "--max-solves", "4", "--inner-iterations", "3", "--max-iterations", "3",
+             "--no-ipopt-finish")
+    logged = _ioc(*short, timeout=600)
+    assert logged.returncode == 3, logged.stderr  # a 3-iteration budget does not converge
+    lines = [line.strip() for line in logged.stderr.splitlines()]
+    stages = [line for line in lines if line.startswith("s02: ")]
+    assert stages[:5] == ["s02: solving the gait with the paper's weights...",
+                          "s02: reconstructing the reference's dynamics...", "s02: KKT fit...",
+                          "s02: bilevel search...", "s02: final solves with the full iteration budget..."]
+    quiet = _ioc(*short, "--quiet", timeout=600)
+    assert quiet.returncode == 3 and quiet.stderr == ""
+    # The same result (but its last line, the wall time).
+    assert quiet.stdout.splitlines()[:-1] == logged.stdout.splitlines()[:-1]
+    assert "RMSE of the 12 Table I rotations" in quiet.stdout
+
+
+def test_a_long_step_reports_at_least_every_heartbeat() -> None:
+    import io
+    import time
+
+    from ioc.study.progress import reported
+
+    stream, solves = io.StringIO(), []
+    with reported("s02: bilevel search", lambda: f"{len(solves)} solves", every_s=0.05, stream=stream):
+        for _ in range(6):
+            time.sleep(0.05)
+            solves.append(1)
+    lines = stream.getvalue().splitlines()
+    assert lines[0] == "  s02: bilevel search..."
+    beats = lines[1:]
+    assert len(beats) >= 3 and all(re.fullmatch(r"  s02: bilevel search, \d solves, \d+ s", b) for b in beats)
+    quiet = io.StringIO()
+    with reported("s02: KKT fit", enabled=False, stream=quiet):
+        time.sleep(0.06)
+    assert quiet.getvalue() == ""
+
+
 @pytest.mark.parametrize("method, weights_per", [("both", "cycle"), ("both", "phase"), ("single-level", "cycle")])
 def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weights_per) -> None:
     """What `ioc fit --out` writes, from a real (if short) fit: every file, the history's RMSEs, the weights."""
@@ -127,8 +166,8 @@ def test_the_fit_files_hold_what_the_summary_says(tmp_path, capsys, method, weig
     written = write_fit_outputs(fit, summary, tmp_path / "fit")
     searched = "single_level" if method == "single-level" else "bilevel"
     assert sorted(p.name for p in written) == sorted(["angles.csv", "angles_reference_paper_fitted.png",
-                                                      f"{searched}_history.csv", "fit.json", "table_i.csv",
-                                                      "weights.json", "weights.png"])
+                                                      f"{searched}_history.csv", "fit.json", "gait.html",
+                                                      "table_i.csv", "weights.json", "weights.png"])
     weights = json.loads((tmp_path / "fit" / "weights.json").read_text())
     assert weights["weights"] == summary["weights"] and weights["subject"] == "s02"
     history = pd.read_csv(tmp_path / "fit" / f"{searched}_history.csv")

@@ -56,6 +56,24 @@ def test_model_has_our_masses_centres_and_markers(exported) -> None:
     assert found["marker_error_m"] < 1e-4
 
 
+def test_every_body_carries_its_meshes_and_their_files_are_there(exported) -> None:
+    from forward.human_model import SEGMENT_JOINT
+    from ioc.outputs.opensim import GEOMETRY_DIR
+    from ioc.study.opensim_check import geometry_files
+
+    found = call(geometry_files, exported["folder"])
+    assert set(found) == set(SEGMENT_JOINT)
+    assert all(files for files in found.values()), found
+    for body, files in found.items():
+        for name in files:
+            path = exported["folder"] / GEOMETRY_DIR / name
+            assert path.is_file(), (body, name)
+            triangles = int.from_bytes(path.read_bytes()[80:84], "little")
+            assert triangles > 20 and path.stat().st_size == 84 + 50 * triangles, (body, name)
+    assert sorted(p.name for p in (exported["folder"] / GEOMETRY_DIR).iterdir()) == \
+        sorted(n for files in found.values() for n in files)
+
+
 def test_opensim_ik_reproduces_our_ik(exported) -> None:
     from ioc.study.opensim_check import ik_agreement
 

@@ -135,8 +135,10 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         from ioc.study.fit import fit_subject
 
         subject = get_subject(args.subject).id
-        print(f"fitting {subject} ({args.trial} trial), method {args.method}...", file=sys.stderr)
-        fit = fit_subject(subject, args.trial, options, args.test_trial, progress=not args.json, workers=args.workers)
+        quiet = args.json or args.quiet
+        if not quiet:
+            print(f"fitting {subject} ({args.trial} trial), method {args.method}...", file=sys.stderr)
+        fit = fit_subject(subject, args.trial, options, args.test_trial, progress=not quiet, workers=args.workers)
         summary = fit.summary()
         print_json(summary) if args.json else _print_fit(summary)
         if args.out and summary["converged"]:
@@ -221,6 +223,7 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     add_cluster_arguments(p, workers=False)
     p.add_argument("--out", help="directory for weights.json, tables and figures")
     p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.add_argument("--quiet", action="store_true", help="print the result only, no progress (one subject)")
     p.set_defaults(func=_cmd_fit)
 
 

@@ -21,6 +21,7 @@ from ioc.cli.dev import add_dev
 from ioc.cli.export import add_export
 from ioc.cli.fit import add_fit
 from ioc.cli.simulate import add_report, add_simulate
+from ioc.cli.view import add_view
 from ioc.cli.study_data import select_data
 from ioc.errors import IocError
 from ioc.mocap.subjects import STUDY_ENV
@@ -64,7 +65,8 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {package_version() or 'unknown (not installed)'}")
     subparsers = parser.add_subparsers(dest="command", metavar="<command>", required=True)
-    for add in (add_subjects, add_reference, add_simulate, add_report, add_fit, add_criteria, add_export, add_dev):
+    for add in (add_subjects, add_reference, add_simulate, add_report, add_view, add_fit, add_criteria, add_export,
+                add_dev):
         add(subparsers)
     return parser
 

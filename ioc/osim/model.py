@@ -232,3 +232,31 @@ def build_osim_model(model: pin.Model, markers: dict[str, dict], name: str):
     _set_ranges(out, ranges, unclamped=(*(name for name, _ in PELVIS_ROTATIONS), *PELVIS_TRANSLATIONS))
     out.finalizeConnections()
     return out
+
+
+def attach_meshes(out, model: pin.Model, meshes: list, geometry_dir) -> None:
+    """Each segment's meshes (`forward.human_visuals`) written as STL into geometry_dir and attached to its body.
+
+    OpenSim finds a mesh file in the Geometry folder beside the model. A segment without a mesh
+    (the toes of a model that has them: the foot's mesh covers them) gets a small sphere.
+    """
+    from pathlib import Path
+
+    from forward.human_visuals import write_stl
+
+    osim = require_opensim()
+    geometry_dir = Path(geometry_dir)
+    geometry_dir.mkdir(exist_ok=True)
+    bodies = out.updBodySet()
+    # Attaching loads the mesh, which an unsaved model looks for in no folder of its own: OpenSim
+    # warns of every file, which the saved model.osim finds beside it.
+    level = osim.Logger.getLevel()
+    osim.Logger.setLevelString("error")
+    try:
+        for mesh in meshes:
+            write_stl(geometry_dir / f"{mesh.name}.stl", mesh)
+            bodies.get(mesh.segment).attachGeometry(osim.Mesh(f"{mesh.name}.stl"))
+        for segment in sorted(set(segment_chains(model)) - {m.segment for m in meshes}):  # a toes segment
+            bodies.get(segment).attachGeometry(osim.Sphere(0.012))
+    finally:
+        osim.Logger.setLevel(level)

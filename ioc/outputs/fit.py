@@ -18,7 +18,10 @@ COLOURS = {"reference": "0.25", "paper": "#c0392b", "fitted": "#1f6fb4"}
 
 
 def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path) -> list[Path]:
-    """weights.json, fit.json, table_i.csv, angles.csv, the search's history (bilevel or single-level) and the figures; all or none."""
+    """weights.json, fit.json, table_i.csv, angles.csv, the search's history (bilevel or single-level), the figures
+    and the 3D view (gait.html); all or none."""
+    from ioc.outputs.viewer import write_gait_view
+
     curves = fit.curves()
 
     def fill(staging: Path) -> None:
@@ -49,6 +52,8 @@ def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path) -> list[Pat
             phase_weights_figure(summary, staging / "weights.png")
         else:
             weights_figure(summary, staging / "weights.png")
+        write_gait_view(staging / "gait.html", fit.simulation.reference, fit.simulation.model, fit.fitted,
+                        f"{fit.subject} {fit.trial}: reference and simulated with the fitted weights")
 
     return write_directory(out_dir, fill)
 

@@ -1,6 +1,6 @@
 """`ioc export --format opensim`: a reference (and a simulated gait) as files OpenSim opens and runs.
 
-The folder holds model.osim, markers.trc and static.trc, ik.mot, grf.mot + external_loads.xml,
+The folder holds model.osim (its bodies' meshes in Geometry/), markers.trc and static.trc, ik.mot, grf.mot + external_loads.xml,
 id.sto, events.csv, subject.json, and ik_setup.xml / id_setup.xml that run OpenSim's own IK and
 ID on them; for a solved gait, the SIMULATION_FILES too. These writers use OpenSim's API, so they
 run in the OpenSim helper process: `ioc.osim.isolated.call(write_export, ...)`.
@@ -19,11 +19,12 @@ from forward.phase_plan import DEFAULT_CONTACTS
 from ioc.mocap.reference import Reference
 from ioc.osim import to_opensim
 from ioc.osim.files import write_table, write_trc
-from ioc.osim.model import (PELVIS_TRANSLATIONS, build_osim_model, coordinate_names, coordinate_values,
+from ioc.osim.model import (PELVIS_TRANSLATIONS, attach_meshes, build_osim_model, coordinate_names, coordinate_values,
                              joint_coordinates)
 from ioc.osim.tools import ground_force_prefix, write_external_loads, write_id_setup, write_ik_setup
 
-FILES = ("model.osim", "markers.trc", "static.trc", "ik.mot", "grf.mot", "external_loads.xml", "id.sto",
+GEOMETRY_DIR = "Geometry"  # the bodies' meshes (STL, metres, scaled to the subject), where OpenSim looks for them
+FILES = ("model.osim", GEOMETRY_DIR, "markers.trc", "static.trc", "ik.mot", "grf.mot", "external_loads.xml", "id.sto",
          "events.csv", "subject.json", "ik_setup.xml", "id_setup.xml")
 FEET = ("right", "left")
 
@@ -130,7 +131,11 @@ def write_reference_files(ref: Reference, folder: Path, units: str = "mm", model
     q, tau = ref.q, ref.tau
     if has_toes(model):  # the toes: unobserved by the markers, held at zero like our IK holds them
         q, tau = lift_configuration(model, ref.q), lift_tangent(model, ref.tau)
-    build_osim_model(model, sm.markers, f"{ref.subject}_{ref.trial}").printToXML(str(folder / "model.osim"))
+    from forward.human_visuals import segment_meshes
+
+    osim_model = build_osim_model(model, sm.markers, f"{ref.subject}_{ref.trial}")
+    attach_meshes(osim_model, model, segment_meshes(sm.parameters), folder / GEOMETRY_DIR)
+    osim_model.printToXML(str(folder / "model.osim"))
     write_trc(folder / "markers.trc", ref.time_s, ref.rate_hz, reference_markers(ref), units)
     static = static_trial(ref)
     write_trc(folder / "static.trc", static.time_s, static.rate_hz, static.markers, units)

@@ -17,12 +17,15 @@ SIM_COLOUR, REF_COLOUR = "#1f6fb4", "0.25"
 
 
 def write_simulation_outputs(sim, solution: Solution, report: dict, out_dir: Path) -> list[Path]:
-    """trajectory.csv, torques.csv, grf.csv, table_i.csv and the figures; all files or none."""
+    """trajectory.csv, torques.csv, grf.csv, table_i.csv, the figures and the 3D view (gait.html); all files or none."""
+    from ioc.outputs.viewer import write_gait_view
 
     def fill(staging: Path) -> None:
         for name, table in simulation_tables(sim, solution, report).items():
             table.to_csv(staging / name, index=False, float_format=FLOAT_FORMAT)
         _figures(sim, solution, staging)
+        write_gait_view(staging / "gait.html", sim.reference, sim.model, solution,
+                        f"{report['subject']} {report['trial']}: reference and simulated ({report['weights_name']} weights)")
 
     return write_directory(out_dir, fill)
 

@@ -7,6 +7,7 @@ summary's stage_times_s under its name. A new estimator or basis is one more Sta
 
 from __future__ import annotations
 
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -236,8 +237,37 @@ STAGES = (
 )
 
 
+# What each stage is called in the fit's progress lines.
+STAGE_LABELS = {
+    "paper_solve": "solving the gait with the paper's weights",
+    "reconstruction": "reconstructing the reference's dynamics",
+    "proposal": "KKT fit",
+    "single_level": "single-level search",
+    "search": "bilevel search",
+    "final_solves": "final solves with the full iteration budget",
+    "choice": "choosing among the candidates",
+    "selection": "KKT residual with the selected criteria",
+    "transfer": "predicting the held-out trial",
+}
+
+
+def _search_status(state: FitState) -> str:
+    """The bilevel search's solves so far and its best loss (read while it runs)."""
+    history = list(state.bilevel.history_) if state.bilevel is not None else []
+    if not history:
+        return ""
+    return f"{len(history)}/{state.options.max_solves} solves, loss {min(e.loss for e in history):.2f} deg"
+
+
 def run_stages(state: FitState, stages: tuple[Stage, ...] = STAGES) -> FitState:
-    """Run each stage whose test holds, in order, timing each; a stage whose inputs no stage wrote is refused."""
+    """Run each stage whose test holds, in order, timing each; a stage whose inputs no stage wrote is refused.
+
+    With `state.progress`, each stage prints a line as it starts and, when stderr is not a
+    terminal (a log file), one at least every 30 s while it runs.
+    """
+    from ioc.study.progress import reported
+
+    beat = not sys.stderr.isatty()
     for stage in stages:
         if not stage.runs(state):
             continue
@@ -245,6 +275,9 @@ def run_stages(state: FitState, stages: tuple[Stage, ...] = STAGES) -> FitState:
         if missing:
             raise RuntimeError(f"fit stage {stage.name!r} reads {', '.join(missing)}, which no stage before it wrote")
         started = time.perf_counter()
-        stage.run(state)
+        status = (lambda: _search_status(state)) if stage.name == "search" else None
+        with reported(f"{state.subject}: {STAGE_LABELS.get(stage.name, stage.name)}", status,
+                      enabled=state.progress, heartbeat=beat):
+            stage.run(state)
         state.stage_times_s[stage.name] = time.perf_counter() - started
     return state

@@ -149,3 +149,18 @@ def simulation_agreement(folder: Path) -> dict:
             "peak_total_vertical_force_n": float(vertical.sum(axis=0).max()), "bodies": bodies.getSize(),
             "coordinates": [opensim_model.getCoordinateSet().get(i).getName()
                             for i in range(opensim_model.getNumCoordinates())]}
+
+
+def geometry_files(folder: Path) -> dict[str, list[str]]:
+    """Per body of model.osim, as OpenSim reads it: its attached geometry (a mesh by its file, else its kind)."""
+    osim = require_opensim()
+    opensim_model = osim.Model(str(folder / "model.osim"))
+    opensim_model.initSystem()
+    bodies = opensim_model.getBodySet()
+    out = {}
+    for i in range(bodies.getSize()):
+        body = bodies.get(i)
+        geometry = [body.get_attached_geometry(k) for k in range(body.getPropertyByName("attached_geometry").size())]
+        out[body.getName()] = [osim.Mesh.safeDownCast(g).get_mesh_file() if osim.Mesh.safeDownCast(g)
+                               else g.getConcreteClassName() for g in geometry]
+    return out

@@ -55,6 +55,19 @@ def joint_angle_map() -> dict[str, tuple[str, float]]:
     return out
 
 
+def moment_names(model: pin.Model) -> dict[str, tuple[str, float]]:
+    """Each 1-DoF joint -> (its moment's name, sign): `hip_r_flexion_moment` where the joint is a named angle's
+    (the sign makes a positive moment turn the angle positive, as the angle's own sign), else `<joint>_moment`."""
+    by_joint = {joint: (name, sign) for name, (joint, sign) in joint_angle_map().items()}
+    out = {}
+    for j in range(2, model.njoints):
+        if model.nvs[j] != 1:
+            continue
+        angle, sign = by_joint.get(model.names[j], (model.names[j], 1.0))
+        out[model.names[j]] = (f"{angle}_moment", sign)
+    return out
+
+
 def angle_names() -> list[str]:
     """All angle names, Table I's first, then pelvis, trunk and upper limbs."""
     rest = [n for n in joint_angle_map() if n not in TABLE_I]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -33,6 +33,8 @@ class Solution:
     nq: int
     reason: str = ""  # why it did not converge, when it did not
     finish: str = ""  # what converged it after FDDP stopped short (`forward.ipopt_finish`); empty: FDDP itself
+    # Read from a cache: when the solve was written there (its solve_time_s is that solve's); empty: solved now.
+    cached_at: str = field(default="", compare=False)
 
     def mask(self, *kinds: str) -> np.ndarray:
         """Knots of the given kinds ("running", "impulse", "terminal")."""

@@ -39,8 +39,12 @@ def exported(request, tmp_path_factory: pytest.TempPathFactory) -> dict:
 
 def test_exported_files_are_all_there(exported) -> None:
     from ioc.outputs.opensim import FILES
+    from ioc.provenance import RUN_FILE
 
-    assert sorted(p.name for p in exported["folder"].iterdir()) == sorted(FILES)
+    assert sorted(p.name for p in exported["folder"].iterdir()) == sorted((*FILES, RUN_FILE))
+    run = json.loads((exported["folder"] / RUN_FILE).read_text())
+    assert run["command"] == f"ioc export --subject {exported['subject']} --out {exported['folder']}"
+    assert run["options"]["subject"] == exported["subject"] and run["code"].startswith("gait-ioc")
     subject = json.loads((exported["folder"] / "subject.json").read_text())
     assert subject["subject"] == exported["subject"] and subject["mass_kg"] == exported["ref"].body_mass_kg
 

@@ -65,21 +65,22 @@ def test_figures_are_pngs(written: tuple[Path, list[Path]]) -> None:
 def test_angles_one_row_per_frame_from_zero(ref: Reference, written) -> None:
     table = _read(written, "angles.csv")
     names = [n for n in angle_names() if n in ref.angles_deg]
-    assert list(table.columns) == ["time_s", *names]
+    assert list(table.columns) == ["time_s", *(f"{n}_deg" for n in names)]
     assert set(names) == set(ref.angles_deg)
     assert len(table) == len(ref.time_s)
     assert table["time_s"].iloc[0] == 0.0
     np.testing.assert_allclose(np.diff(table["time_s"]), 1.0 / ref.rate_hz, atol=1e-6)
     for name in names:
-        np.testing.assert_allclose(table[name], ref.angles_deg[name], rtol=RTOL, atol=1e-4)
+        np.testing.assert_allclose(table[f"{name}_deg"], ref.angles_deg[name], rtol=RTOL, atol=1e-4)
 
 
 def test_marker_errors_in_mm(ref: Reference, written) -> None:
     table = _read(written, "markers_error.csv")
-    assert list(table.columns) == ["time_s", "rms_mm", "max_mm", "worst_marker", *ref.marker_names]
+    per_marker = [f"{n}_mm" for n in ref.marker_names]
+    assert list(table.columns) == ["time_s", "rms_mm", "max_mm", "worst_marker", *per_marker]
     assert len(table) == len(ref.time_s)
     err_mm = ref.marker_errors_m * 1e3
-    np.testing.assert_allclose(table[ref.marker_names], err_mm, rtol=RTOL, atol=1e-4)
+    np.testing.assert_allclose(table[per_marker], err_mm, rtol=RTOL, atol=1e-4)
     np.testing.assert_allclose(table["max_mm"], np.nanmax(err_mm, axis=1), rtol=RTOL)
     summary = ref.summary()
     assert np.median(table["rms_mm"]) == pytest.approx(summary["marker_rms_mm"]["median"], rel=RTOL)
@@ -106,21 +107,27 @@ def test_phases_cover_the_cycle_contiguously(ref: Reference, written) -> None:
         np.testing.assert_allclose([row.com_x_m, row.com_y_m, row.com_z_m], phase["com_m"], rtol=RTOL)
 
 
-def test_torques_per_kg_by_model_joint(ref: Reference, written) -> None:
+def test_torques_per_kg_by_clinical_moment(ref: Reference, written) -> None:
+    from forward.angles import joint_angle_map
+
     table = _read(written, "torques.csv")
     model = ref.model()
     joints = [model.names[j] for j in range(2, model.njoints)]
+    named = {joint: (angle, sign) for angle, (joint, sign) in joint_angle_map().items()}
+    moments = [f"{named.get(j, (j, 1))[0]}_moment_nm_per_kg" for j in joints]
+    assert "hip_r_flexion_moment_nm_per_kg" in moments and "middle_cervical_Z_moment_nm_per_kg" in moments
     residuals = [f"residual_f{a}_n" for a in "xyz"] + [f"residual_m{a}_nm" for a in "xyz"]
-    assert list(table.columns) == ["time_s", "in_cycle", "all_measured", *joints, *residuals]
+    assert list(table.columns) == ["time_s", "in_cycle", "all_measured", *moments, *residuals]
     assert len(table) == len(ref.time_s)
-    for j, name in zip(range(2, model.njoints), joints):
-        np.testing.assert_allclose(table[name], ref.tau[:, model.idx_vs[j]] / ref.body_mass_kg,
+    for j, joint, name in zip(range(2, model.njoints), joints, moments):
+        sign = named.get(joint, (joint, 1.0))[1]  # eversion's moment flips with the angle's sign
+        np.testing.assert_allclose(table[name], sign * ref.tau[:, model.idx_vs[j]] / ref.body_mass_kg,
                                    rtol=RTOL, atol=ATOL)
     np.testing.assert_array_equal(table["in_cycle"].astype(bool), ref.cycle_mask())
     np.testing.assert_array_equal(table["all_measured"].astype(bool), ref.all_measured)
     np.testing.assert_allclose(table[residuals[:3]], ref.residual_force_n, rtol=RTOL, atol=1e-4)
     np.testing.assert_allclose(table[residuals[3:]], ref.residual_moment_nm, rtol=RTOL, atol=1e-4)
-    lower = [joints[c] for c in lower_limb_columns(model)]
+    lower = [moments[c] for c in lower_limb_columns(model)]
     peak = table.loc[table["in_cycle"] == 1, lower].abs().to_numpy().max()
     assert peak == pytest.approx(ref.summary()["peak_lower_limb_torque_nm_per_kg"], rel=RTOL)
 
@@ -169,10 +176,10 @@ def test_times_from_first_frame_and_marker_gaps(ref: Reference, written, tmp_pat
                                atol=1e-5)
     markers = pd.read_csv(out / "markers_error.csv", keep_default_na=False, na_values=[""])
     gap, left_out = ref.marker_names[3], ref.marker_names[5]
-    assert markers[gap][10:20].isna().all() and markers[gap][[9, 20]].notna().all()
-    assert markers[left_out][30:40].isna().all() and markers[left_out][[29, 40]].notna().all()
+    assert markers[f"{gap}_mm"][10:20].isna().all() and markers[f"{gap}_mm"][[9, 20]].notna().all()
+    assert markers[f"{left_out}_mm"][30:40].isna().all() and markers[f"{left_out}_mm"][[29, 40]].notna().all()
     assert (markers.loc[30:39, "worst_marker"] != left_out).all()
-    assert markers.loc[50, ref.marker_names].isna().all()
+    assert markers.loc[50, [f"{n}_mm" for n in ref.marker_names]].isna().all()
     assert np.isnan(markers["rms_mm"][50]) and np.isnan(markers["max_mm"][50])
     assert pd.isna(markers["worst_marker"][50]) and markers["worst_marker"].drop(50).notna().all()
     line = (out / "markers_error.csv").read_text().splitlines()[51]

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -119,3 +121,17 @@ def test_an_nlp_too_large_for_the_machine_is_refused_with_its_estimate() -> None
     assert "needs about" in res.stderr and "GB are available" in res.stderr and "--dt" in res.stderr
     # Refused before any solve: the session's cache holds what the other tests left, nothing more.
     assert _cached_files() == cached
+
+
+def test_a_cached_solve_says_it_is_cached_and_when(capsys) -> None:
+    from ioc.cli.main import main
+
+    first = main(["simulate", "--subject", "s02"]), capsys.readouterr().out
+    again = main(["simulate", "--subject", "s02"]), capsys.readouterr().out
+    assert first[0] == again[0] == 0
+    # The first run solved or read it; the second reads it and names when it was solved, no later than now.
+    when = re.search(r"read from the cache, solved (\d{4}-\d\d-\d\d \d\d:\d\d) UTC: \d+ FDDP iterations", again[1])
+    assert when, again[1]
+    assert time.strptime(when.group(1), "%Y-%m-%d %H:%M") <= time.gmtime()
+    assert re.sub(r"read from the cache, solved [^:]+:\d\d UTC: ", "", again[1]) == \
+        re.sub(r"read from the cache, solved [^:]+:\d\d UTC: ", "", first[1])

@@ -118,6 +118,8 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     ref = build_reference(args.subject, args.trial, ReferenceOptions(events=args.events),
                           use_cache=not args.no_cache)
     summary = with_contact_plan(ref.summary(), args.contacts)
+    if ref.cached_at:
+        print(f"read from the cache, built {ref.cached_at}", file=sys.stderr)
     if args.json:
         print_json(summary)
     else:

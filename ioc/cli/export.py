@@ -45,8 +45,10 @@ def _cmd_export(args: argparse.Namespace) -> int:
     ref = build_reference(args.subject, args.trial, options)  # errors in the data show here, before any file
     solution = None
     if weights is not None:
+        from ioc.provenance import note_run
         from ioc.simulation.simulate import simulate
 
+        note_run(weights=weights.as_dict())
         at = f"weights {args.weights}" if args.what == "simulation" else "its fitted weights"
         print(f"solving {args.subject}'s gait at {at}...", file=sys.stderr)
         _, solution = simulate(args.subject, args.trial, weights, args.dt, progress=sys.stderr.isatty(),

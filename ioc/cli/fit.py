@@ -11,6 +11,7 @@ from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_arg
                             print_json, write_out)
 from ioc.cli.study_data import add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
+from ioc.provenance import note_run
 from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS, HESSIANS, OUTERS, PHASE_SEARCHES, WEIGHTS_PER
 
 
@@ -112,6 +113,9 @@ def fit_cohort(subjects: list[str], trial: str, options, test_trial: str | None,
 
     summaries = map_subjects(_fit_one, subjects, workers, scheduler, on_killed=killed, trial=trial,
                              options=asdict(options), test_trial=test_trial)
+    cached = [f"{s['subject']} ({s['cached_at']})" for s in summaries if s.get("cached_at")]
+    if cached:
+        print(f"read from the cache, fitted earlier: {', '.join(cached)}", file=sys.stderr)
     for s in summaries:
         if not s["converged"]:
             print(f"{s['subject']}: {s.get('error') or s['reason']}", file=sys.stderr)
@@ -140,6 +144,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
             print(f"fitting {subject} ({args.trial} trial), method {args.method}...", file=sys.stderr)
         fit = fit_subject(subject, args.trial, options, args.test_trial, progress=not quiet, workers=args.workers)
         summary = fit.summary()
+        note_run(weights=summary["weights"], paper_weights=summary["paper_weights"])
         print_json(summary) if args.json else _print_fit(summary)
         if args.out and summary["converged"]:
             from ioc.outputs.fit import write_fit_outputs

@@ -25,7 +25,7 @@ from ioc.cli.view import add_view
 from ioc.cli.study_data import select_data
 from ioc.errors import IocError
 from ioc.mocap.subjects import STUDY_ENV
-from ioc.provenance import package_version
+from ioc.provenance import end_run, package_version, start_run
 
 EPILOG = """\
 exit status:
@@ -73,7 +73,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the `ioc` command line and return its exit status."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    run = start_run(argv, {k: v for k, v in vars(args).items() if k != "func"})
     for name, value in OPENMP_ONE_THREAD.items():  # before any command loads the solvers
         os.environ.setdefault(name, value)
     previous_sigterm = signal.signal(signal.SIGTERM, _interrupt)
@@ -95,6 +97,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 1
     finally:
+        end_run(run)
         signal.signal(signal.SIGTERM, previous_sigterm)
         if previous_study is None:
             os.environ.pop(STUDY_ENV, None)

@@ -9,15 +9,18 @@ from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_arg
                             knot_length_s, print_json, write_out)
 from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
+from ioc.provenance import note_run
 
 
 def _print_simulation(report: dict) -> None:
     """Human-readable digest of `ioc simulate`."""
     status = "converged" if report["converged"] else f"NOT converged ({report['reason']})"
+    # A cached solve's iterations and time are those of the run that cached it, and say so.
+    when = f"read from the cache, solved {report['cached_at']}: " if report.get("cached_at") else ""
     lines = [
         f"{report['subject']} {report['trial']}, weights {report['weights_name']}, contacts {report['contacts']}, "
         f"model {report['model']}: {status}",
-        f"  {report['iterations']} {'IPOPT' if 'ipopt_status' in report else 'FDDP'} iterations in "
+        f"  {when}{report['iterations']} {'IPOPT' if 'ipopt_status' in report else 'FDDP'} iterations in "
         f"{report['solve_time_s']:.1f} s, stop {report['stop']:.2g}, max dynamics gap {report['dynamics_gap_max']:.1e}"
         + (f", IPOPT {report['ipopt_status']}, constraint violation {report['constraint_violation_max']:.1e}"
            if "ipopt_status" in report else ""),
@@ -58,6 +61,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     from ioc.simulation.gait_plan import contact_plan
 
     weights = load_weights(args.weights)
+    note_run(weights=weights.as_dict())
     print(f"simulating {args.subject} ({args.trial} trial) with weights {args.weights} "
           f"({args.backend}, contacts {args.contacts}, model {args.model})...", file=sys.stderr)
     extras = {}
@@ -136,6 +140,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from forward.phase_plan import CONTACT_PLANS
 
     weights = load_weights(args.weights)
+    note_run(weights=weights.as_dict())
     subjects = [get_subject(s).id for s in args.subjects] if args.subjects else [s.id for s in cohort(args.cohort)]
     print(f"simulating {len(subjects)} subjects ({args.trial} trials) with weights "
           f"{args.weights} on {args.workers} processes...", file=sys.stderr)

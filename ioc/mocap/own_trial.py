@@ -91,10 +91,10 @@ def write_trial_study(walk: Path, static: Path, height_m: float, mass_kg: float,
             writer.writerow(row)
 
     try:
-        write_directory(study, fill)
+        write_directory(study, fill, run_file=False)
     except OSError:
         # An unwritable cache costs the reuse of this folder, not the run (the CLI has warned).
         study = Path(tempfile.mkdtemp(prefix=f"ioc-study-{name}-")) / "study"
         atexit.register(shutil.rmtree, study.parent, True)
-        write_directory(study, fill)
+        write_directory(study, fill, run_file=False)
     return study

@@ -10,7 +10,7 @@ import pinocchio as pin
 
 from forward.angles import angles_deg
 from forward.human_model import CONTACT_POINTS
-from ioc.storage.cache import entry_path, read_entry, write_entry
+from ioc.storage.cache import entry_path, read_entry, write_entry, written_at
 from ioc.errors import DataFileError, IocError, UnknownTrialError
 from ioc.mocap.filtering import (
     butter_zero_lag,
@@ -221,6 +221,7 @@ def build_reference(subject_id: str, trial: str = "normal", options: ReferenceOp
     path = entry_path("reference", f"{subject.id}_{trial}_{key[:20]}.npz")
     cached = read_entry(path, load_reference) if use_cache else None
     if cached is not None:
+        cached.cached_at = written_at(path)
         return cached
     ref = compute_reference(subject, trial, options, progress=progress)
     write_entry(path, lambda p: save_reference(ref, p))

@@ -68,6 +68,8 @@ class Reference:
     ik_ms_per_frame: float
     absent_markers: list[str] = field(default_factory=list)
     plate_delay_s: float = 0.0  # how long the force plates lagged the markers (undone)
+    # Read from the cache: when it was written there (UTC); empty: built now. Not saved, not compared.
+    cached_at: str = field(default="", compare=False)
     # Building the model loads the URDF (~1 s): summaries, tables and figures share one.
     _model: object = field(default=None, init=False, repr=False, compare=False)
 

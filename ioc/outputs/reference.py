@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from forward.angles import angle_names, joint_angle_map
+from forward.angles import angle_names, moment_names
 from forward.phase_plan import DEFAULT_CONTACTS, contacts_of_phase
 from ioc.storage.atomic import write_directory
 from ioc.mocap.reference import Reference
@@ -56,7 +56,7 @@ def _angles_table(ref: Reference) -> pd.DataFrame:
     """time_s and every angle (deg), Table I's first."""
     known = angle_names()
     order = [n for n in known if n in ref.angles_deg] + [n for n in ref.angles_deg if n not in known]
-    return pd.DataFrame({"time_s": _time(ref), **{n: ref.angles_deg[n] for n in order}})
+    return pd.DataFrame({"time_s": _time(ref), **{f"{n}_deg": ref.angles_deg[n] for n in order}})
 
 
 def _markers_table(ref: Reference) -> pd.DataFrame:
@@ -68,7 +68,7 @@ def _markers_table(ref: Reference) -> pd.DataFrame:
     rms, peak = np.full(len(err_mm), np.nan), np.full(len(err_mm), np.nan)
     rms[tracked] = np.sqrt(np.nanmean(err_mm[tracked] ** 2, axis=1))
     peak[tracked] = np.nanmax(err_mm[tracked], axis=1)
-    per_marker = dict(zip(ref.marker_names, err_mm.T))
+    per_marker = {f"{name}_mm": err for name, err in zip(ref.marker_names, err_mm.T)}
     return pd.DataFrame({"time_s": _time(ref), "rms_mm": rms, "max_mm": peak,
                          "worst_marker": worst, **per_marker})
 
@@ -86,22 +86,13 @@ def _phases_table(ref: Reference, contacts: str) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def _joint_columns(ref: Reference) -> dict[str, int]:
-    """Actuated joint name (one per DoF) -> its column in tau."""
-    model = ref.model()
-    cols = {}
-    for j in range(2, model.njoints):
-        nv = model.nvs[j]
-        for k in range(nv):
-            cols[model.names[j] if nv == 1 else f"{model.names[j]}_{k}"] = model.idx_vs[j] + k
-    return cols
-
-
 def _torques_table(ref: Reference) -> pd.DataFrame:
-    """Joint torques (N·m/kg) and the free-flyer residual wrench (N, N·m) per frame."""
+    """Joint moments (N·m/kg, signed as their angles) and the free-flyer residual wrench (N, N·m) per frame."""
+    model = ref.model()
     table = {"time_s": _time(ref), "in_cycle": ref.cycle_mask().astype(int),
              "all_measured": np.asarray(ref.all_measured).astype(int)}
-    table.update({name: ref.tau[:, c] / ref.body_mass_kg for name, c in _joint_columns(ref).items()})
+    for joint, (moment, sign) in moment_names(model).items():
+        table[f"{moment}_nm_per_kg"] = sign * ref.tau[:, model.idx_vs[model.getJointId(joint)]] / ref.body_mass_kg
     for i, axis in enumerate("xyz"):
         table[f"residual_f{axis}_n"] = ref.residual_force_n[:, i]
     for i, axis in enumerate("xyz"):
@@ -261,7 +252,7 @@ def _plot_grf(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
 def _plot_marker_error(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
     """Per-frame RMS and max marker error over time, and the markers with the largest errors."""
     table = tables["markers_error.csv"]
-    per_marker = table[ref.marker_names]
+    per_marker = table[[f"{n}_mm" for n in ref.marker_names]].set_axis(ref.marker_names, axis=1)
     t0 = ref.time_s[0]
     fig.set_size_inches(11, 4.2)
     ax, bars = fig.subplots(1, 2, width_ratios=(2.3, 1))
@@ -300,15 +291,14 @@ def _plot_marker_error(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> 
 def _plot_torques(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
     """Hip, knee and ankle flexion torques (N·m/kg) of both sides over the cycle."""
     idx, pct = _cycle_frames(ref)
-    torques, mapping = tables["torques.csv"], joint_angle_map()
+    torques = tables["torques.csv"]
     measured = np.asarray(ref.all_measured, dtype=bool)[idx]
     fig.set_size_inches(11, 3.8)
     axes = fig.subplots(1, 3, sharex=True)
     for ax, (title, template) in zip(axes, SAGITTAL):
         _shade_phases(ax, ref, _pct_of(ref))
         for side, s in zip(SIDES, "rl"):
-            joint, sign = mapping[template.format(s=s)]
-            y = sign * torques[joint].to_numpy()[idx]
+            y = torques[f"{template.format(s=s)}_moment_nm_per_kg"].to_numpy()[idx]
             _split_plot(ax, pct, y, measured, ~measured, SIDE_COLOURS[side], side, None)
         ax.axhline(0, color="0.5", lw=0.6)
         ax.set_title(f"{title} torque", pad=12)

@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from forward.angles import angle_names, joint_angle_map
+from forward.angles import angle_names, joint_angle_map, moment_names
 from forward.solution import Solution
 from ioc.storage.atomic import write_directory
 from ioc.simulation.evaluation import ROM_ANGLES, cycle_percent, reference_angles, simulated_angles
@@ -36,12 +36,13 @@ def simulation_tables(sim, solution: Solution, report: dict) -> dict[str, pd.Dat
     names = [sim.plan.phases[i].name for i in solution.phase_index]
     angles = solution.angles_deg(sim.model)
     trajectory = pd.DataFrame({"time_s": solution.time_s, "phase": names,
-                               **{n: angles[n] for n in angle_names()}})[keep]
+                               **{f"{n}_deg": angles[n] for n in angle_names()}})[keep]
     run = solution.mask("running")
     mass = sim.reference.body_mass_kg
     torques = {"time_s": solution.time_s[run], "phase": np.array(names)[run]}
-    for j in range(2, sim.model.njoints):
-        torques[f"{sim.model.names[j]}_nm_per_kg"] = solution.us[run, sim.model.idx_vs[j] - 6] / mass
+    for joint, (moment, sign) in moment_names(sim.model).items():
+        column = sim.model.idx_vs[sim.model.getJointId(joint)] - 6
+        torques[f"{moment}_nm_per_kg"] = sign * solution.us[run, column] / mass
     grf = {"time_s": solution.time_s[run], "phase": np.array(names)[run]}
     for point, force in solution.forces_n.items():
         for axis, c in zip("xyz", force[run].T):

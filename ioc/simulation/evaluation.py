@@ -111,6 +111,7 @@ def evaluate(solution: Solution, reference: Reference, model: pin.Model, plan: P
         "reason": solution.reason,
         "iterations": solution.iterations,
         "solve_time_s": solution.solve_time_s,
+        "cached_at": solution.cached_at,
         "stop": solution.stop,
         "dynamics_gap_max": solution.dynamics_gap_max,
         "rom_sim_deg": rom_sim,

@@ -16,7 +16,7 @@ from forward.model_variants import DEFAULT_MODEL, MODELS
 from forward.solution import Solution
 from forward.weights import PhysicalWeights, Weights
 from ioc.storage.atomic import write_npz
-from ioc.storage.cache import entry_path, read_entry, read_json, write_entry, write_json
+from ioc.storage.cache import entry_path, read_entry, read_json, write_entry, write_json, written_at
 from ioc.errors import IocError
 from ioc.simulation import DT_RANGE_S
 
@@ -154,6 +154,7 @@ def cached_solve(sim: Simulation, weights: Weights, use_cache: bool = True, prog
     path = solution_path(sim, weights, finish)
     cached = read_entry(path, load_solution) if use_cache else None
     if cached is not None:
+        cached.cached_at = written_at(path)
         return cached
     solution = sim.solve(weights, progress=progress)
     if finish:

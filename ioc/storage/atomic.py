@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import shutil
@@ -10,9 +11,15 @@ import tempfile
 from collections.abc import Callable
 from pathlib import Path
 
+from ioc.provenance import RUN_FILE, run_record
 
-def write_directory(out_dir: Path, fill: Callable[[Path], None]) -> list[Path]:
-    """Let fill write files into a staging directory, then move them all into out_dir."""
+
+def write_directory(out_dir: Path, fill: Callable[[Path], None], run_file: bool = True) -> list[Path]:
+    """Let fill write files into a staging directory, then move them all into out_dir.
+
+    Under a command (`ioc.provenance.start_run`) and with `run_file`, the folder gets run.json too:
+    the command, its options, what it resolved, the code's version and commit, the time.
+    """
     out_dir = Path(out_dir)
     if out_dir.exists() and not out_dir.is_dir():
         raise NotADirectoryError(f"{out_dir} exists and is not a directory")
@@ -22,6 +29,9 @@ def write_directory(out_dir: Path, fill: Callable[[Path], None]) -> list[Path]:
     try:
         os.chmod(staging, 0o777 & ~current_umask())  # mkdtemp's 0700 would become out_dir's mode
         fill(staging)
+        record = run_record() if run_file else None
+        if record is not None:
+            (staging / RUN_FILE).write_text(json.dumps(json_safe(record), indent=2) + "\n")
         names = sorted(p.name for p in staging.iterdir())
         if out_dir.exists():
             for name in names:

@@ -27,6 +27,11 @@ STALE_PARTIAL_S = 3600.0
 LOAD_ERRORS = (OSError, EOFError, ValueError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError)
 
 
+def written_at(path: Path) -> str:
+    """When a cache entry was written, in UTC to the minute ('2026-12-24 21:03 UTC')."""
+    return time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime(path.stat().st_mtime))
+
+
 def entry_path(kind: str, name: str) -> Path:
     """Where the cache keeps an entry of one kind (reference, simulation, fit, synthetic)."""
     return cache_dir() / kind / name

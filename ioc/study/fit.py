@@ -192,13 +192,13 @@ def cached_fit_summary(subject_id: str, trial: str = "normal", options: FitOptio
                        test_trial: str | None = None, nthreads: int = 1) -> dict:
     """A fit's summary from the cache, or fitted now (and cached when it converged)."""
     from ioc.storage.atomic import json_safe
-    from ioc.storage.cache import read_json, write_json
+    from ioc.storage.cache import read_json, write_json, written_at
 
     options = options or FitOptions()
     path = _fit_path(subject_id, trial, options, test_trial)
     cached = read_json(path)
     if cached is not None:
-        return cached
+        return {**cached, "cached_at": written_at(path)}
     summary = fit_subject(subject_id, trial, options, test_trial, nthreads).summary()
     if summary["converged"]:
         write_json(path, json_safe(summary))

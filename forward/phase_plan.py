@@ -131,6 +131,13 @@ class PhasePlan:
             t += phase.knots * self.dt_s
         return out
 
+    def phase_spans_pct(self) -> list[dict]:
+        """Each phase's name, start_pct and end_pct in % of the cycle (as figures shade them)."""
+        times = self.phase_times_s()
+        total = times[-1][1]
+        return [{"name": p.name, "start_pct": 100 * a / total, "end_pct": 100 * b / total}
+                for p, (a, b) in zip(self.phases, times)]
+
 
 def phase_contacts(plan_name: str, kind: str, swing_side: str) -> dict[str, str]:
     """The contacts of a phase kind in a named contact plan, for the foot that swings."""

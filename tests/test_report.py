@@ -52,8 +52,8 @@ def test_report_command_on_three_subjects(tmp_path) -> None:
     assert summary["converged"] == [] and len(summary["subjects"]) == 3
     assert summary["mean_abs_rom_diff_deg"] == pytest.approx(
         np.mean([row["abs_diff_mean_deg"] for row in summary["table"]]))
-    assert sorted(p.name for p in out.iterdir()) == ["mean_sd_curves.png", "report.json", "subjects.csv", "table_i.csv",
-                                                     "table_i.md"]
+    assert sorted(p.name for p in out.iterdir()) == ["mean_sd_curves.png", "report.json", "run.json", "subjects.csv",
+                                                     "table_i.csv", "table_i.md"]
     # The written summary is the printed one (what `ioc dev results` reads back).
     assert json.loads((out / "report.json").read_text())["table"] == summary["table"]
     rows = pd.read_csv(out / "subjects.csv")

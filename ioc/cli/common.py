@@ -91,6 +91,14 @@ CONTACT_HELP = ("the stance foot's contact plan: rolling (heel, flat sole, then 
                 "(held flat on the toe point until the other heel strikes)")
 
 
+def add_figure_format_argument(p: argparse.ArgumentParser) -> None:
+    """--figure-format: the format of the figures --out writes (ioc.outputs.figures)."""
+    from ioc.outputs.figures import DEFAULT_FIGURE_FORMAT, FIGURE_FORMATS
+
+    p.add_argument("--figure-format", default=DEFAULT_FIGURE_FORMAT, choices=FIGURE_FORMATS,
+                   help="the figures' format with --out: png (200 dpi) or svg and pdf (vector, text kept as text)")
+
+
 def add_contacts_argument(p: argparse.ArgumentParser) -> None:
     """--contacts: the forward problem's contact plan (forward.phase_plan.CONTACT_PLANS)."""
     from forward.phase_plan import CONTACT_PLANS, DEFAULT_CONTACTS

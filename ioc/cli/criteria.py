@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ioc.cli.common import add_cluster_arguments, add_command, count, print_json, write_out
+from ioc.cli.common import (add_cluster_arguments, add_command, add_figure_format_argument, count, print_json,
+                            write_out)
 from ioc.mocap.subjects import cohort, get_subject
 
 
@@ -40,7 +41,7 @@ def _cmd_criteria(args: argparse.Namespace) -> int:
     if args.out:
         from ioc.outputs.criteria import write_criteria
 
-        write_out(args.out, lambda out: write_criteria(table, stats, loso, fits, out))
+        write_out(args.out, lambda out: write_criteria(table, stats, loso, fits, out, args.figure_format))
     return 0 if not failed else 3
 
 
@@ -62,6 +63,7 @@ def add_criteria(subparsers: argparse._SubParsersAction) -> None:
     who.add_argument("--subjects", nargs="+", metavar="SUBJECT", help="these subjects instead of a cohort")
     p.add_argument("--workers", type=count(), default=2, help="local processes, one subject or solve each")
     add_cluster_arguments(p, workers=False)
-    p.add_argument("--out", help="directory for criteria.csv/.md/.json, loso.csv and criteria.png")
+    p.add_argument("--out", help="directory for criteria.csv/.md/.json, loso.csv and the criteria figure")
+    add_figure_format_argument(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.set_defaults(func=_cmd_criteria)

@@ -6,7 +6,8 @@ import argparse
 import dataclasses
 import sys
 
-from ioc.cli.common import add_cluster_arguments, add_command, add_contacts_argument, print_json, write_out
+from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_figure_format_argument,
+                            print_json, write_out)
 from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
 from ioc.errors import IocError
 from ioc.mocap import EVENT_SOURCES
@@ -127,7 +128,7 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     if args.out:
         from ioc.outputs.reference import write_reference_outputs
 
-        write_out(args.out, lambda out: write_reference_outputs(ref, out, args.contacts))
+        write_out(args.out, lambda out: write_reference_outputs(ref, out, args.contacts, args.figure_format))
     return 0
 
 
@@ -180,7 +181,8 @@ def add_reference(subparsers: argparse._SubParsersAction) -> None:
     add_own_trial_arguments(p, who)
     p.add_argument("--trial", default="normal", choices=(*WALKING_TRIALS, "both"),
                    help="walking trial (both: normal and fast, with --cohort)")
-    p.add_argument("--out", help="directory for CSV tables and PNG figures (one subject)")
+    p.add_argument("--out", help="directory for CSV tables and figures (one subject)")
+    add_figure_format_argument(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON (with --cohort, a list)")
     p.add_argument("--events", default="auto", choices=EVENT_SOURCES,
                    help="gait events: the c3d's marked ones, detected from the plates and markers, or auto "

@@ -7,8 +7,8 @@ import json
 import sys
 
 from forward.weights import COST_NAMES, LIBRARY_NAMES
-from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_model_argument, count,
-                            print_json, write_out)
+from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_figure_format_argument,
+                            add_model_argument, count, print_json, write_out)
 from ioc.cli.study_data import add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
 from ioc.provenance import note_run
@@ -149,7 +149,7 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         if args.out and summary["converged"]:
             from ioc.outputs.fit import write_fit_outputs
 
-            write_out(args.out, lambda out: write_fit_outputs(fit, summary, out))
+            write_out(args.out, lambda out: write_fit_outputs(fit, summary, out, args.figure_format))
         elif args.out:
             print(f"not writing {args.out}: a final solve did not converge ({summary['reason']})", file=sys.stderr)
         return 0 if summary["converged"] else 3
@@ -167,7 +167,8 @@ def _cmd_fit(args: argparse.Namespace) -> int:
         print(table.drop(columns="reason").to_string(index=False, float_format=lambda v: f"{v:.3g}"))
         print(json.dumps(stats, indent=2, default=float))
     if args.out and not unconverged:
-        write_out(args.out, lambda out: write_cohort(summaries, table, {"cohort": args.cohort, **stats}, out))
+        write_out(args.out, lambda out: write_cohort(summaries, table, {"cohort": args.cohort, **stats}, out,
+                                                         args.figure_format))
     elif args.out:
         print(f"not writing {args.out}: no converged fit for {', '.join(unconverged)}",
               file=sys.stderr)
@@ -227,6 +228,7 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
                    help="processes: one subject each with --cohort, else the fit's independent solves")
     add_cluster_arguments(p, workers=False)
     p.add_argument("--out", help="directory for weights.json, tables and figures")
+    add_figure_format_argument(p)
     p.add_argument("--json", action="store_true", help="print the result as JSON")
     p.add_argument("--quiet", action="store_true", help="print the result only, no progress (one subject)")
     p.set_defaults(func=_cmd_fit)

@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_model_argument, count,
-                            knot_length_s, print_json, write_out)
+from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_figure_format_argument,
+                            add_model_argument, count, knot_length_s, print_json, write_out)
 from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
 from ioc.provenance import note_run
@@ -78,7 +78,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                  model_name=args.model)
     if not args.json and sys.stderr.isatty():
         print(file=sys.stderr)
-    report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights,
+    report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights, "backend": args.backend,
               "weights": weights.as_dict(), "dt_s": args.dt, "contacts": args.contacts,
               "model": args.model, "contact_plan": contact_plan(sim.plan), **sim.report(solution), **extras}
     if args.json:
@@ -88,7 +88,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.out and solution.converged:
         from ioc.outputs.simulation import write_simulation_outputs
 
-        write_out(args.out, lambda out: write_simulation_outputs(sim, solution, report, out))
+        write_out(args.out, lambda out: write_simulation_outputs(sim, solution, report, out,
+                                                                             args.figure_format))
     elif args.out:
         print(f"not writing {args.out}: the solve did not converge", file=sys.stderr)
     return 0 if solution.converged else 3
@@ -127,7 +128,8 @@ def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--constraints", default="soft", choices=("soft", "hard"),
                    help="casadi backend: penalties as FDDP (soft) or cones, limits, floor and "
                         "clearance as inequalities (hard)")
-    p.add_argument("--out", help="directory for CSV tables and PNG figures")
+    p.add_argument("--out", help="directory for CSV tables, figures and the 3D view")
+    add_figure_format_argument(p)
     p.add_argument("--json", action="store_true", help="print the report as JSON")
     p.add_argument("--no-cache", action="store_true", help="solve even if a solution is cached")
 
@@ -169,7 +171,7 @@ def _cmd_report(args: argparse.Namespace) -> int:
               f"mean over subjects of |ROM sim - ROM ref| {summary['mean_abs_rom_diff_deg']:.1f} deg; "
               f"converged {len(converged)}/{len(reports)}")
     if args.out:
-        write_out(args.out, lambda out: write_report(reports, table, summary, out))
+        write_out(args.out, lambda out: write_report(reports, table, summary, out, args.figure_format))
     return 0 if len(converged) == len(reports) else 3
 
 
@@ -192,6 +194,7 @@ def add_report(subparsers: argparse._SubParsersAction) -> None:
     add_model_argument(p)
     add_cluster_arguments(p)
     p.add_argument("--out", help="directory for table_i.csv/.md, subjects.csv, report.json and the figure")
+    add_figure_format_argument(p)
     p.add_argument("--json", action="store_true", help="print the table as JSON")
     add_data_argument(p)
     p.set_defaults(func=_cmd_report)

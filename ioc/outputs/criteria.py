@@ -9,20 +9,21 @@ import numpy as np
 import pandas as pd
 
 from forward.criteria import CRITERIA
+from ioc.outputs.figures import DEFAULT_FIGURE_FORMAT, figure, save_figure
 from ioc.outputs.reference import FLOAT_FORMAT
 from ioc.storage.atomic import json_safe, write_directory
 
 
 def write_criteria(table: pd.DataFrame, stats: dict, loso: list[dict], library_fits: list[dict],
-                   out_dir: Path) -> list[Path]:
-    """criteria.csv / .md / .json, loso.csv and criteria.png; all or none."""
+                   out_dir: Path, figure_format: str = DEFAULT_FIGURE_FORMAT) -> list[Path]:
+    """criteria.csv / .md / .json, loso.csv and the criteria figure; all or none."""
     def fill(staging: Path) -> None:
         table.to_csv(staging / "criteria.csv", index=False, float_format=FLOAT_FORMAT)
         pd.DataFrame(loso).to_csv(staging / "loso.csv", index=False, float_format=FLOAT_FORMAT)
         (staging / "criteria.md").write_text(criteria_markdown(table, stats))
         (staging / "criteria.json").write_text(json.dumps(json_safe({**stats, "criteria": table.to_dict(orient="records"),
                                                                      "loso": loso}), indent=2) + "\n")
-        criteria_figure(table, library_fits, staging / "criteria.png")
+        criteria_figure(table, library_fits, staging, figure_format)
 
     return write_directory(out_dir, fill)
 
@@ -59,15 +60,18 @@ def criteria_markdown(table: pd.DataFrame, stats: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
-def criteria_figure(table: pd.DataFrame, library_fits: list[dict], path: Path) -> None:
+def criteria_figure(table: pd.DataFrame, library_fits: list[dict], folder: Path,
+                    figure_format: str = DEFAULT_FIGURE_FORMAT) -> Path:
     """On how many subjects each criterion is kept, and its fitted weights subject by subject."""
-    import matplotlib
+    with figure(11, 4) as fig:
+        _criteria_axes(fig, table, library_fits)
+        return save_figure(fig, folder, "criteria", figure_format)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def _criteria_axes(fig, table: pd.DataFrame, library_fits: list[dict]) -> None:
+    """The two panels of the criteria figure."""
     names = list(table["criterion"])
-    fig, (count, spread) = plt.subplots(1, 2, figsize=(11, 4), layout="constrained")
+    count, spread = fig.subplots(1, 2)
     count.barh(names, table["selected_subjects"], color="tab:blue")
     count.set_xlabel(f"subjects whose fit keeps it (of {len(library_fits)})")
     count.invert_yaxis()
@@ -81,5 +85,3 @@ def criteria_figure(table: pd.DataFrame, library_fits: list[dict], path: Path) -
     spread.invert_yaxis()
     spread.set_xlabel("log10 weight (0: a typical paper term; x: left out)")
     fig.suptitle("The library's criteria, fitted subject by subject")
-    fig.savefig(path, dpi=150)
-    plt.close(fig)

@@ -10,14 +10,17 @@ import pandas as pd
 
 from forward.weights import COST_NAMES, weight_columns
 from ioc.storage.atomic import json_safe, write_directory
-from ioc.outputs.reference import FLOAT_FORMAT, SAGITTAL, SIDES
+from ioc.outputs.figures import (ANGLE_PANEL, DEFAULT_FIGURE_FORMAT, Series, figure, phase_key, plot_panel, save_figure,
+                                 style_handles)
+from ioc.outputs.reference import FLOAT_FORMAT
+from ioc.outputs.simulation import backend_label
 from ioc.simulation.evaluation import cycle_percent
 from ioc.study.fit import SubjectFit
 
-COLOURS = {"reference": "0.25", "paper": "#c0392b", "fitted": "#1f6fb4"}
 
 
-def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path) -> list[Path]:
+def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path,
+                      figure_format: str = DEFAULT_FIGURE_FORMAT) -> list[Path]:
     """weights.json, fit.json, table_i.csv, angles.csv, the search's history (bilevel or single-level), the figures
     and the 3D view (gait.html); all or none."""
     from ioc.outputs.viewer import write_gait_view
@@ -46,45 +49,34 @@ def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path) -> list[Pat
                      "step_decades": e["step_decades"], **e["weights"]}
                     for i, e in enumerate(summary["single_level_history"])]
             pd.DataFrame(rows).to_csv(staging / "single_level_history.csv", index=False, float_format=FLOAT_FORMAT)
-        angles_figure(curves, staging / "angles_reference_paper_fitted.png",
-                      f"{fit.subject} {fit.trial}: reference, paper weights and fitted weights")
+        angles_figure(curves, staging, "angles_reference_paper_fitted",
+                      f"{fit.subject} {fit.trial}: reference, the paper's weights and the fitted weights "
+                      f"({backend_label({}, fit.fitted)})", summary.get("phases"), figure_format)
         if is_per_phase(summary["weights"]):
-            phase_weights_figure(summary, staging / "weights.png")
+            phase_weights_figure(summary, staging, figure_format)
         else:
-            weights_figure(summary, staging / "weights.png")
+            weights_figure(summary, staging, figure_format)
         write_gait_view(staging / "gait.html", fit.simulation.reference, fit.simulation.model, fit.fitted,
                         f"{fit.subject} {fit.trial}: reference and simulated with the fitted weights")
 
     return write_directory(out_dir, fill)
 
 
-def angles_figure(curves: dict[str, dict[str, np.ndarray]], path: Path, title: str) -> None:
-    """Hip, knee and ankle sagittal angles, both sides: reference vs paper vs fitted."""
-    import matplotlib
+GAIT_STYLES = {"reference": ("reference (MoCap IK)", "--", 1.4), "paper": ("paper's weights", ":", 1.8),
+               "fitted": ("fitted weights", "-", 2.0)}
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
+def angles_figure(curves: dict[str, dict[str, np.ndarray]], folder: Path, stem: str, title: str,
+                  phases: list[dict] | None = None, figure_format: str = DEFAULT_FIGURE_FORMAT) -> Path:
+    """The pelvis, hip, knee and ankle angles of both sides: reference, paper's and fitted weights' gaits."""
     pct = cycle_percent()
-    fig, axes = plt.subplots(2, 3, figsize=(13, 6.5), sharex=True)
-    for row, side in enumerate(SIDES):
-        for col, (label, pattern) in enumerate(SAGITTAL):
-            name = pattern.format(s=side[0])
-            ax = axes[row, col]
-            for gait, angles in curves.items():
-                ax.plot(pct, angles[name], color=COLOURS[gait], lw=2.2 if gait == "reference" else 1.6,
-                        ls="-" if gait != "paper" else "--", label=gait)
-            ax.set_title(f"{side} {label.lower()}")
-            ax.set_ylabel("deg")
-            ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("gait cycle (%)")
-        ax.set_xlim(0, 100)
-    axes[0, 0].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    series = [Series(GAIT_STYLES[gait][0], pct, angles, *GAIT_STYLES[gait][1:]) for gait, angles in curves.items()]
+    phases = phases or []
+    with figure(12, 9.5) as fig:
+        plot_panel(fig, ANGLE_PANEL, series, [(p["start_pct"], p["end_pct"]) for p in phases], "angle (deg)")
+        phase_key(fig, [p["name"] for p in phases], style_handles(series))
+        fig.suptitle(title)
+        return save_figure(fig, folder, stem, figure_format)
 
 
 def is_per_phase(weights: dict) -> bool:
@@ -92,51 +84,40 @@ def is_per_phase(weights: dict) -> bool:
     return all(isinstance(v, dict) for v in weights.values())
 
 
-def phase_weights_figure(summary: dict, path: Path) -> None:
+def phase_weights_figure(summary: dict, folder: Path, figure_format: str = DEFAULT_FIGURE_FORMAT) -> Path:
     """Per-phase weights: each term's fitted value through the cycle's phases against the paper's (dashed)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     phases = list(summary["weights"])
     x = np.arange(len(phases))
-    fig, ax = plt.subplots(figsize=(10, 4.5))
-    for i, name in enumerate(COST_NAMES):
-        colour = f"C{i}"
-        ax.plot(x, [max(summary["weights"][p][name], 1e-12) for p in phases], "o-", color=colour, label=name)
-        ax.axhline(summary["paper_weights"][name], color=colour, ls="--", lw=0.8)
-    ax.set_yscale("log")
-    ax.set_xticks(x, phases, rotation=25, ha="right")
-    ax.set_ylabel("weight")
-    ax.set_title(f"{summary['subject']}: weights per contact phase (dashed: the paper's)")
-    ax.legend(fontsize=7, ncol=3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    with figure(10, 4.5) as fig:
+        ax = fig.subplots()
+        for i, name in enumerate(COST_NAMES):
+            colour = f"C{i}"
+            ax.plot(x, [max(summary["weights"][p][name], 1e-12) for p in phases], "o-", color=colour, label=name)
+            ax.axhline(summary["paper_weights"][name], color=colour, ls="--", lw=0.8)
+        ax.set_yscale("log")
+        ax.set_xticks(x, [f"{i + 1} {p.replace('_', ' ')}" for i, p in enumerate(phases)], rotation=25, ha="right")
+        ax.set_ylabel("weight")
+        ax.set_title(f"{summary['subject']}: weights per contact phase (dashed: the paper's)")
+        ax.legend(fontsize=7, ncol=3)
+        return save_figure(fig, folder, "weights", figure_format)
 
 
-def weights_figure(summary: dict, path: Path) -> None:
-    """The six weights on a log scale: paper's, KKT's and the final fit's."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def weights_figure(summary: dict, folder: Path, figure_format: str = DEFAULT_FIGURE_FORMAT) -> Path:
+    """The weights on a log scale: paper's, KKT's and the final fit's."""
     sets = {"paper": summary["paper_weights"], "fitted": summary["weights"]}
     if summary.get("kkt_weights"):
         sets = {"paper": sets["paper"], "KKT": summary["kkt_weights"], "fitted": sets["fitted"]}
     names = list(summary["weights"])
     x = np.arange(len(names))
     width = 0.8 / len(sets)
-    fig, ax = plt.subplots(figsize=(9, 4))
-    for i, (label, values) in enumerate(sets.items()):
-        ax.bar(x + (i - (len(sets) - 1) / 2) * width, [max(values[n], 1e-12) for n in names], width, label=label)
-    ax.set_yscale("log")
-    ax.set_xticks(x, names, rotation=20)
-    ax.set_ylabel("weight")
-    ax.set_title(f"{summary['subject']}: weights of the six costs")
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    with figure(9, 4) as fig:
+        ax = fig.subplots()
+        for i, (label, values) in enumerate(sets.items()):
+            ax.bar(x + (i - (len(sets) - 1) / 2) * width, [max(values.get(n, 0.0), 1e-12) for n in names], width,
+                   label=label)
+        ax.set_yscale("log")
+        ax.set_xticks(x, names, rotation=20)
+        ax.set_ylabel("weight")
+        ax.set_title(f"{summary['subject']}: the cost weights")
+        ax.legend()
+        return save_figure(fig, folder, "weights", figure_format)

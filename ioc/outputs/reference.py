@@ -15,27 +15,25 @@ import pandas as pd
 from forward.angles import angle_names, moment_names
 from forward.phase_plan import DEFAULT_CONTACTS, contacts_of_phase
 from ioc.storage.atomic import write_directory
+from ioc.outputs.figures import (ANGLE_PANEL, DEFAULT_FIGURE_FORMAT, MOMENT_PANEL, SIDE_COLOURS, Series, figure,
+                                 phase_key, plot_panel, save_figure, shade_phases, style_handles)
 from ioc.mocap.reference import Reference
 
 G = 9.81
 SIDES = ("right", "left")
-SIDE_COLOURS = {"right": "#1f6fb4", "left": "#d1462f"}
-PHASE_COLOURS = ("#e8eef6", "#f7efe2")
 # Six significant digits: well below the data's precision (0.1 mm, 0.01 deg, 1 N).
 FLOAT_FORMAT = "%.6g"
-# (column title, angle name template) of the sagittal joints every gait report starts with.
-SAGITTAL = (("Hip flexion", "hip_{s}_flexion"), ("Knee flexion", "knee_{s}_flexion"),
-            ("Ankle dorsiflexion", "ankle_{s}_dorsiflexion"))
 
 
-def write_reference_outputs(ref: Reference, out_dir: Path, contacts: str = DEFAULT_CONTACTS) -> list[Path]:
-    """Write the CSV tables and PNG figures of a reference (its phases with a named contact plan's contacts) into out_dir; all files or none."""
+def write_reference_outputs(ref: Reference, out_dir: Path, contacts: str = DEFAULT_CONTACTS,
+                            figure_format: str = DEFAULT_FIGURE_FORMAT) -> list[Path]:
+    """Write the CSV tables and figures of a reference (its phases with a named contact plan's contacts) into out_dir; all files or none."""
 
     def fill(staging: Path) -> None:
         tables = reference_tables(ref, contacts)
         for name, table in tables.items():
             table.to_csv(staging / name, index=False, float_format=FLOAT_FORMAT)
-        write_reference_figures(ref, staging, tables)
+        write_reference_figures(ref, staging, tables, figure_format)
 
     return write_directory(out_dir, fill)
 
@@ -118,27 +116,18 @@ def _grf_table(ref: Reference) -> pd.DataFrame:
     return pd.DataFrame(table)
 
 
-def write_reference_figures(ref: Reference, out_dir: Path,
-                            tables: dict[str, pd.DataFrame] | None = None) -> list[Path]:
-    """Draw gait_angles.png, grf.png, marker_error.png and torques.png into out_dir."""
+def write_reference_figures(ref: Reference, out_dir: Path, tables: dict[str, pd.DataFrame] | None = None,
+                            figure_format: str = DEFAULT_FIGURE_FORMAT) -> list[Path]:
+    """Draw gait_angles, grf, marker_error and torques into out_dir, in one format (png, svg or pdf)."""
     # The tables carry the per-kg torques, whose joint names need the (slow to build) model.
     tables = tables or reference_tables(ref)
-    # Figures without pyplot render with Agg and leave an interactive session's backend alone.
-    import matplotlib
-    from matplotlib.figure import Figure
-
-    style = {"font.size": 9, "axes.titlesize": 10, "axes.spines.top": False,
-             "axes.spines.right": False, "axes.grid": True, "grid.alpha": 0.3,
-             "legend.frameon": False, "figure.dpi": 110, "savefig.dpi": 150}
-    figures = {"gait_angles.png": _plot_angles, "grf.png": _plot_grf,
-               "marker_error.png": _plot_marker_error, "torques.png": _plot_torques}
+    figures = {"gait_angles": (_plot_angles, 12, 9.5), "grf": (_plot_grf, 10, 8),
+               "marker_error": (_plot_marker_error, 11, 4.2), "torques": (_plot_torques, 12, 6.8)}
     paths = []
-    with matplotlib.rc_context(style):
-        for name, plot in figures.items():
-            fig = Figure(layout="constrained")
+    for stem, (plot, width, height) in figures.items():
+        with figure(width, height) as fig:
             plot(fig, ref, tables)
-            fig.savefig(out_dir / name, bbox_inches="tight")
-            paths.append(out_dir / name)
+            paths.append(save_figure(fig, out_dir, stem, figure_format))
     return paths
 
 
@@ -147,57 +136,24 @@ def _title(ref: Reference, what: str) -> str:
     return f"{ref.subject} · {ref.trial} walking ({ref.source}) — {what}"
 
 
-def _cycle_frames(ref: Reference) -> tuple[np.ndarray, np.ndarray]:
-    """Frames spanning the cycle (one beyond each end, so curves reach 0 and 100 %) and their %."""
-    start, end = ref.cycle["start_s"], ref.cycle["end_s"]
-    dt = 1.0 / ref.rate_hz
-    idx = np.flatnonzero((ref.time_s >= start - dt) & (ref.time_s <= end + dt))
-    return idx, 100.0 * (ref.time_s[idx] - start) / (end - start)
+def _phase_spans(ref: Reference) -> list[tuple[float, float]]:
+    """The reference's 8 phases in % of its cycle."""
+    to_pct = _pct_of(ref)
+    return [(to_pct(p["start_s"]), to_pct(p["end_s"])) for p in ref.phases]
 
 
-def _shade_phases(ax, ref: Reference, to_x) -> None:
-    """Shade the reference's 8 phases, with to_x mapping trial time to the axis."""
-    shade_spans(ax, [(to_x(p["start_s"]), to_x(p["end_s"])) for p in ref.phases])
-
-
-def shade_spans(ax, spans: list[tuple[float, float]]) -> None:
-    """Shade phases (x spans) in alternating colours, numbered from 1 at the top of the axes."""
-    for i, (a, b) in enumerate(spans):
-        ax.axvspan(a, b, color=PHASE_COLOURS[i % 2], zorder=0, lw=0)
-        ax.text((a + b) / 2, 1.0, str(i + 1), transform=ax.get_xaxis_transform(),
-                ha="center", va="bottom", fontsize=7, color="0.35")
-
-
-def _phase_key(ref: Reference) -> str:
-    """'1 swinging heel RF   2 flexing RF ...': the legend of the phase numbers."""
-    return "   ".join(f"{i + 1} {p['name'].replace('_', ' ')}" for i, p in enumerate(ref.phases))
-
-
-def _cycle_axis(ax) -> None:
-    """x axis in % of the gait cycle."""
-    ax.set_xlim(0, 100)
-    ax.set_xticks(range(0, 101, 20))
+def _phase_names(ref: Reference) -> list[str]:
+    """The reference's phases, in order."""
+    return [p["name"] for p in ref.phases]
 
 
 def _plot_angles(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
-    """2x3 grid: hip, knee, ankle sagittal angles over the cycle, right row then left row."""
-    idx, pct = _cycle_frames(ref)
-    to_pct = _pct_of(ref)
-    fig.set_size_inches(11, 5.6)
-    axes = fig.subplots(2, 3, sharex=True)
-    for r, (side, s) in enumerate(zip(SIDES, "rl")):
-        for c, (title, template) in enumerate(SAGITTAL):
-            ax = axes[r, c]
-            _shade_phases(ax, ref, to_pct)
-            ax.plot(pct, ref.angles_deg[template.format(s=s)][idx], color=SIDE_COLOURS[side], lw=1.8)
-            ax.axhline(0, color="0.5", lw=0.6)
-            ax.set_title(f"{title} — {side}", pad=12)
-            ax.set_ylabel("angle (deg)")
-            _cycle_axis(ax)
-            if r == 1:
-                ax.set_xlabel("gait cycle (%)")
-    fig.suptitle(_title(ref, f"sagittal joint angles, cycle from {ref.cycle['first_side']} foot flat"))
-    fig.supxlabel("phases: " + _phase_key(ref), fontsize=7.5, color="0.3")
+    """The pelvis, the hip's three planes, the knee and the ankle's two, both sides, over the cycle."""
+    idx, pct = ref.cycle_frames()
+    series = (Series("MoCap IK", pct, {n: a[idx] for n, a in ref.angles_deg.items()}),)
+    plot_panel(fig, ANGLE_PANEL, series, _phase_spans(ref), "angle (deg)")
+    phase_key(fig, _phase_names(ref), style_handles(series))
+    fig.suptitle(_title(ref, f"joint angles, cycle from {ref.cycle['first_side']} foot flat"))
 
 
 def _pct_of(ref: Reference):
@@ -212,41 +168,48 @@ def _grown(mask: np.ndarray) -> np.ndarray:
 
 
 def _split_plot(ax, x: np.ndarray, y: np.ndarray, solid: np.ndarray, dashed: np.ndarray,
-                colour: str, label: str, dashed_label: str | None) -> None:
+                colour: str) -> None:
     """Plot y solid where `solid` holds, dashed where `dashed` holds, nothing elsewhere."""
     # Both styles take the frames at a switch, so the line has no gap there.
-    ax.plot(x, np.where(_grown(solid), y, np.nan), color=colour, lw=1.8, label=label)
-    ax.plot(x, np.where(_grown(dashed), y, np.nan), color=colour, lw=1.3, ls="--", label=dashed_label)
+    ax.plot(x, np.where(_grown(solid), y, np.nan), color=colour, lw=1.8)
+    ax.plot(x, np.where(_grown(dashed), y, np.nan), color=colour, lw=1.3, ls="--")
 
 
-def _progression(ref: Reference) -> np.ndarray:
+def progression(ref: Reference) -> np.ndarray:
     """Horizontal unit vector of the walking direction (pelvis displacement over the trial)."""
     d = np.array([ref.q[-1, 0] - ref.q[0, 0], ref.q[-1, 1] - ref.q[0, 1], 0.0])
     return d / np.linalg.norm(d)
 
 
+def _load_handles() -> list:
+    """Legend proxies of the load figures: plate (solid), estimated (dashed), and the sides' colours."""
+    from matplotlib.lines import Line2D
+
+    return [Line2D([], [], color="0.3", lw=1.8, label="force plate"),
+            Line2D([], [], color="0.3", lw=1.3, ls="--", label="estimated (no plate)"),
+            *[Line2D([], [], color=c, lw=2.5, label=f"{side} foot") for side, c in SIDE_COLOURS.items()]]
+
+
 def _plot_grf(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
-    """Vertical and antero-posterior GRF of both feet (body weights) over the trial."""
-    t, weight, forward = _time(ref), ref.body_mass_kg * G, _progression(ref)
-    t0 = ref.time_s[0]
-    fig.set_size_inches(10, 6)
-    axes = fig.subplots(2, 1, sharex=True)
-    for ax, what in zip(axes, ("vertical", "antero-posterior")):
-        _shade_phases(ax, ref, lambda s: s - t0)
+    """The three components of both feet's GRF (body weights) over the trial, on the cycle's % axis."""
+    weight, forward = ref.body_mass_kg * G, progression(ref)
+    x = _pct_of(ref)(ref.time_s)
+    directions = (("vertical", np.array([0.0, 0.0, 1.0])), ("antero-posterior, + forward", forward),
+                  ("medio-lateral, + left", np.cross([0.0, 0.0, 1.0], forward)))
+    axes = fig.subplots(3, 1, sharex=True)
+    for ax, (what, direction) in zip(axes, directions):
+        shade_phases(ax, _phase_spans(ref))
         for side in SIDES:
             force, measured = ref.grf[side]["force_n"], np.asarray(ref.grf[side]["measured"], bool)
-            y = (force[:, 2] if what == "vertical" else force @ forward) / weight
             # A swinging foot carries exactly nothing: drawn as neither measured nor estimated.
             estimated = ~measured & np.any(force != 0.0, axis=1)
-            _split_plot(ax, t, y, measured, estimated, SIDE_COLOURS[side],
-                        f"{side} (force plate)", f"{side} (estimated)")
-        ax.axhline(0, color="0.5", lw=0.6)
-        ax.set_ylabel(f"{what} GRF (BW)" + ("\n+ forward" if what != "vertical" else ""))
-        ax.set_xlim(t[0], t[-1])
-    axes[0].legend(ncol=4, loc="upper center", bbox_to_anchor=(0.5, 1.16))
-    axes[1].set_xlabel("time from the trial's first frame (s)")
+            _split_plot(ax, x, force @ direction / weight, measured, estimated, SIDE_COLOURS[side])
+        ax.axhline(0, color="0.5", lw=0.5)
+        ax.set_ylabel(f"{what}\n(body weights)")
+        ax.set_xlim(x[0], x[-1])
+    axes[-1].set_xlabel("gait cycle (%): the trial's frames before 0 and after 100 % are outside the cycle")
+    phase_key(fig, _phase_names(ref), _load_handles())
     fig.suptitle(_title(ref, f"ground reaction forces (1 BW = {weight:.0f} N)"))
-    fig.supxlabel("shaded: the cycle's phases " + _phase_key(ref), fontsize=7.5, color="0.3")
 
 
 def _plot_marker_error(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
@@ -254,9 +217,8 @@ def _plot_marker_error(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> 
     table = tables["markers_error.csv"]
     per_marker = table[[f"{n}_mm" for n in ref.marker_names]].set_axis(ref.marker_names, axis=1)
     t0 = ref.time_s[0]
-    fig.set_size_inches(11, 4.2)
     ax, bars = fig.subplots(1, 2, width_ratios=(2.3, 1))
-    ax.axvspan(ref.cycle["start_s"] - t0, ref.cycle["end_s"] - t0, color=PHASE_COLOURS[0], lw=0,
+    ax.axvspan(ref.cycle["start_s"] - t0, ref.cycle["end_s"] - t0, color="#e8eef6", lw=0,
                zorder=0, label="gait cycle")
     ax.plot(table["time_s"], table["rms_mm"], color="#1f6fb4", lw=1.8, label="RMS over markers")
     ax.plot(table["time_s"], table["max_mm"], color="#d1462f", lw=1.2, label="max over markers")
@@ -289,22 +251,16 @@ def _plot_marker_error(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> 
 
 
 def _plot_torques(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
-    """Hip, knee and ankle flexion torques (N·m/kg) of both sides over the cycle."""
-    idx, pct = _cycle_frames(ref)
+    """The hip's three moments, the knee's and the ankle's two (N·m/kg), both sides, over the cycle."""
+    idx, pct = ref.cycle_frames()
     torques = tables["torques.csv"]
     measured = np.asarray(ref.all_measured, dtype=bool)[idx]
-    fig.set_size_inches(11, 3.8)
-    axes = fig.subplots(1, 3, sharex=True)
-    for ax, (title, template) in zip(axes, SAGITTAL):
-        _shade_phases(ax, ref, _pct_of(ref))
-        for side, s in zip(SIDES, "rl"):
-            y = torques[f"{template.format(s=s)}_moment_nm_per_kg"].to_numpy()[idx]
-            _split_plot(ax, pct, y, measured, ~measured, SIDE_COLOURS[side], side, None)
-        ax.axhline(0, color="0.5", lw=0.6)
-        ax.set_title(f"{title} torque", pad=12)
-        ax.set_ylabel("torque (N·m/kg), + " + title.split()[1])
-        ax.set_xlabel("gait cycle (%)")
-        _cycle_axis(ax)
-    axes[0].legend(loc="lower left")
-    fig.suptitle(_title(ref, "joint torques (dashed: a foot's load estimated, not from a plate)"))
-    fig.supxlabel("phases: " + _phase_key(ref), fontsize=7.5, color="0.3")
+    plates = {name[: -len("_moment_nm_per_kg")]: np.where(_grown(measured), torques[name].to_numpy()[idx], np.nan)
+              for name in torques if name.endswith("_moment_nm_per_kg")}
+    estimated = {n: np.where(_grown(~measured), torques[f"{n}_moment_nm_per_kg"].to_numpy()[idx], np.nan)
+                 for n in plates}
+    series = (Series("plates", pct, plates), Series("estimated", pct, estimated, "--", 1.3))
+    plot_panel(fig, MOMENT_PANEL, series, _phase_spans(ref), "moment (N·m/kg)")
+    phase_key(fig, _phase_names(ref), _load_handles())
+    fig.suptitle(_title(ref, "joint moments, + in the angle's + direction (dashed: a foot's load estimated, "
+                             "not from a plate)"))

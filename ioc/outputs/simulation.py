@@ -7,23 +7,26 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from forward.angles import angle_names, joint_angle_map, moment_names
+from forward.angles import angle_names, moment_names
 from forward.solution import Solution
 from ioc.storage.atomic import write_directory
 from ioc.simulation.evaluation import ROM_ANGLES, cycle_percent, reference_angles, simulated_angles
-from ioc.outputs.reference import FLOAT_FORMAT, SAGITTAL, SIDES, G, shade_spans
+from ioc.outputs.figures import (ANGLE_PANEL, DEFAULT_FIGURE_FORMAT, MOMENT_PANEL, SIDE_COLOURS, Series, figure,
+                                 phase_key, plot_panel, save_figure, shade_phases, style_handles)
+from ioc.outputs.reference import FLOAT_FORMAT, SIDES, G, progression
 
-SIM_COLOUR, REF_COLOUR = "#1f6fb4", "0.25"
+SIM_COLOUR = "#1f6fb4"
 
 
-def write_simulation_outputs(sim, solution: Solution, report: dict, out_dir: Path) -> list[Path]:
+def write_simulation_outputs(sim, solution: Solution, report: dict, out_dir: Path,
+                             figure_format: str = DEFAULT_FIGURE_FORMAT) -> list[Path]:
     """trajectory.csv, torques.csv, grf.csv, table_i.csv, the figures and the 3D view (gait.html); all files or none."""
     from ioc.outputs.viewer import write_gait_view
 
     def fill(staging: Path) -> None:
         for name, table in simulation_tables(sim, solution, report).items():
             table.to_csv(staging / name, index=False, float_format=FLOAT_FORMAT)
-        _figures(sim, solution, staging)
+        _figures(sim, solution, staging, backend_label(report, solution), figure_format)
         write_gait_view(staging / "gait.html", sim.reference, sim.model, solution,
                         f"{report['subject']} {report['trial']}: reference and simulated ({report['weights_name']} weights)")
 
@@ -55,84 +58,88 @@ def simulation_tables(sim, solution: Solution, report: dict) -> dict[str, pd.Dat
             "grf.csv": pd.DataFrame(grf), "table_i.csv": table}
 
 
-def _shade(ax, sim) -> None:
-    """The plan's phases, shaded and numbered, on the cycle axis."""
-    times = sim.plan.phase_times_s()
-    total = times[-1][1]
-    shade_spans(ax, [(100 * a / total, 100 * b / total) for a, b in times])
+def backend_label(report: dict, solution: Solution) -> str:
+    """The solver that produced the gait, as titles name it."""
+    label = "CasADi + IPOPT" if report.get("backend") == "casadi" else "Crocoddyl FDDP"
+    return label + (f", finished by {solution.finish}" if solution.finish else "")
 
 
-def _figures(sim, solution: Solution, out: Path) -> None:
-    import matplotlib
+def _phase_spans(sim) -> list[tuple[float, float]]:
+    """The plan's phases in % of the cycle."""
+    return [(p["start_pct"], p["end_pct"]) for p in sim.plan.phase_spans_pct()]
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    title = f"{sim.reference.subject} {sim.reference.trial}: simulation (FDDP) vs MoCap reference"
+def signed_moments(model, torques: np.ndarray) -> dict[str, np.ndarray]:
+    """Joint torques (columns of the actuated joints) by angle name, with the angle's sign."""
+    angle_of = {f"{angle}_moment": angle for angle in angle_names()}
+    moments = {}
+    for joint, (moment, sign) in moment_names(model).items():
+        if moment in angle_of:
+            moments[angle_of[moment]] = sign * torques[:, model.idx_vs[model.getJointId(joint)] - 6]
+    return moments
+
+
+def _figures(sim, solution: Solution, out: Path, backend: str, figure_format: str) -> None:
+    """angles, torques, grf and stick_figure, in one format."""
+    title = f"{sim.reference.subject} {sim.reference.trial}: simulation ({backend}) against the MoCap reference"
+    names = [p.name for p in sim.plan.phases]
+    spans = _phase_spans(sim)
     pct = cycle_percent()
-    sim_a, ref_a = simulated_angles(solution, sim.model), reference_angles(sim.reference)
-    fig, axes = plt.subplots(2, 3, figsize=(12, 6.5), sharex=True)
+    series = (Series("reference (MoCap IK)", pct, reference_angles(sim.reference), "--", 1.4),
+              Series(f"simulation ({backend})", pct, simulated_angles(solution, sim.model), "-", 2.0))
+    with figure(12, 9.5) as fig:
+        plot_panel(fig, ANGLE_PANEL, series, spans, "angle (deg)")
+        phase_key(fig, names, style_handles(series))
+        fig.suptitle(title + ": joint angles")
+        save_figure(fig, out, "angles", figure_format)
     run = solution.mask("running")
-    t_run = solution.cycle_percent()[run]
-    ref_pct, ref_tau = _reference_torques(sim)
-    for c, (label, template) in enumerate(SAGITTAL):
-        name = template.format(s="r")
-        ax = axes[0, c]
-        _shade(ax, sim)
-        ax.plot(pct, ref_a[name], color=REF_COLOUR, lw=1.6, ls="--", label="reference")
-        ax.plot(pct, sim_a[name], color=SIM_COLOUR, lw=2.0, label="simulation")
-        ax.set_title(f"{label}, right", pad=12)
-        ax.set_ylabel("angle (deg)")
-        joint = joint_angle_map()[name][0]
-        column = sim.model.idx_vs[sim.model.getJointId(joint)] - 6
-        ax = axes[1, c]
-        _shade(ax, sim)
-        ax.plot(ref_pct, ref_tau[:, column], color=REF_COLOUR, lw=1.6, ls="--", label="inverse dynamics")
-        ax.plot(t_run, solution.us[run, column] / sim.reference.body_mass_kg, color=SIM_COLOUR, lw=2.0,
-                label="simulation")
-        ax.set_ylabel("torque (N·m/kg)")
-        ax.set_xlabel("gait cycle (%)")
-    axes[0, 0].legend(fontsize=8, loc="best")
-    axes[1, 0].legend(fontsize=8, loc="best")
-    for ax in axes.flat:
-        ax.set_xlim(0, 100)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out / "right_leg_angles_torques.png", dpi=120)
-    plt.close(fig)
-    _grf_figure(sim, solution, out, plt, title)
-    _stick_figure(sim, solution, out, plt, title)
+    mass = sim.reference.body_mass_kg
+    idx, ref_pct = sim.reference.cycle_frames()
+    series = (Series("inverse dynamics (MoCap, plates)", ref_pct,
+                     signed_moments(sim.model, sim.reference.tau[idx, 6:] / mass), "--", 1.4),
+              Series(f"simulation ({backend})", solution.cycle_percent()[run],
+                     signed_moments(sim.model, solution.us[run] / mass), "-", 2.0))
+    with figure(12, 6.8) as fig:
+        plot_panel(fig, MOMENT_PANEL, series, spans, "moment (N·m/kg)")
+        phase_key(fig, names, style_handles(series))
+        fig.suptitle(title + ": joint moments, + in the angle's + direction")
+        save_figure(fig, out, "torques", figure_format)
+    _grf_figure(sim, solution, out, title, backend, figure_format)
+    _stick_figure(sim, solution, out, title, figure_format)
 
 
-def _reference_torques(sim) -> tuple[np.ndarray, np.ndarray]:
-    """The reference cycle's joint torques (N·m/kg) and their % of the cycle."""
-    idx, pct = sim.reference.cycle_frames()
-    return pct, sim.reference.tau[idx, 6:] / sim.reference.body_mass_kg
+def _grf_figure(sim, solution: Solution, out: Path, title: str, backend: str, figure_format: str) -> None:
+    """The three components of each foot's ground reaction (body weights), simulated against the plates."""
+    from matplotlib.lines import Line2D
 
-
-def _grf_figure(sim, solution: Solution, out: Path, plt, title: str) -> None:
-    """Vertical GRF per foot (body weights), simulated vs force plates."""
     ref = sim.reference
     weight = ref.body_mass_kg * G
     idx, ref_pct = ref.cycle_frames()
     run = solution.mask("running")
     pct = solution.cycle_percent()[run]
-    fig, ax = plt.subplots(figsize=(10, 4.2))
-    _shade(ax, sim)
-    for side, colour in zip(SIDES, ("#1f6fb4", "#d1462f")):
-        fz = sum(solution.forces_n[f"{side}_{part}"][run, 2] for part in ("heel", "toe"))
-        ax.plot(pct, fz / weight, color=colour, lw=2.0, label=f"{side} foot, simulation")
-        load = ref.grf[side]
-        measured = np.where(load["measured"][idx], load["force_n"][idx, 2], np.nan)
-        ax.plot(ref_pct, measured / weight, color=colour, lw=1.4, ls="--", label=f"{side} foot, force plate")
-    ax.set_xlim(0, 100)
-    ax.set_xlabel("gait cycle (%)")
-    ax.set_ylabel("vertical GRF (body weights)")
-    ax.legend(fontsize=8, ncol=2)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(out / "grf.png", dpi=120)
-    plt.close(fig)
+    forward = progression(ref)
+    directions = (("vertical", np.array([0.0, 0.0, 1.0])), ("antero-posterior, + forward", forward),
+                  ("medio-lateral, + left", np.cross([0.0, 0.0, 1.0], forward)))
+    with figure(10, 8) as fig:
+        axes = fig.subplots(3, 1, sharex=True)
+        for ax, (what, direction) in zip(axes, directions):
+            shade_phases(ax, _phase_spans(sim))
+            for side in SIDES:
+                force = sum(solution.forces_n[f"{side}_{part}"][run] for part in ("heel", "toe"))
+                ax.plot(pct, force @ direction / weight, color=SIDE_COLOURS[side], lw=2.0)
+                load = ref.grf[side]
+                plate = np.where(np.asarray(load["measured"])[idx, None], load["force_n"][idx], np.nan)
+                ax.plot(ref_pct, plate @ direction / weight, color=SIDE_COLOURS[side], lw=1.3, ls="--")
+            ax.axhline(0, color="0.5", lw=0.5)
+            ax.set_ylabel(f"{what}\n(body weights)")
+            ax.set_xlim(0, 100)
+        axes[-1].set_xlabel("gait cycle (%)")
+        styles = [Line2D([], [], color="0.3", lw=2.0, label=f"simulation ({backend})"),
+                  Line2D([], [], color="0.3", lw=1.3, ls="--", label="force plates"),
+                  *[Line2D([], [], color=c, lw=2.5, label=f"{side} foot") for side, c in SIDE_COLOURS.items()]]
+        phase_key(fig, [p.name for p in sim.plan.phases], styles)
+        fig.suptitle(f"{title}: ground reactions (1 BW = {weight:.0f} N)")
+        save_figure(fig, out, "grf", figure_format)
 
 
 _SEGMENTS = (("right_hip_Z", "right_knee_Z"), ("right_knee_Z", "right_ankle_Z"), ("left_hip_Z", "left_knee_Z"),
@@ -141,21 +148,28 @@ _SEGMENTS = (("right_hip_Z", "right_knee_Z"), ("right_knee_Z", "right_ankle_Z"),
              ("left_shoulder_Z", "left_elbow_Z"), ("left_elbow_Z", "left_wrist_Z"))
 
 
-def _stick_figure(sim, solution: Solution, out: Path, plt, title: str, frames: int = 9) -> None:
+def _stick_figure(sim, solution: Solution, out: Path, title: str, figure_format: str, frames: int = 9) -> None:
     """A sagittal strip of the cycle: simulated (blue) over reference (grey) stick figures."""
-    import pinocchio as pin
-
     model, data = sim.model, sim.model.createData()
     ids = {n: model.getJointId(n) for pair in _SEGMENTS for n in pair}
     feet = [(f"{s}_ankle_Z", f"{s}_heel", f"{s}_toe") for s in SIDES]
     ref = sim.reference
     ref_idx, _ = ref.cycle_frames()
     keep = np.flatnonzero(solution.mask("running", "terminal"))
-    fig, ax = plt.subplots(figsize=(13, 3.6))
+    with figure(13, 3.6) as fig:
+        _sticks(fig.subplots(), model, data, ref.q[ref_idx], solution.q()[keep], feet, ids, frames)
+        fig.suptitle(title + " (blue: simulation, grey: reference; 0-100 % of the cycle)", fontsize=9)
+        save_figure(fig, out, "stick_figure", figure_format)
+
+
+def _sticks(ax, model, data, ref_q: np.ndarray, sim_q: np.ndarray, feet, ids, frames: int) -> None:
+    """Side views of both gaits at evenly spaced times, each shifted along the floor."""
+    import pinocchio as pin
+
     for j in range(frames):
         f = j / (frames - 1)
-        for q, colour, lw in ((ref.q[ref_idx[round(f * (len(ref_idx) - 1))]], "0.6", 1.4),
-                              (solution.q()[keep[round(f * (len(keep) - 1))]], SIM_COLOUR, 1.8)):
+        for q, colour, lw in ((ref_q[round(f * (len(ref_q) - 1))], "0.6", 1.4),
+                              (sim_q[round(f * (len(sim_q) - 1))], SIM_COLOUR, 1.8)):
             pin.framesForwardKinematics(model, data, q)
             shift = 0.9 * j - q[0]
             for a, b in _SEGMENTS:
@@ -168,7 +182,3 @@ def _stick_figure(sim, solution: Solution, out: Path, plt, title: str, frames: i
     ax.axhline(0, color="0.4", lw=0.8)
     ax.set_aspect("equal")
     ax.set_axis_off()
-    ax.set_title(title + " (blue: simulation, grey: reference; 0-100 % of the cycle)", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out / "stick_figure.png", dpi=120)
-    plt.close(fig)

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ioc.study.table_i import CURVES, subject_row
+from ioc.study.table_i import subject_row
 
 
 def markdown_table(table: pd.DataFrame) -> str:
@@ -21,7 +21,8 @@ def markdown_table(table: pd.DataFrame) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_report(reports: list[dict], table: pd.DataFrame, summary: dict, out_dir: Path) -> list[Path]:
+def write_report(reports: list[dict], table: pd.DataFrame, summary: dict, out_dir: Path,
+                 figure_format: str = "png") -> list[Path]:
     """table_i.csv, table_i.md, subjects.csv, report.json and the mean ± SD curves figure; all or nothing."""
     from ioc.storage.atomic import json_safe, write_directory
     from ioc.outputs.reference import FLOAT_FORMAT
@@ -32,33 +33,29 @@ def write_report(reports: list[dict], table: pd.DataFrame, summary: dict, out_di
         pd.DataFrame([subject_row(r) for r in reports]).to_csv(staging / "subjects.csv", index=False,
                                                                float_format=FLOAT_FORMAT)
         (staging / "report.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
-        _curves_figure(reports, staging / "mean_sd_curves.png", summary["title"])
+        _curves_figure(reports, staging, summary["title"], figure_format)
 
     return write_directory(out_dir, fill)
 
 
-def _curves_figure(reports: list[dict], path: Path, title: str) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+def _curves_figure(reports: list[dict], folder: Path, title: str, figure_format: str) -> Path:
+    """The cohort's mean ± SD angles, simulated against the reference, with the subjects' mean phases."""
+    from ioc.outputs.figures import ANGLE_PANEL, Series, figure, phase_key, plot_panel, save_figure, style_handles
     from ioc.simulation.evaluation import cycle_percent
 
     pct = cycle_percent()
-    fig, axes = plt.subplots(1, 3, figsize=(13, 4))
-    for ax, name in zip(axes, CURVES):
-        for key, colour, label in (("ref", "0.3", "reference"), ("sim", "#1f6fb4", "simulation")):
-            curves = np.array([r["curves"][name][key] for r in reports])
-            mean, sd = curves.mean(axis=0), curves.std(axis=0)
-            ax.fill_between(pct, mean - sd, mean + sd, color=colour, alpha=0.2, lw=0)
-            ax.plot(pct, mean, color=colour, lw=2, label=f"{label} (mean ± SD)")
-        ax.set_title(name.replace("_", " "))
-        ax.set_xlabel("gait cycle (%)")
-        ax.set_ylabel("angle (deg)")
-        ax.set_xlim(0, 100)
-    axes[0].legend(fontsize=8)
-    fig.suptitle(title)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    names = list(reports[0]["curves"])
+    series = []
+    # The reference's spread is the band a simulation is judged against; the simulation is its mean.
+    for key, label, style, width in (("ref", "reference, mean ± SD", "--", 1.4), ("sim", "simulation, mean", "-", 2.0)):
+        curves = {n: np.array([r["curves"][n][key] for r in reports]) for n in names}
+        series.append(Series(f"{label} over {len(reports)}", pct, {n: c.mean(axis=0) for n, c in curves.items()},
+                             style, width, band={n: c.std(axis=0) for n, c in curves.items()} if key == "ref" else None))
+    phases = reports[0].get("phases") or []
+    spans = [(float(np.mean([r["phases"][i]["start_pct"] for r in reports])),
+              float(np.mean([r["phases"][i]["end_pct"] for r in reports]))) for i in range(len(phases))]
+    with figure(12, 9.5) as fig:
+        plot_panel(fig, ANGLE_PANEL, series, spans, "angle (deg)")
+        phase_key(fig, [p["name"] for p in phases], style_handles(series))
+        fig.suptitle(f"{title} (Crocoddyl FDDP); phases: the subjects' mean")
+        return save_figure(fig, folder, "mean_sd_curves", figure_format)

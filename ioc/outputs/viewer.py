@@ -18,11 +18,12 @@ from pathlib import Path
 
 import numpy as np
 
+from ioc.outputs.figures import PHASE_COLOURS
+
 FPS = 50
 NEWTONS_PER_M = 1000.0  # force arrows: 1 m of arrow per kN
 SIMULATED_AHEAD_M = 1.6  # side by side: the simulated walker this far ahead (a side view shows both apart)
 CAMERA_DISTANCE_M = 3.5
-PHASE_COLOURS = ("#4e79a7", "#f28e2b", "#e15759", "#76b7b2", "#59a14f", "#edc948", "#b07aa1", "#ff9da7")
 _REFERENCE_RGB, _SIMULATED_RGB = 0xD8C3A5, 0x5B8FD6
 _HIDDEN = 1e-6  # a zero-force arrow's scale: three.js cannot invert a matrix of scale 0
 

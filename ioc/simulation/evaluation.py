@@ -17,6 +17,8 @@ CYCLE_SAMPLES = 101  # 0, 1, ..., 100 % of the cycle
 TRUNK_ANGLES = ("lumbar_flexion", "lumbar_bending", "thorax_flexion", "thorax_bending", "thorax_rotation")
 # The ROMs reported: Table I's, and the pelvis and trunk that carry them.
 ROM_ANGLES = TABLE_I + PELVIS_ANGLES + TRUNK_ANGLES
+# The curves a gait's figures and summaries carry: the pelvis's, then Table I's.
+CURVE_ANGLES = PELVIS_ANGLES + TABLE_I
 
 
 def cycle_percent(n: int = CYCLE_SAMPLES) -> np.ndarray:

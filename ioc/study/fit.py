@@ -32,8 +32,6 @@ if TYPE_CHECKING:
     from ioc.estimators.single_level import SingleLevelIOC
     from ioc.simulation.simulate import Simulation
 
-SAGITTAL_ANGLES = tuple(f"{j}_{s}_{m}" for s in "rl" for j, m in (("hip", "flexion"), ("knee", "flexion"),
-                                                                   ("ankle", "dorsiflexion")))
 FIT_VERSION = 6  # 6: the bilevel search under its ceiling (ioc.estimators.search_space)
 
 
@@ -65,13 +63,13 @@ class SubjectFit:
     selected: tuple[str, ...] = ()  # the library criteria the chosen weights keep
 
     def curves(self) -> dict[str, dict[str, np.ndarray]]:
-        """Table I angles on the cycle axis of the reference, the paper-weight and the fitted gait."""
-        from ioc.simulation.evaluation import reference_angles, simulated_angles
+        """The pelvis's and Table I's angles on the cycle axis of the reference, the paper-weight and the fitted gait."""
+        from ioc.simulation.evaluation import CURVE_ANGLES, reference_angles, simulated_angles
 
         model = self.simulation.model
         gaits = (("reference", reference_angles(self.simulation.reference)),
                  ("paper", simulated_angles(self.paper, model)), ("fitted", simulated_angles(self.fitted, model)))
-        return {gait: {n: a[n] for n in TABLE_I} for gait, a in gaits}
+        return {gait: {n: a[n] for n in CURVE_ANGLES} for gait, a in gaits}
 
     def convergence(self) -> dict:
         """Whether every final solve converged (the paper's, each candidate's, the test trial's), and why not."""
@@ -102,8 +100,8 @@ class SubjectFit:
             "final_losses": self.final_losses, "chosen": self.chosen,
             "kkt_residual": None, "identifiability": None, "n_solves": len(self.final_solved), "final_solved": list(self.final_solved),
             "fit_time_s": self.fit_time_s, "stage_times_s": self.stage_times_s,
-            "curves": {gait: {n: a.tolist() for n, a in angles.items() if n in SAGITTAL_ANGLES}
-                       for gait, angles in self.curves().items()},
+            "curves": {gait: {n: a.tolist() for n, a in angles.items()} for gait, angles in self.curves().items()},
+            "phases": self.simulation.plan.phase_spans_pct(),
             **self.test,
         }
         if self.kkt is not None:

@@ -10,7 +10,6 @@ from forward.model_variants import DEFAULT_MODEL
 from forward.phase_plan import DEFAULT_CONTACTS
 from forward.weights import CostWeights
 
-CURVES = ("hip_r_flexion", "knee_r_flexion", "ankle_r_dorsiflexion")
 # What makes a simulated gait physical and comparable with its person: check -> (column, test).
 CHECKS = {
     "dynamics gaps < 1e-6": ("dynamics_gap_max", lambda x: x < 1e-6),
@@ -34,15 +33,16 @@ STANCE_COLUMNS = ("heel_off_error_pct", "stance_knee_min_diff_deg", "toe_off_ank
 
 def _simulate_one(subject_id: str, trial: str, weights: dict, dt_s: float, max_iterations: int,
                   contacts: str = DEFAULT_CONTACTS, model_name: str = DEFAULT_MODEL) -> dict:
-    """One subject's report and its sagittal curves (runs in a worker process, one thread)."""
-    from ioc.simulation.evaluation import reference_angles, simulated_angles
+    """One subject's report, its curves and phases (runs in a worker process, one thread)."""
+    from ioc.simulation.evaluation import CURVE_ANGLES, reference_angles, simulated_angles
     from ioc.simulation.simulate import simulate
 
     sim, solution = simulate(subject_id, trial, CostWeights(**weights), dt_s, max_iterations, nthreads=1,
                              contacts=contacts, model_name=model_name)
     report = sim.report(solution)
     sim_a, ref_a = simulated_angles(solution, sim.model), reference_angles(sim.reference)
-    report["curves"] = {n: {"sim": sim_a[n].tolist(), "ref": ref_a[n].tolist()} for n in CURVES}
+    report["curves"] = {n: {"sim": sim_a[n].tolist(), "ref": ref_a[n].tolist()} for n in CURVE_ANGLES}
+    report["phases"] = sim.plan.phase_spans_pct()
     report["subject"] = subject_id
     return report
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from ioc.cli.main import main
@@ -87,3 +88,25 @@ def test_the_casadi_backend_is_named_in_titles() -> None:
     _, solution = simulate("s02", "normal", load_weights("paper"))
     assert backend_label({"backend": "casadi"}, solution) == "CasADi + IPOPT"
     assert backend_label({"backend": "fddp"}, solution) == "Crocoddyl FDDP"
+
+
+def test_a_cohort_mean_puts_every_cycle_on_one_leading_foot() -> None:
+    """s02's cycle starts on the left foot and s07's on the right: a mean of 'right knees' mixes stance and swing."""
+    from ioc.outputs.table_i import _on_one_lead_foot
+    from ioc.study.table_i import _simulate_one
+
+    weights = {"a1_com": 1.7e5, "a2_swing_foot": 1e5, "a3_clearance": 5e5, "a4_toe_velocity": 1e5,
+               "a5_torque": 1e-3, "a6_posture": 0.1}
+    s02, s07 = (_simulate_one(s, "normal", weights, 0.01, 1000) for s in ("s02", "s07"))
+    assert s02["phases"][0]["name"].endswith("RF") and s07["phases"][0]["name"].endswith("LF")
+    aligned, who = _on_one_lead_foot([s02, s07])
+    assert who == ["s07"] and aligned[0] is s02
+    mirrored = aligned[1]
+    for name, twin, sign in (("knee_r_flexion", "knee_l_flexion", 1), ("hip_l_rotation", "hip_r_rotation", 1),
+                             ("pelvis_obliquity", "pelvis_obliquity", -1), ("pelvis_tilt", "pelvis_tilt", 1)):
+        assert mirrored["curves"][name]["ref"] == [sign * v for v in s07["curves"][twin]["ref"]], name
+    # Aligned, the cohort's two reference knees agree far better than unaligned.
+    def gap(a: dict, b: dict) -> float:
+        return float(np.abs(np.subtract(a["curves"]["knee_r_flexion"]["ref"], b["curves"]["knee_r_flexion"]["ref"])).mean())
+
+    assert gap(s02, mirrored) < 0.5 * gap(s02, s07)

@@ -44,6 +44,7 @@ def _curves_figure(reports: list[dict], folder: Path, title: str, figure_format:
     from ioc.simulation.evaluation import cycle_percent
 
     pct = cycle_percent()
+    reports, mirrored = _on_one_lead_foot(reports)
     names = list(reports[0]["curves"])
     series = []
     # The reference's spread is the band a simulation is judged against; the simulation is its mean.
@@ -57,5 +58,30 @@ def _curves_figure(reports: list[dict], folder: Path, title: str, figure_format:
     with figure(12, 9.5) as fig:
         plot_panel(fig, ANGLE_PANEL, series, spans, "angle (deg)")
         phase_key(fig, [p["name"] for p in phases], style_handles(series))
-        fig.suptitle(f"{title} (Crocoddyl FDDP); phases: the subjects' mean")
+        flipped = f"; mirrored to start on the same foot: {', '.join(mirrored)}" if mirrored else ""
+        fig.suptitle(f"{title} (Crocoddyl FDDP); phases: the subjects' mean{flipped}")
         return save_figure(fig, folder, "mean_sd_curves", figure_format)
+
+
+# Mirroring a gait left for right turns these angles' sign (their + is a side: right side up, towards the left).
+_SIDED_SIGNS = ("pelvis_obliquity", "pelvis_rotation")
+
+
+def _on_one_lead_foot(reports: list[dict]) -> tuple[list[dict], list[str]]:
+    """The reports with every cycle on the first one's leading foot (others mirrored), and who was mirrored."""
+    def lead(report: dict) -> str:
+        return report["phases"][0]["name"][-2:] if report.get("phases") else ""
+
+    def mirror(name: str) -> str:
+        return name.replace("_r_", "_x_").replace("_l_", "_r_").replace("_x_", "_l_")
+
+    first, out, mirrored = lead(reports[0]), [], []
+    for r in reports:
+        if lead(r) == first:
+            out.append(r)
+            continue
+        curves = {mirror(n): {k: [-v for v in c] if n in _SIDED_SIGNS else c for k, c in pair.items()}
+                  for n, pair in r["curves"].items()}
+        out.append({**r, "curves": curves})  # its phases are the same events of the other foot: spans unchanged
+        mirrored.append(r.get("subject", "?"))
+    return out, mirrored

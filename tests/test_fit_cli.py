@@ -108,7 +108,7 @@ def test_a_long_step_reports_at_least_every_heartbeat() -> None:
     import io
     import time
 
-    from ioc.study.progress import reported
+    from ioc.progress import reported
 
     stream, solves = io.StringIO(), []
     with reported("s02: bilevel search", lambda: f"{len(solves)} solves", every_s=0.05, stream=stream):

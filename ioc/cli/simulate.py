@@ -76,8 +76,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         sim, solution = simulate(args.subject, args.trial, weights, args.dt, args.max_iterations,
                                  use_cache=not args.no_cache, progress=not args.json, contacts=args.contacts,
                                  model_name=args.model)
-    if not args.json and sys.stderr.isatty():
-        print(file=sys.stderr)
     report = {"subject": args.subject, "trial": args.trial, "weights_name": args.weights, "backend": args.backend,
               "weights": weights.as_dict(), "dt_s": args.dt, "contacts": args.contacts,
               "model": args.model, "contact_plan": contact_plan(sim.plan), **sim.report(solution), **extras}

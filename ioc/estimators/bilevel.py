@@ -23,7 +23,6 @@ their number, the guesses it never asks for are counted apart (n_unused_guesses_
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from concurrent.futures import Future
@@ -41,6 +40,7 @@ from ioc.estimators import nelder_mead
 from ioc.estimators.kkt import FitError, check_free_weights
 from ioc.estimators.names import HESSIANS, OUTERS, PHASE_SEARCHES
 from ioc.estimators.search_space import MAX_DECADES, SearchSpace, search_space
+from ioc.progress import terminal_bar
 
 WARM_STARTS = ("start", "demonstration")
 
@@ -171,6 +171,7 @@ class BilevelIOC:
         self._best: tuple[float, Solution | None, Weights | None] = (np.inf, None, None)
         self.demonstration_ = demonstration
         self._initial = (demonstration.xs, demonstration.us) if self.warm_start == "demonstration" else None
+        self._bar = terminal_bar(self.max_solves, "bilevel search", unit="solve", enabled=self.progress)
         try:
             starts = (self.start, *self.extra_starts)
             self._evaluate_all(starts)
@@ -216,8 +217,9 @@ class BilevelIOC:
             self._pool.close()  # the pool gives the problem back with the weights it had
             self.n_unused_guesses_ = sum(not future.cancelled() for future in self._guessed.values())
             del self._pool, self._known, self._guessed, self._solutions
-            if self.progress and sys.stderr.isatty():
-                sys.stderr.write("\n")
+            if self._bar is not None:
+                self._bar.close()
+            self._bar = None
         self.loss_, self.solution_, self.weights_ = self._best
         self.n_solves_ = len(self.history_)
         self.fit_time_s_ = time.perf_counter() - started
@@ -359,10 +361,10 @@ class BilevelIOC:
                                         solution.solve_time_s))
         if loss < self._best[0]:
             self._best = (loss, solution, weights)
-        if self.progress and sys.stderr.isatty():
-            sys.stderr.write(f"\r  bilevel solve {len(self.history_):3d}/{self.max_solves}  loss {loss:8.3f}  "
-                             f"best {self._best[0]:8.3f}")
-            sys.stderr.flush()
+        bar = getattr(self, "_bar", None)  # set by fit; a solve outside it draws nothing
+        if bar is not None:
+            bar.set_postfix_str(f"loss {loss:.3f} deg, best {self._best[0]:.3f}", refresh=False)
+            bar.update(1)
 
 
 class _BudgetSpent(Exception):

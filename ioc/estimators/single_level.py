@@ -18,7 +18,6 @@ approximation): the step's direction is approximate, the loss that accepts or re
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass
 
@@ -31,6 +30,7 @@ from ioc.estimators.demonstration import Demonstration, angle_residuals
 from ioc.estimators.identifiability import MIN_LOSS_CHANGE_DEG, identifiability
 from ioc.estimators.kkt import FitError, check_free_weights
 from ioc.estimators.sensitivity import angle_jacobian
+from ioc.progress import terminal_bar
 
 @dataclass
 class Iterate:
@@ -100,6 +100,7 @@ class SingleLevelIOC:
         self.history_: list[Iterate] = []
         radius = self.trust_decades
         best = None  # (loss, x, solution, residuals, jacobian)
+        self._bar = terminal_bar(self.max_iterations, "single-level fit", unit="iteration", enabled=self.progress)
         try:
             for _ in range(self.max_iterations):
                 weights = self._weights_at(base, x)
@@ -124,8 +125,9 @@ class SingleLevelIOC:
                 x = best[1] + step
         finally:
             problem.set_weights(given)
-            if self.progress and sys.stderr.isatty():
-                sys.stderr.write("\n")
+            if self._bar is not None:
+                self._bar.close()
+            self._bar = None
         self.loss_, x_best, self.solution_, residuals, jacobian = best
         self.start_loss_ = self.history_[0].loss
         self.weights_ = self._weights_at(base, x_best)
@@ -154,8 +156,8 @@ class SingleLevelIOC:
         return np.zeros(len(g))
 
     def _report(self, loss: float, best) -> None:
-        if self.progress and sys.stderr.isatty():
+        bar = getattr(self, "_bar", None)  # set by fit
+        if bar is not None:
             shown = loss if best is None else min(loss, best[0])
-            sys.stderr.write(f"\r  single-level iteration {len(self.history_):3d}/{self.max_iterations}  "
-                             f"loss {loss:8.3f}  best {shown:8.3f}")
-            sys.stderr.flush()
+            bar.set_postfix_str(f"loss {loss:.3f} deg, best {shown:.3f}", refresh=False)
+            bar.update(1)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import sys
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -16,6 +15,7 @@ from forward.model_variants import DEFAULT_MODEL, MODELS
 from forward.solution import Solution
 from forward.weights import PhysicalWeights, Weights
 from ioc.storage.atomic import write_npz
+from ioc.progress import terminal_bar
 from ioc.storage.cache import entry_path, read_entry, read_json, write_entry, write_json, written_at
 from ioc.errors import IocError
 from ioc.simulation import DT_RANGE_S
@@ -49,9 +49,12 @@ class Simulation:
     def solve(self, weights: Weights | None = None, warm: Solution | None = None,
               progress: bool = False, initial: tuple[list[np.ndarray], list[np.ndarray]] | None = None) -> Solution:
         """Solve with these weights (the problem is re-weighted, never rebuilt): warm, or cold as GaitSolver does."""
-        show = progress and sys.stderr.isatty()  # a \r-updated line is noise in a log file
-        callback = progress_callback() if show else None
-        return self.solver.solve(weights, warm=warm, callback=callback, initial=initial)
+        callback = progress_callback() if progress else None
+        try:
+            return self.solver.solve(weights, warm=warm, callback=callback, initial=initial)
+        finally:
+            if callback is not None:
+                callback.close()
 
     def report(self, solution: Solution) -> dict:
         """The evaluation of a solution against this reference."""
@@ -263,13 +266,19 @@ def load_solution(path: Path) -> Solution:
 
 
 def progress_callback():
-    """A Crocoddyl callback writing a one-line FDDP progress report on stderr."""
+    """A Crocoddyl callback drawing the FDDP iterations as a tqdm bar on a terminal (None in a log)."""
     import crocoddyl
+
+    bar = terminal_bar(None, "FDDP")
+    if bar is None:
+        return None
 
     class FddpProgress(crocoddyl.CallbackAbstract):
         def __call__(self, solver) -> None:
-            sys.stderr.write(f"\r  FDDP iteration {solver.iter:4d}  cost {solver.cost:12.6g}  "
-                             f"stop {solver.stop:9.3g}")
-            sys.stderr.flush()
+            bar.set_postfix_str(f"cost {solver.cost:.6g}, stop {solver.stop:.3g}", refresh=False)
+            bar.update(1)
+
+        def close(self) -> None:
+            bar.close()
 
     return FddpProgress()

@@ -7,7 +7,6 @@ summary's stage_times_s under its name. A new estimator or basis is one more Sta
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -265,9 +264,9 @@ def run_stages(state: FitState, stages: tuple[Stage, ...] = STAGES) -> FitState:
     With `state.progress`, each stage prints a line as it starts and, when stderr is not a
     terminal (a log file), one at least every 30 s while it runs.
     """
-    from ioc.study.progress import reported
+    from ioc.progress import on_terminal, reported
 
-    beat = not sys.stderr.isatty()
+    beat = not on_terminal()
     for stage in stages:
         if not stage.runs(state):
             continue

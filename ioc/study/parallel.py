@@ -15,25 +15,42 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
 from forward.threads import worker_start
 from ioc.errors import IocError
+from ioc.progress import terminal_bar
 
 SCHEDULER_ENV = "DASK_SCHEDULER_ADDRESS"
 CONNECT_TIMEOUT_S = 10
 WAIT_S = 0.5  # how often the collecting loop looks for a Ctrl-C
 
 
-def progress_bar(done: int, total: int, label: str) -> None:
-    """A one-line progress bar on stderr, ended with a newline when done."""
-    width = 30
-    filled = int(width * done / total) if total else width
-    sys.stderr.write(f"\r  [{'#' * filled}{'.' * (width - filled)}] {done}/{total} {label:<24}")
-    if done == total:
-        sys.stderr.write("\n")
-    sys.stderr.flush()
+class TaskProgress:
+    """A cohort's finished tasks: a tqdm bar with ETA on a terminal, a line per task in a log."""
+
+    def __init__(self, total: int) -> None:
+        self.total, self.finished, self.started = total, 0, time.perf_counter()
+        self.bar = terminal_bar(total, "tasks", unit="task")
+        if self.bar is None:
+            print(f"  0/{total} done", file=sys.stderr, flush=True)
+
+    def done(self, label: str) -> None:
+        """One more task finished (label names it)."""
+        self.finished += 1
+        if self.bar is not None:
+            self.bar.set_postfix_str(label, refresh=False)
+            self.bar.update(1)
+        else:
+            print(f"  {self.finished}/{self.total} done: {label}, {time.perf_counter() - self.started:.0f} s",
+                  file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        """Take the bar off the terminal."""
+        if self.bar is not None:
+            self.bar.close()
 
 
 @contextmanager
@@ -72,12 +89,14 @@ def map_tasks(func: Callable[..., dict], tasks: list[tuple[str, ...]], workers: 
     # Ctrl-C is caught from before the first progress bar: a user (or a test) answering the bar
     # may not land in a window where Python's own KeyboardInterrupt can be swallowed.
     with dask_client(workers, scheduler) as client, interrupt_flag() as stop:
-        progress_bar(0, len(tasks), "")
+        progress = TaskProgress(len(tasks))
         interrupted = False
         try:
-            results = _gather(client, func, tasks, kwargs, stop, on_killed, label)
+            results = _gather(client, func, tasks, kwargs, stop, progress, on_killed, label)
         except KeyboardInterrupt:
             interrupted = True
+        finally:
+            progress.close()
         # Raised outside the handler, so that no traceback keeps _gather's futures alive: freed after
         # the client closes, a Future prints "Exception ignored ... Traceback" at the exit (measured).
         if interrupted:
@@ -104,7 +123,7 @@ def interrupt_flag() -> Iterator[threading.Event]:
 
 
 def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwargs: dict,
-            stop: threading.Event, on_killed: Callable[[tuple[str, ...], str], dict] | None = None,
+            stop: threading.Event, progress: TaskProgress, on_killed: Callable[[tuple[str, ...], str], dict] | None = None,
             label: Callable[[tuple[str, ...]], str] = " ".join) -> dict:
     """Submit every task and collect the results as they finish, with a progress bar; `stop` (Ctrl-C) cancels the rest.
 
@@ -139,7 +158,7 @@ def _gather(client, func: Callable[..., dict], tasks: list[tuple[str, ...]], kwa
                     if on_killed is None:
                         raise IocError(why) from None
                     results[task] = on_killed(task, why)
-                progress_bar(len(results), len(tasks), label(task))
+                progress.done(label(task))
     except BaseException:
         client.cancel(list(futures))  # Ctrl-C or a failed task: the rest would only delay the exit
         raise

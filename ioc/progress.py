@@ -1,11 +1,13 @@
-"""Progress of a long step for a log file: a line when it starts and at least every HEARTBEAT_S while it runs.
+"""Progress of a long step: a bar with ETA on a terminal (tqdm), whole lines in a log.
 
-On a terminal the solver's own bars (tqdm) show progress; in a log (stderr redirected, a cluster
-job) a \\r-updated bar is noise, so a step says what it is doing in whole lines instead.
+On a terminal the solves, searches and cohorts draw tqdm bars (`terminal_bar`); in a log
+(stderr redirected, a cluster job) a \\r-updated bar is noise, so a step prints a line when it
+starts and at least every HEARTBEAT_S while it runs (`reported`).
 """
 
 from __future__ import annotations
 
+import shutil
 import sys
 import threading
 import time
@@ -13,6 +15,24 @@ from collections.abc import Callable
 from contextlib import contextmanager
 
 HEARTBEAT_S = 30.0
+
+
+def on_terminal() -> bool:
+    """Whether stderr is a terminal (a bar can redraw itself there)."""
+    return sys.stderr.isatty()
+
+
+def terminal_bar(total: int | None, desc: str, unit: str = "it", enabled: bool = True):
+    """A tqdm bar with its ETA on stderr when that is a terminal, else None (the caller prints lines)."""
+    if not (enabled and on_terminal()):
+        return None
+    from tqdm import tqdm
+
+    # A terminal that reports no size (a pseudo-terminal nobody sized) would get no bar from tqdm,
+    # which reads its -1 rows as no room: it gets 80 x 24 instead.
+    size = shutil.get_terminal_size()
+    return tqdm(total=total, desc=f"  {desc}", unit=unit, file=sys.stderr, leave=False, ncols=size.columns,
+                nrows=size.lines)
 
 
 @contextmanager

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import pty
 import signal
 import subprocess
@@ -167,14 +168,14 @@ def test_a_signal_stops_a_solve_exits_130_and_leaves_nothing_partial(tmp_path, s
     cache = tmp_path / "cache"
     warm = _ioc("reference", "--subject", "s02", env={"IOC_CACHE_DIR": str(cache)})  # so the solve starts at once
     assert warm.returncode == 0
-    # stderr on a terminal, so that FDDP reports each iteration: the signal goes in once one is printed.
+    # stderr on a terminal, so that FDDP draws its bar: the signal goes in once an iteration is counted.
     terminal, stderr = pty.openpty()
     run = subprocess.Popen([sys.executable, "-m", "ioc", "simulate", "--subject", "s02", "--no-cache"],
                            stdout=subprocess.PIPE, stderr=stderr, text=True,
                            env={**os.environ, "IOC_CACHE_DIR": str(cache)})
     os.close(stderr)
-    err = _read_terminal(terminal, until="FDDP iteration")
-    assert "FDDP iteration" in err, err
+    err = _read_terminal(terminal, until=", cost ")  # the bar's cost: an iteration is done
+    assert re.search(r"FDDP: \d+it \[.*, cost ", err), err
     run.send_signal(sig)
     out = run.stdout.read()
     run.wait(timeout=60)

@@ -63,25 +63,17 @@ def _curves_figure(reports: list[dict], folder: Path, title: str, figure_format:
         return save_figure(fig, folder, "mean_sd_curves", figure_format)
 
 
-# Mirroring a gait left for right turns these angles' sign (their + is a side: right side up, towards the left).
-_SIDED_SIGNS = ("pelvis_obliquity", "pelvis_rotation")
-
-
 def _on_one_lead_foot(reports: list[dict]) -> tuple[list[dict], list[str]]:
     """The reports with every cycle on the first one's leading foot (others mirrored), and who was mirrored."""
-    def lead(report: dict) -> str:
-        return report["phases"][0]["name"][-2:] if report.get("phases") else ""
+    from ioc.simulation.sides import lead_foot, mirrored
 
-    def mirror(name: str) -> str:
-        return name.replace("_r_", "_x_").replace("_l_", "_r_").replace("_x_", "_l_")
-
-    first, out, mirrored = lead(reports[0]), [], []
+    first, out, flipped = lead_foot(reports[0].get("phases") or []), [], []
     for r in reports:
-        if lead(r) == first:
+        if lead_foot(r.get("phases") or []) == first:
             out.append(r)
             continue
-        curves = {mirror(n): {k: [-v for v in c] if n in _SIDED_SIGNS else c for k, c in pair.items()}
-                  for n, pair in r["curves"].items()}
-        out.append({**r, "curves": curves})  # its phases are the same events of the other foot: spans unchanged
-        mirrored.append(r.get("subject", "?"))
-    return out, mirrored
+        by_key = {key: mirrored({n: pair[key] for n, pair in r["curves"].items()}) for key in ("sim", "ref")}
+        # Its phases are the same events of the other foot: their spans stay as they are.
+        out.append({**r, "curves": {n: {key: by_key[key][n] for key in by_key} for n in by_key["sim"]}})
+        flipped.append(r.get("subject", "?"))
+    return out, flipped

@@ -14,7 +14,8 @@ import time
 from collections.abc import Callable
 from contextlib import contextmanager
 
-HEARTBEAT_S = 30.0
+# Under the 30 s a log line is promised at: a beat is printed a little after its time (measured 30.2 s apart).
+HEARTBEAT_S = 25.0
 
 
 def on_terminal() -> bool:

@@ -125,3 +125,12 @@ def _page_requests(net_log: Path) -> list[str]:
     starts = [e.get("params", {}) for e in log["events"] if e["type"] == start]
     return sorted({p["url"] for p in starts if p.get("initiator") != "not an origin"
                    and re.match(r"(https?|wss?|ftp)://", p.get("url", ""))})
+
+
+def test_a_page_of_a_cached_gait_says_when_it_was_solved(page, tmp_path) -> None:
+    again = tmp_path / "again.html"
+    run = subprocess.run([sys.executable, "-m", "ioc", "view", "--subject", "s02", "--out", str(again)],
+                         capture_output=True, text=True, timeout=900, check=False)
+    assert run.returncode == 0, run.stderr
+    assert re.search(r"the gait read from the cache, solved \d{4}-\d\d-\d\d \d\d:\d\d UTC \(\d+ FDDP iterations",
+                     run.stderr), run.stderr

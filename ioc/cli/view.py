@@ -34,6 +34,9 @@ def cmd_view(args: argparse.Namespace) -> int:
         sim, solution = simulate(args.subject, args.trial, load_weights(args.weights), args.dt, args.max_iterations,
                                  progress=True, contacts=args.contacts, model_name=args.model)
         ref, model = sim.reference, sim.model
+        if solution.cached_at:
+            print(f"  the gait read from the cache, solved {solution.cached_at} ({solution.iterations} FDDP "
+                  f"iterations in {solution.solve_time_s:.1f} s)", file=sys.stderr)
         state = "" if solution.converged else ", not converged"
         title = f"{args.subject} {args.trial}: reference and simulated ({args.weights} weights{state})"
     write_gait_view(out, ref, model, solution, title)

@@ -61,7 +61,7 @@ def test_unknown_subject_message():
     with pytest.raises(UnknownSubjectError) as info:
         get_subject("s99")
     assert str(info.value) == (
-        "unknown subject 's99': known subjects are s01..s18 (see `ioc subjects`)"
+        "unknown subject 's99': did you mean s09? known subjects are s01..s18 (see `ioc subjects`)"
     )
     assert isinstance(info.value, IocError)
 
@@ -128,7 +128,7 @@ def test_cli_unknown_subject_exits_nonzero():
     assert result.returncode == 2
     assert result.stdout == ""
     assert result.stderr.strip() == (
-        "error: unknown subject 's99': known subjects are s01..s18 (see `ioc subjects`)"
+        "error: unknown subject 's99': did you mean s09? known subjects are s01..s18 (see `ioc subjects`)"
     )
 
 

@@ -58,7 +58,7 @@ examples:
 
 def build_parser() -> argparse.ArgumentParser:
     """The parser of `ioc` and all its commands."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="ioc", formatter_class=HelpFormatter, epilog=EPILOG,
         description="Whole-body gait optimal control (Crocoddyl, CasADi) and inverse optimal control: "
         "which weighted costs explain a person's walking.",
@@ -74,7 +74,11 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the `ioc` command line and return its exit status."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    _Parser.typed = tuple(argv)
+    args, unknown = parser.parse_known_args(argv)
+    if unknown:
+        _refuse_unknown(parser, argv, unknown)
     run = start_run(argv, {k: v for k, v in vars(args).items() if k != "func"})
     for name, value in OPENMP_ONE_THREAD.items():  # before any command loads the solvers
         os.environ.setdefault(name, value)
@@ -86,7 +90,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         _check_locations(args)
         return args.func(args)
     except IocError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        from ioc.mocap.own_trial import as_typed
+
+        print(f"error: {as_typed(str(exc))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
@@ -103,6 +109,35 @@ def main(argv: Sequence[str] | None = None) -> int:
             os.environ.pop(STUDY_ENV, None)
         else:
             os.environ[STUDY_ENV] = previous_study
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors name, for each option typed that it does not know, its closest known one."""
+
+    typed: tuple[str, ...] = ()  # the command line being parsed (main sets it)
+
+    def error(self, message: str):
+        """Exit 2 with this (sub)command's usage, the message, and a hint per misspelt option."""
+        import difflib
+
+        known = [s for action in self._actions for s in action.option_strings]
+        hints = []
+        for word in self.typed:
+            name = word.split("=")[0]
+            if name.startswith("--") and not any(k.startswith(name) for k in known):
+                close = difflib.get_close_matches(name, known, n=1)
+                hints += [f"{name}: did you mean {close[0]}?"] if close else []
+        super().error("; ".join([message, *hints]))
+
+
+def _refuse_unknown(parser: argparse.ArgumentParser, argv: list[str], unknown: list[str]) -> None:
+    """Exit 2 with the usage of the deepest subcommand typed (ioc dev simulate), naming the unknown words."""
+    command = parser
+    for word in argv:
+        choices = next((a.choices for a in command._actions if isinstance(a, argparse._SubParsersAction)), None)
+        if choices and word in choices:
+            command = choices[word]
+    command.error(f"unrecognized arguments: {' '.join(unknown)}")
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -124,6 +159,19 @@ def _check_locations(args: argparse.Namespace) -> None:
             warn(f"the cache folder {problem}: results are computed and printed but not cached "
                  "(set IOC_CACHE_DIR to a writable folder)")
     select_data(args)
+    _canonical_subjects(args)
+
+
+def _canonical_subjects(args: argparse.Namespace) -> None:
+    """--subject s7 or S07 read as s07, the id every output and cache entry then carries."""
+    from ioc.mocap.subjects import get_subject
+
+    for name in ("subject", "subjects"):
+        given = getattr(args, name, None)
+        if isinstance(given, str):
+            setattr(args, name, get_subject(given).id)
+        elif isinstance(given, list):
+            setattr(args, name, [get_subject(s).id for s in given])
 
 
 if __name__ == "__main__":

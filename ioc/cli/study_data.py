@@ -20,6 +20,16 @@ def add_data_argument(p: argparse.ArgumentParser) -> None:
                         "in c3d/<source_id>/) and an optional marker_map.json (default: the shipped dataset)")
 
 
+def _sex(text: str) -> str:
+    """--sex as m or f, from any usual spelling (M/W as participants.csv writes it, male, female)."""
+    from ioc.mocap.subjects import SEX_SPELLINGS, normalised_sex
+
+    sex = normalised_sex(text)
+    if sex is None:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a sex: give {SEX_SPELLINGS}")
+    return {"M": "m", "W": "f"}[sex]
+
+
 def add_own_trial_arguments(p: argparse.ArgumentParser, who: argparse._MutuallyExclusiveGroup) -> None:
     """--c3d (beside --subject in `who`) and the options that describe an own trial."""
     who.add_argument("--c3d", metavar="WALK.c3d", help="your own walking trial instead of a subject (with --static, "
@@ -30,7 +40,9 @@ def add_own_trial_arguments(p: argparse.ArgumentParser, who: argparse._MutuallyE
     own.add_argument("--static", metavar="STATIC", help="the subject standing still (.c3d or .trc), for the scaling")
     own.add_argument("--height", type=float, metavar="M", help="the subject's height in metres")
     own.add_argument("--mass", type=float, metavar="KG", help="the subject's mass in kilograms")
-    own.add_argument("--sex", choices=("m", "f"), help="the subject's sex (selects the model's mass distribution)")
+    own.add_argument("--sex", type=_sex, metavar="m|f",
+                     help="the subject's sex, which selects the model's mass distribution: m or f (also M, W, male, "
+                          "female)")
     own.add_argument("--marker-map", metavar="MAP",
                      help="a JSON file mapping this toolkit's marker names to your files' labels, or a shipped map: "
                           "plug_in_gait, schreiber2019 (default: your labels are the toolkit's)")

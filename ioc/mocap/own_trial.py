@@ -21,6 +21,8 @@ from ioc.mocap.subjects import HEIGHT_RANGE_M, MARKER_MAP_FILE, MASS_RANGE_KG
 from ioc.storage.atomic import write_directory
 from ioc.storage.cache import entry_path
 
+# Each copy in a study folder -> the path its user typed: messages name the file the user knows.
+_TYPED: dict[str, str] = {}
 _NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
 _COLUMNS = ("subject", "source_id", "sex", "age_y", "height_m", "mass_kg", "bmi", "leg_length_right_m",
             "leg_length_left_m", "cohort", "static_trial", "normal_trial", "fast_trial")
@@ -80,7 +82,7 @@ def write_trial_study(walk: Path, static: Path, height_m: float, mass_kg: float,
         digest.update(target.encode() + hashlib.sha256(path.read_bytes()).digest())
     study = entry_path("studies", f"{name}_{digest.hexdigest()[:20]}")
     if (study / "participants.csv").is_file():
-        return study
+        return _remember(study, files)
 
     def fill(staging: Path) -> None:
         for target, path in files.items():
@@ -97,4 +99,19 @@ def write_trial_study(walk: Path, static: Path, height_m: float, mass_kg: float,
         study = Path(tempfile.mkdtemp(prefix=f"ioc-study-{name}-")) / "study"
         atexit.register(shutil.rmtree, study.parent, True)
         write_directory(study, fill, run_file=False)
+    return _remember(study, files)
+
+
+def _remember(study: Path, files: dict[str, Path]) -> Path:
+    """Note which typed path each of the study's copies is (for `as_typed`); the study folder."""
+    for target, typed in files.items():
+        for copy in {str(study / target), str((study / target).resolve())}:
+            _TYPED[copy] = str(typed)
     return study
+
+
+def as_typed(message: str) -> str:
+    """A message with every own trial's copy in the cache named by the path its user typed."""
+    for copy in sorted(_TYPED, key=len, reverse=True):
+        message = message.replace(copy, _TYPED[copy])
+    return message

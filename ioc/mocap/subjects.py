@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import csv
+import difflib
 import os
+import re
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -92,6 +94,15 @@ MASS_RANGE_KG = (25.0, 250.0)
 LEG_LENGTH_RANGE_M = (0.4, 1.4)
 
 
+SEX_SPELLINGS = "M, W, m, f, male, female (or man, woman)"
+_SEXES = {"m": "M", "male": "M", "man": "M", "w": "W", "f": "W", "female": "W", "woman": "W"}
+
+
+def normalised_sex(text: str) -> str | None:
+    """'M' or 'W' (the dataset's convention, which the outputs keep) for any usual spelling, else None."""
+    return _SEXES.get(text.strip().lower())
+
+
 def _check_ranges(subject: Subject) -> Subject:
     for field, (low, high), unit in (("height_m", HEIGHT_RANGE_M, "m"), ("mass_kg", MASS_RANGE_KG, "kg"),
                                      ("leg_length_right_m", LEG_LENGTH_RANGE_M, "m"),
@@ -109,12 +120,13 @@ def _optional(text: str, kind: type) -> int | float | None:
 
 def _parse_row(row: dict[str, str], marker_map: dict[str, str] | None) -> Subject:
     height_m, mass_kg = float(row["height_m"]), float(row["mass_kg"])
-    if row["sex"] not in ("M", "W"):
-        raise ValueError(f"subject {row['subject']}: sex {row['sex']!r} is neither M nor W")
+    sex = normalised_sex(row["sex"])
+    if sex is None:
+        raise ValueError(f"subject {row['subject']}: sex {row['sex']!r} is none of {SEX_SPELLINGS}")
     return _check_ranges(Subject(
         id=row["subject"],
         source_id=row["source_id"],
-        sex=row["sex"],
+        sex=sex,
         age_y=_optional(row["age_y"], int),
         height_m=height_m,
         mass_kg=mass_kg,
@@ -157,14 +169,25 @@ def _id_range(subjects: list[Subject]) -> str:
     return f"{ids[0]}..{ids[-1]}" if ids else "none"
 
 
+def _numbered(subject_id: str) -> tuple[str, int] | None:
+    """('s', 7) for 's7', 'S07' or 's007': a letter prefix and a number, however typed."""
+    match = re.fullmatch(r"([A-Za-z]+)0*(\d+)", subject_id.strip())
+    return (match.group(1).lower(), int(match.group(2))) if match else None
+
+
 def get_subject(subject_id: str) -> Subject:
-    """Return the subject with this id (e.g. 's07')."""
+    """Return the subject with this id: 's07', or as typed ('s7', 'S07'); an unknown one names the closest."""
     subjects = load_subjects()
-    for subject in subjects:
-        if subject.id == subject_id:
-            return subject
+    typed = subject_id.strip()
+    for match in (lambda s: s.id == typed, lambda s: s.id.lower() == typed.lower(),
+                  lambda s: _numbered(s.id) is not None and _numbered(s.id) == _numbered(typed)):
+        found = [s for s in subjects if match(s)]
+        if len(found) == 1:
+            return found[0]
+    close = difflib.get_close_matches(typed.lower(), [s.id.lower() for s in subjects], n=1)
+    hint = f"did you mean {next(s.id for s in subjects if s.id.lower() == close[0])}? " if close else ""
     raise UnknownSubjectError(
-        f"unknown subject {subject_id!r}: known subjects are {_id_range(subjects)} "
+        f"unknown subject {subject_id!r}: {hint}known subjects are {_id_range(subjects)} "
         "(see `ioc subjects`)"
     )
 

@@ -1,4 +1,4 @@
-"""`ioc fit` on bad input and on a budget too small to converge; the notebook end to end."""
+"""`ioc fit` on bad input and on a budget too small to converge (the notebook end to end: tests/test_notebook.py)."""
 
 from __future__ import annotations
 
@@ -10,8 +10,6 @@ import sys
 from pathlib import Path
 
 import pytest
-
-REPO = Path(__file__).resolve().parents[1]
 
 
 def _ioc(*args: str, timeout: float = 600) -> subprocess.CompletedProcess[str]:
@@ -220,27 +218,6 @@ def test_a_fit_stage_without_its_inputs_is_refused() -> None:
     final = next(stage for stage in STAGES if stage.name == "final_solves")
     with pytest.raises(RuntimeError, match="'final_solves' reads weights, simulation, which no stage before it"):
         run_stages(FitState("s02", "normal", FitOptions(), load_weights("paper"), ()), (final,))
-
-
-def test_the_notebook_runs_end_to_end() -> None:
-    import nbformat
-    from nbclient import NotebookClient
-
-    nb = nbformat.read(REPO / "notebooks" / "learned_vs_hand_tuned.ipynb", as_version=4)
-    options = {"method": "both", "max_solves": 4, "inner_iterations": 3, "final_iterations": 3,
-               "reconstruction_iterations": 3, "single_level_iterations": 2, "single_level_fddp_iterations": 3,
-               "ipopt_finish": False}
-    env = {"IOC_NOTEBOOK_SUBJECTS": "s02", "IOC_NOTEBOOK_OPTIONS": json.dumps(options)}
-    saved = {k: os.environ.get(k) for k in env}
-    os.environ.update(env)
-    try:
-        NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(REPO)}}).execute()
-    finally:
-        for k, v in saved.items():
-            os.environ.pop(k) if v is None else os.environ.__setitem__(k, v)
-    printed = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", []))
-    assert "1 fits (both)" in printed and "beat the hand-tuned ones on" in printed
-    assert all(label in printed for label in ("KKT\n", "single-level\n", "KKT per phase\n"))
 
 
 def test_a_subject_that_cannot_be_fitted_is_a_cohort_row_with_its_reason(tmp_path, monkeypatch) -> None:

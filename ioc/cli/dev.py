@@ -1,4 +1,4 @@
-"""`ioc dev`: the research commands (benchmarks, the synthetic check, solver switches, the results page)."""
+"""`ioc dev`: the research commands (benchmarks, the synthetic check, solver switches, the results page, the notebook)."""
 
 from __future__ import annotations
 
@@ -16,10 +16,12 @@ def add_dev(subparsers: argparse._SubParsersAction) -> None:
     p = add_command(
         subparsers, "dev", "research commands: benchmarks, the synthetic check, solver switches, results page",
         "Commands for developing and measuring the toolkit rather than using it.",
-        ("ioc dev bench", "ioc dev results --report results/paper9 --fit results/s07-fit"),
+        ("ioc dev bench", "ioc dev results --report results/paper9 --fit results/s07-fit",
+         "ioc dev notebook --subjects s02,s07"),
     )
     dev = p.add_subparsers(dest="dev_command", metavar="<command>", required=True)
-    for add in (_add_bench, _add_events, _add_opensim_check, _add_validate, _add_simulate, _add_results):
+    for add in (_add_bench, _add_events, _add_opensim_check, _add_validate, _add_simulate, _add_results,
+                _add_notebook):
         add(dev)
 
 
@@ -67,6 +69,60 @@ def _add_results(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--bench", metavar="FILE", help="the JSON that `ioc dev bench --json` printed")
     p.add_argument("--out", default=str(results_page()), help="the page to write")
     p.set_defaults(func=_cmd_results, out_is_file=True)
+
+
+def _cmd_notebook(args: argparse.Namespace) -> int:
+    import json
+
+    from ioc.errors import IocError
+    from ioc.mocap.subjects import cohort
+    from ioc.study.notebook import NotebookFailed, regenerate
+
+    subjects = [get_subject(s).id for s in args.subjects] if args.subjects else \
+        [s.id for s in cohort(args.cohort)]
+    try:
+        options = json.loads(args.options)
+    except json.JSONDecodeError as exc:
+        raise IocError(f"--options {args.options!r} is not JSON ({exc.msg}): give an object such as "
+                       '\'{"max_solves": 4}\'') from None
+    if not isinstance(options, dict):
+        raise IocError(f"--options {args.options!r}: give a JSON object of ioc.FitOptions fields")
+    try:
+        done = regenerate(args.out, subjects, options, args.variants.split(","),
+                          cohort=None if args.subjects else args.cohort)
+    except NotebookFailed as exc:
+        print(f"error: {exc}; {args.out} was left as it was", file=sys.stderr)
+        return 1
+    print(f"wrote {done['out']}: {done['bytes'] / 1e6:.2f} MB, {done['images']} figures, executed in "
+          f"{done['seconds'] / 60:.1f} min", file=sys.stderr)
+    return 0
+
+
+def _add_notebook(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc dev notebook`."""
+    from ioc.study.notebook import VARIANTS, source_notebook
+
+    p = add_command(
+        subparsers, "notebook", "execute the learned-vs-hand-tuned notebook and write it with its outputs",
+        "Execute notebooks/learned_vs_hand_tuned.ipynb in a fresh kernel (nbclient; pip install -e \".[test]\") "
+        "on the subjects, fit options and estimators given, and write it with its outputs and figures; its "
+        "first cell then says which run produced them (the command, the date, the code, the configuration). "
+        "Fits come from the cache and are run when missing, one process: all 18 subjects four ways take hours.",
+        ("ioc dev notebook --subjects s02,s07",
+         "ioc dev notebook --cohort paper9 --variants kkt,kkt-phase --options '{\"method\": \"kkt\"}' "
+         "--out /tmp/notebook.ipynb"),
+    )
+    who = p.add_mutually_exclusive_group()
+    # A list at parse time, so that every command's subject ids are read as typed (s7 -> s07) the same way.
+    who.add_argument("--subjects", metavar="IDS", type=lambda text: [s for s in text.split(",") if s],
+                     help="comma-separated subject ids, e.g. s02,s07 (instead of --cohort)")
+    who.add_argument("--cohort", default="all", help="the subjects fitted: a cohort of participants.csv (paper9, all)")
+    p.add_argument("--variants", default=",".join(VARIANTS),
+                   help="comma-separated estimators compared: KKT, KKT + bilevel, single-level, KKT per phase")
+    p.add_argument("--options", default="{}", metavar="JSON",
+                   help="ioc.FitOptions fields over `ioc fit`'s defaults, as a JSON object, e.g. a smaller budget")
+    p.add_argument("--out", default=str(source_notebook()), help="the executed notebook written")
+    p.set_defaults(func=_cmd_notebook, out_is_file=True)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:

@@ -78,8 +78,7 @@ def _cmd_notebook(args: argparse.Namespace) -> int:
     from ioc.mocap.subjects import cohort
     from ioc.study.notebook import NotebookFailed, regenerate
 
-    subjects = [get_subject(s).id for s in args.subjects] if args.subjects else \
-        [s.id for s in cohort(args.cohort)]
+    subjects = args.subjects or [s.id for s in cohort(args.cohort)]  # main read the ids as typed (s7 -> s07)
     try:
         options = json.loads(args.options)
     except json.JSONDecodeError as exc:

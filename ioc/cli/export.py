@@ -7,10 +7,9 @@ import sys
 import time
 
 from ioc.cli.common import add_command, add_contacts_argument, add_model_argument, knot_length_s
-from ioc.cli.study_data import add_own_trial_arguments
+from ioc.cli.study_data import add_subject_arguments
 from ioc.errors import IocError
 from ioc.mocap import EVENT_SOURCES
-from ioc.mocap.subjects import WALKING_TRIALS
 
 EXPORTS = ("reference", "simulation", "fit")
 
@@ -77,10 +76,7 @@ def add_export(subparsers: argparse._SubParsersAction) -> None:
          "ioc export --subject s07 --what simulation --weights paper --out s07-paper-gait",
          "ioc export --subject s07 --what fit --out s07-fitted-gait"),
     )
-    who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--subject", help="subject id, e.g. s07")
-    add_own_trial_arguments(p, who)
-    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
+    add_subject_arguments(p)
     p.add_argument("--what", default="reference", choices=EXPORTS,
                    help="the reference only, or also the gait simulated at --weights, or at the subject's "
                         "cached fit (run ioc fit first)")

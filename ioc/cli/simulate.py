@@ -7,7 +7,7 @@ import sys
 
 from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_figure_format_argument,
                             add_model_argument, count, knot_length_s, print_json, write_out)
-from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
+from ioc.cli.study_data import add_data_argument, add_subject_arguments
 from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
 from ioc.provenance import note_run
 
@@ -110,10 +110,7 @@ def add_simulate(subparsers: argparse._SubParsersAction) -> None:
 
 def add_simulate_arguments(p: argparse.ArgumentParser) -> None:
     """The options of `ioc simulate` (shared with `ioc dev simulate`)."""
-    who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--subject", help="subject id, e.g. s02")
-    add_own_trial_arguments(p, who)
-    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
+    add_subject_arguments(p, example="s02")
     p.add_argument("--weights", default="paper",
                    help="paper | paper-e6 (models/cost_weights.json) or a JSON file of a1_com ... a6_posture "
                         "(or of one set per phase, as ioc fit --weights-per phase writes)")

@@ -30,6 +30,16 @@ def _sex(text: str) -> str:
     return {"M": "m", "W": "f"}[sex]
 
 
+def add_subject_arguments(p: argparse.ArgumentParser, example: str = "s07") -> None:
+    """One trial: --subject or an own trial (--c3d/--trc and what it needs), and --trial normal|fast."""
+    from ioc.mocap.subjects import WALKING_TRIALS
+
+    who = p.add_mutually_exclusive_group(required=True)
+    who.add_argument("--subject", help=f"subject id, e.g. {example}")
+    add_own_trial_arguments(p, who)
+    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
+
+
 def add_own_trial_arguments(p: argparse.ArgumentParser, who: argparse._MutuallyExclusiveGroup) -> None:
     """--c3d (beside --subject in `who`) and the options that describe an own trial."""
     who.add_argument("--c3d", metavar="WALK.c3d", help="your own walking trial instead of a subject (with --static, "

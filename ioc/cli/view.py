@@ -7,8 +7,7 @@ import sys
 from pathlib import Path
 
 from ioc.cli.common import add_command, add_contacts_argument, add_model_argument, count, knot_length_s
-from ioc.cli.study_data import add_own_trial_arguments
-from ioc.mocap.subjects import WALKING_TRIALS
+from ioc.cli.study_data import add_subject_arguments
 
 
 def cmd_view(args: argparse.Namespace) -> int:
@@ -74,10 +73,7 @@ def add_view(subparsers: argparse._SubParsersAction) -> None:
          "ioc view --subject s02 --weights results/s02-fit/weights.json",
          "ioc view --subject s02 --reference-only"),
     )
-    who = p.add_mutually_exclusive_group(required=True)
-    who.add_argument("--subject", help="subject id, e.g. s07")
-    add_own_trial_arguments(p, who)
-    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
+    add_subject_arguments(p)
     p.add_argument("--weights", default="paper",
                    help="paper | paper-e6 or a JSON file of weights (as for ioc simulate)")
     p.add_argument("--reference-only", action="store_true", help="show the person's gait alone (no solve)")

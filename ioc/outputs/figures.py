@@ -91,14 +91,17 @@ def phase_key(fig, names: Sequence[str], extra_handles: Sequence = ()) -> None:
     fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 6), fontsize=7.5)
 
 
-def style_handles(series: Sequence[Series], sides: bool = True) -> list:
-    """Legend proxies: a line per series (its style, in grey) and, for two-sided panels, a colour per side."""
+def legend_handles(styles: Sequence[tuple[str, str, float]], side_word: str = "side") -> list:
+    """Legend proxies: a grey line per (label, linestyle, width), then each side's colour ('right side')."""
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color="0.3", ls=s.linestyle, lw=s.linewidth, label=s.label) for s in series]
-    if sides:
-        handles += [Line2D([], [], color=c, lw=2.5, label=f"{side} side") for side, c in SIDE_COLOURS.items()]
-    return handles
+    handles = [Line2D([], [], color="0.3", ls=ls, lw=lw, label=label) for label, ls, lw in styles]
+    return handles + [Line2D([], [], color=c, lw=2.5, label=f"{side} {side_word}") for side, c in SIDE_COLOURS.items()]
+
+
+def style_handles(series: Sequence[Series]) -> list:
+    """Legend proxies of a panel's series (their styles) and of its sides' colours."""
+    return legend_handles([(s.label, s.linestyle, s.linewidth) for s in series])
 
 
 def plot_panel(fig, rows: Sequence[Sequence[tuple[str, str]]], series: Sequence[Series],

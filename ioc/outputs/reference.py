@@ -16,7 +16,7 @@ from forward.angles import angle_names, moment_names
 from forward.phase_plan import DEFAULT_CONTACTS, contacts_of_phase
 from ioc.storage.atomic import write_directory
 from ioc.outputs.figures import (ANGLE_PANEL, DEFAULT_FIGURE_FORMAT, MOMENT_PANEL, SIDE_COLOURS, Series, figure,
-                                 phase_key, plot_panel, save_figure, shade_phases, style_handles)
+                                 legend_handles, phase_key, plot_panel, save_figure, shade_phases, style_handles)
 from ioc.mocap.reference import Reference
 
 G = 9.81
@@ -181,24 +181,24 @@ def progression(ref: Reference) -> np.ndarray:
     return d / np.linalg.norm(d)
 
 
-def _load_handles() -> list:
-    """Legend proxies of the load figures: plate (solid), estimated (dashed), and the sides' colours."""
-    from matplotlib.lines import Line2D
+# The load figures' curves: a plate's load solid, an estimated one dashed.
+_LOAD_STYLES = (("force plate", "-", 1.8), ("estimated (no plate)", "--", 1.3))
 
-    return [Line2D([], [], color="0.3", lw=1.8, label="force plate"),
-            Line2D([], [], color="0.3", lw=1.3, ls="--", label="estimated (no plate)"),
-            *[Line2D([], [], color=c, lw=2.5, label=f"{side} foot") for side, c in SIDE_COLOURS.items()]]
+
+def grf_directions(ref: Reference) -> tuple[tuple[str, np.ndarray], ...]:
+    """The GRF's three components as (axis label, unit vector): vertical, along and across the walking direction."""
+    up, forward = np.array([0.0, 0.0, 1.0]), progression(ref)
+    return (("vertical", up), ("antero-posterior, + forward", forward), ("medio-lateral, + left", np.cross(up, forward)))
 
 
 def _plot_grf(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
     """The three components of both feet's GRF (body weights) over the trial, on the cycle's % axis."""
-    weight, forward = ref.body_mass_kg * G, progression(ref)
+    weight = ref.body_mass_kg * G
     x = _pct_of(ref)(ref.time_s)
-    directions = (("vertical", np.array([0.0, 0.0, 1.0])), ("antero-posterior, + forward", forward),
-                  ("medio-lateral, + left", np.cross([0.0, 0.0, 1.0], forward)))
+    spans = _phase_spans(ref)
     axes = fig.subplots(3, 1, sharex=True)
-    for ax, (what, direction) in zip(axes, directions):
-        shade_phases(ax, _phase_spans(ref))
+    for ax, (what, direction) in zip(axes, grf_directions(ref)):
+        shade_phases(ax, spans)
         for side in SIDES:
             force, measured = ref.grf[side]["force_n"], np.asarray(ref.grf[side]["measured"], bool)
             # A swinging foot carries exactly nothing: drawn as neither measured nor estimated.
@@ -208,7 +208,7 @@ def _plot_grf(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
         ax.set_ylabel(f"{what}\n(body weights)")
         ax.set_xlim(x[0], x[-1])
     axes[-1].set_xlabel("gait cycle (%): the trial's frames before 0 and after 100 % are outside the cycle")
-    phase_key(fig, _phase_names(ref), _load_handles())
+    phase_key(fig, _phase_names(ref), legend_handles(_LOAD_STYLES, "foot"))
     fig.suptitle(_title(ref, f"ground reaction forces (1 BW = {weight:.0f} N)"))
 
 
@@ -261,6 +261,6 @@ def _plot_torques(fig, ref: Reference, tables: dict[str, pd.DataFrame]) -> None:
                  for n in plates}
     series = (Series("plates", pct, plates), Series("estimated", pct, estimated, "--", 1.3))
     plot_panel(fig, MOMENT_PANEL, series, _phase_spans(ref), "moment (N·m/kg)")
-    phase_key(fig, _phase_names(ref), _load_handles())
+    phase_key(fig, _phase_names(ref), legend_handles(_LOAD_STYLES, "foot"))
     fig.suptitle(_title(ref, "joint moments, + in the angle's + direction (dashed: a foot's load estimated, "
                              "not from a plate)"))

@@ -7,13 +7,13 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from forward.angles import angle_names, moment_names
+from forward.angles import angle_names, joint_angle_map, moment_names
 from forward.solution import Solution
 from ioc.storage.atomic import write_directory
 from ioc.simulation.evaluation import ROM_ANGLES, cycle_percent, reference_angles, simulated_angles
 from ioc.outputs.figures import (ANGLE_PANEL, DEFAULT_FIGURE_FORMAT, MOMENT_PANEL, SIDE_COLOURS, Series, figure,
-                                 phase_key, plot_panel, save_figure, shade_phases, style_handles)
-from ioc.outputs.reference import FLOAT_FORMAT, SIDES, G, progression
+                                 legend_handles, phase_key, plot_panel, save_figure, shade_phases, style_handles)
+from ioc.outputs.reference import FLOAT_FORMAT, SIDES, G, grf_directions
 
 SIM_COLOUR = "#1f6fb4"
 
@@ -71,12 +71,8 @@ def _phase_spans(sim) -> list[tuple[float, float]]:
 
 def signed_moments(model, torques: np.ndarray) -> dict[str, np.ndarray]:
     """Joint torques (columns of the actuated joints) by angle name, with the angle's sign."""
-    angle_of = {f"{angle}_moment": angle for angle in angle_names()}
-    moments = {}
-    for joint, (moment, sign) in moment_names(model).items():
-        if moment in angle_of:
-            moments[angle_of[moment]] = sign * torques[:, model.idx_vs[model.getJointId(joint)] - 6]
-    return moments
+    return {angle: sign * torques[:, model.idx_vs[model.getJointId(joint)] - 6]
+            for angle, (joint, sign) in joint_angle_map().items() if model.existJointName(joint)}
 
 
 def _figures(sim, solution: Solution, out: Path, backend: str, figure_format: str) -> None:
@@ -110,20 +106,16 @@ def _figures(sim, solution: Solution, out: Path, backend: str, figure_format: st
 
 def _grf_figure(sim, solution: Solution, out: Path, title: str, backend: str, figure_format: str) -> None:
     """The three components of each foot's ground reaction (body weights), simulated against the plates."""
-    from matplotlib.lines import Line2D
-
     ref = sim.reference
     weight = ref.body_mass_kg * G
     idx, ref_pct = ref.cycle_frames()
     run = solution.mask("running")
     pct = solution.cycle_percent()[run]
-    forward = progression(ref)
-    directions = (("vertical", np.array([0.0, 0.0, 1.0])), ("antero-posterior, + forward", forward),
-                  ("medio-lateral, + left", np.cross([0.0, 0.0, 1.0], forward)))
+    spans = _phase_spans(sim)
     with figure(10, 8) as fig:
         axes = fig.subplots(3, 1, sharex=True)
-        for ax, (what, direction) in zip(axes, directions):
-            shade_phases(ax, _phase_spans(sim))
+        for ax, (what, direction) in zip(axes, grf_directions(ref)):
+            shade_phases(ax, spans)
             for side in SIDES:
                 force = sum(solution.forces_n[f"{side}_{part}"][run] for part in ("heel", "toe"))
                 ax.plot(pct, force @ direction / weight, color=SIDE_COLOURS[side], lw=2.0)
@@ -134,9 +126,7 @@ def _grf_figure(sim, solution: Solution, out: Path, title: str, backend: str, fi
             ax.set_ylabel(f"{what}\n(body weights)")
             ax.set_xlim(0, 100)
         axes[-1].set_xlabel("gait cycle (%)")
-        styles = [Line2D([], [], color="0.3", lw=2.0, label=f"simulation ({backend})"),
-                  Line2D([], [], color="0.3", lw=1.3, ls="--", label="force plates"),
-                  *[Line2D([], [], color=c, lw=2.5, label=f"{side} foot") for side, c in SIDE_COLOURS.items()]]
+        styles = legend_handles([(f"simulation ({backend})", "-", 2.0), ("force plates", "--", 1.3)], "foot")
         phase_key(fig, [p.name for p in sim.plan.phases], styles)
         fig.suptitle(f"{title}: ground reactions (1 BW = {weight:.0f} N)")
         save_figure(fig, out, "grf", figure_format)

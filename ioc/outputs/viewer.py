@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from ioc.outputs.figures import PHASE_COLOURS
+from ioc.storage.atomic import write_file
 
 FPS = 50
 NEWTONS_PER_M = 1000.0  # force arrows: 1 m of arrow per kN
@@ -187,11 +188,8 @@ def write_view(path: Path, commands: list[bytes], settings: dict) -> Path:
             .replace("{{meshcat_js}}", viewer_js.replace("</script>", "<\\/script>"))
             .replace("{{scene}}", scene)
             .replace("{{settings}}", json.dumps(settings)))
-    path = Path(path)
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(html, encoding="utf-8")
-    tmp.replace(path)
-    return path
+    write_file(path, lambda tmp: tmp.write_text(html, encoding="utf-8"))
+    return Path(path)
 
 
 def write_gait_view(path: Path, ref, model, solution=None, title: str = "") -> Path:

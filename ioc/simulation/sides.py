@@ -8,6 +8,7 @@ side (pelvis obliquity, right side up; pelvis rotation, towards the left).
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping, Sequence
 
 SIDED_SIGNS = ("pelvis_obliquity", "pelvis_rotation")
@@ -20,7 +21,7 @@ def lead_foot(phases: Sequence[Mapping]) -> str:
 
 def mirrored_name(name: str) -> str:
     """An angle's name on the other side (knee_r_flexion -> knee_l_flexion); a middle angle unchanged."""
-    return name.replace("_r_", "_x_").replace("_l_", "_r_").replace("_x_", "_l_")
+    return re.sub(r"_([rl])_", lambda side: "_l_" if side.group(1) == "r" else "_r_", name)
 
 
 def mirrored(curves: Mapping[str, Sequence[float]]) -> dict[str, list[float]]:

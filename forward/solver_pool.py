@@ -103,14 +103,19 @@ class SolverPool:
 def stop_now(executor: ProcessPoolExecutor) -> None:
     """Cancel an executor's pending tasks and terminate its worker processes (their running tasks are lost)."""
     processes = list((executor._processes or {}).values())  # the executor has no public way to stop a running task
+    manager = executor._executor_manager_thread
     executor.shutdown(wait=False, cancel_futures=True)
     for process in processes:
         process.terminate()
     for process in processes:
         process.join(5)
-        if process.is_alive():  # still up 5 s after SIGTERM: seen once in CI, its cause not found
+        if process.is_alive():
             process.kill()
             process.join()
+    # The executor's manager thread joins the same processes: when it reaps one first, our waitpid
+    # gets ECHILD and the process reads as alive until that thread records its exit code.
+    if manager is not None:
+        manager.join()
 
 
 def _run(solver: GaitSolver, task: SolveTask, default_iterations: int) -> Solution:

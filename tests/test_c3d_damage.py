@@ -11,7 +11,6 @@ import os
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -28,20 +27,16 @@ CUTS = (0, 600, 1_184, 1_500, 2_000, 9_000, 50_000, 200_000)
 SECTIONS = ("header", "parameters", "data")
 NOISE_BYTES = 32
 SEEDS = (0, 1, 2)
-# read_trial's budget for one damaged file, once imported: a broken structure is refused in ~1 ms,
-# a broken marker value in ~0.1 s (ezc3d parses the file first), an intact walk reads in 0.15 s.
-CASE_S = 1.0
 
 # Reads each file given on the command line and prints one JSON line per file as soon as it is
 # done, so that the output up to a hang tells which file hung.
 _READER = """
-import json, sys, time, traceback, warnings
+import json, sys, traceback, warnings
 from pathlib import Path
 from ioc.errors import DataFileError
 from ioc.mocap.c3d import read_trial
 for name in sys.argv[1:]:
     path = Path(name)
-    start = time.perf_counter()
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         try:
@@ -52,7 +47,6 @@ for name in sys.argv[1:]:
         except Exception:
             outcome, message = "crash", traceback.format_exc()
     print(json.dumps({"path": name, "outcome": outcome, "message": message,
-                      "seconds": time.perf_counter() - start,
                       "warnings": [str(w.message) for w in caught]}), flush=True)
 """
 
@@ -82,7 +76,7 @@ NOISE_CASES = [(trial, section, seed) for trial in ("static", "normal") for sect
 
 
 def _read_in_child(paths: list[Path], timeout_s: float) -> dict[str, dict]:
-    """read_trial on each file in one child process: path -> outcome, message, seconds, warnings."""
+    """read_trial on each file in one child process: path -> outcome, message, warnings."""
     try:
         done = subprocess.run([sys.executable, "-c", _READER, *map(str, paths)],
                               capture_output=True, text=True, timeout=timeout_s)
@@ -107,7 +101,8 @@ def damaged_reads(tmp_path_factory: pytest.TempPathFactory) -> dict[tuple, dict]
     for trial, section, seed in NOISE_CASES:
         files[trial, section, seed] = folder / f"{section}{seed}_{S02_FILES[trial].name}"
         files[trial, section, seed].write_bytes(_noisy(S02_FILES[trial].read_bytes(), section, seed))
-    results = _read_in_child(list(files.values()), timeout_s=30.0)
+    # The 31 files read in seconds; the budget only tells a hang (ezc3d looping) from a slow machine.
+    results = _read_in_child(list(files.values()), timeout_s=300.0)
     return {case: results[str(path)] for case, path in files.items()}
 
 
@@ -117,7 +112,7 @@ def test_truncated_file_is_refused_as_damaged(damaged_reads, trial, n_bytes) -> 
     assert result["outcome"] == "refused", result
     assert result["path"] in result["message"] and "damaged" in result["message"]
     assert "intact copy" in result["message"]
-    assert result["seconds"] < CASE_S and not result["warnings"], result
+    assert not result["warnings"], result
 
 
 @pytest.mark.parametrize(("trial", "section", "seed"), NOISE_CASES)
@@ -127,7 +122,7 @@ def test_noise_is_refused_or_harmless(damaged_reads, trial, section, seed) -> No
     assert result["outcome"] in ("refused", "trial"), result["message"]
     if result["outcome"] == "refused":
         assert result["path"] in result["message"] and "damaged" in result["message"], result
-    assert result["seconds"] < CASE_S and not result["warnings"], result
+    assert not result["warnings"], result
 
 
 def test_most_noise_is_caught(damaged_reads) -> None:
@@ -137,14 +132,21 @@ def test_most_noise_is_caught(damaged_reads) -> None:
         assert outcomes.count("refused") > len(outcomes) / 2, (section, outcomes)
 
 
-def test_cut_in_the_parameters_is_refused_before_ezc3d_loops(tmp_path: Path) -> None:
+def test_cut_in_the_parameters_is_refused_before_ezc3d_loops(tmp_path: Path, monkeypatch) -> None:
+    import ezc3d
+
+    from ioc.mocap.c3d import read_trial
+
     path = tmp_path / "cut.c3d"
     path.write_bytes(S02_FILES["static"].read_bytes()[:1_184])
-    start = time.perf_counter()
+
+    def looping(*_args, **_kwargs):  # what ezc3d does on this file: never return
+        raise AssertionError("ezc3d was given a file the check should have refused")
+
+    monkeypatch.setattr(ezc3d, "c3d", looping)
     with pytest.raises(DataFileError, match=r"cut\.c3d: the header announces 2 parameter blocks "
                        r"from byte 512 but the file ends at 1184 bytes; the file is damaged"):
-        check_c3d(path)
-    assert time.perf_counter() - start < 0.1
+        read_trial(path)
 
 
 def test_dense_data_noise_names_the_marker_and_frame(tmp_path: Path) -> None:

@@ -91,7 +91,8 @@ def test_a_fit_in_a_log_names_each_stage_and_quiet_prints_the_result_only() -> N
     logged = _ioc(*short, timeout=600)
     assert logged.returncode == 3, logged.stderr  # a 3-iteration budget does not converge
     lines = [line.strip() for line in logged.stderr.splitlines()]
-    stages = [line for line in lines if line.startswith("s02: ")]
+    # A heartbeat ("<stage>, 25 s") comes between the stages on a slow machine.
+    stages = [line for line in lines if line.startswith("s02: ") and not re.search(r", \d+ s$", line)]
     assert stages[:5] == ["s02: solving the gait with the paper's weights...",
                           "s02: reconstructing the reference's dynamics...", "s02: KKT fit...",
                           "s02: bilevel search...", "s02: final solves with the full iteration budget..."]
@@ -110,13 +111,15 @@ def test_a_long_step_reports_at_least_every_heartbeat() -> None:
 
     stream, solves = io.StringIO(), []
     with reported("s02: bilevel search", lambda: f"{len(solves)} solves", every_s=0.05, stream=stream):
-        for _ in range(6):
-            time.sleep(0.05)
+        # However slow the machine, the block lasts until three beats came (or a minute passed).
+        deadline = time.monotonic() + 60
+        while stream.getvalue().count("\n") < 4 and time.monotonic() < deadline:
+            time.sleep(0.01)
             solves.append(1)
     lines = stream.getvalue().splitlines()
     assert lines[0] == "  s02: bilevel search..."
     beats = lines[1:]
-    assert len(beats) >= 3 and all(re.fullmatch(r"  s02: bilevel search, \d solves, \d+ s", b) for b in beats)
+    assert len(beats) >= 3 and all(re.fullmatch(r"  s02: bilevel search, \d+ solves, \d+ s", b) for b in beats)
     quiet = io.StringIO()
     with reported("s02: KKT fit", enabled=False, stream=quiet):
         time.sleep(0.06)

@@ -170,7 +170,7 @@ def test_own_trial_options_without_their_trial(argv, message, capsys) -> None:
 
 def test_an_unknown_map_name_lists_the_shipped_ones(own_trial, capsys) -> None:
     code, _, err = _run(["reference", *own_trial["options"], "--marker-map", "vicon"], capsys)
-    assert code == 2 and "marker map vicon: no such file, nor a shipped map (shipped: plug_in_gait, schreiber2019)" in err
+    assert code == 2 and "marker map vicon: no such file, nor a shipped map (shipped: plug_in_gait, plug_in_gait_lower_body, schreiber2019)" in err
 
 
 def test_c3d_and_data_or_fast_trial_are_refused(own_trial, tmp_path: Path, capsys) -> None:
@@ -211,7 +211,12 @@ def test_the_shipped_identity_map_covers_the_marker_set() -> None:
     from ioc.mocap.marker_map import marker_set, read_marker_map
     from ioc.paths import models_dir
 
-    assert read_marker_map(models_dir() / "marker_maps" / "schreiber2019.json") == {m: m for m in marker_set()}
+    from ioc.mocap.marker_map import TRACKING_ONLY
+
+    # Every marker of the set but those the dataset lacks: the sacral marker, the wands and clusters.
+    beyond = {"SACR"} | TRACKING_ONLY
+    assert read_marker_map(models_dir() / "marker_maps" / "schreiber2019.json") == {
+        m: m for m in marker_set() if m not in beyond}
 
 
 def test_a_plug_in_gait_subset_gives_a_reference(tmp_path: Path, capsys, monkeypatch) -> None:

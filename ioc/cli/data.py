@@ -91,6 +91,8 @@ def _print_reference_summary(summary: dict) -> None:
         f"  stance fraction r {summary['stance_fraction']['r']:.3f} l {summary['stance_fraction']['l']:.3f}"
         f" (events: r {summary['events_stance_fraction']['r']:.3f} l {summary['events_stance_fraction']['l']:.3f})",
         f"  gait events: {_event_sources(summary['events'])}",
+        *([f"  held (no marker sees them, moved by the cohort's mean pattern): "
+           f"{', '.join(g.replace('_', ' ') for g in summary['held_segments'])}"] if summary["held_segments"] else []),
         f"  pelvis residual force RMS {summary['residual_force_rms_n']:.1f} N"
         f" ({100 * summary['residual_force_rms_n'] / summary['body_weight_n']:.1f} % of body weight),"
         f" moment RMS {summary['residual_moment_rms_nm']:.1f} N·m;"

@@ -21,7 +21,7 @@ def add_dev(subparsers: argparse._SubParsersAction) -> None:
     )
     dev = p.add_subparsers(dest="dev_command", metavar="<command>", required=True)
     for add in (_add_bench, _add_events, _add_opensim_check, _add_validate, _add_simulate, _add_results,
-                _add_notebook):
+                _add_notebook, _add_held_posture):
         add(dev)
 
 
@@ -185,6 +185,33 @@ def _cmd_events(args: argparse.Namespace) -> int:
 
         write_out(args.out, lambda out: write_directory(out, fill))
     return 0
+
+
+def _cmd_held_posture(args: argparse.Namespace) -> int:
+    from ioc.mocap.subjects import cohort
+    from ioc.paths import models_dir
+    from ioc.study.held_posture import held_posture_table, write_held_posture
+
+    table = held_posture_table([s.id for s in cohort(args.cohort)])
+    out = args.out or models_dir() / "held_posture.json"
+    write_held_posture(table, out)
+    print(f"the held posture of {len(table['joints_rad'])} upper-body joints over {len(table['subjects'])} "
+          f"subjects -> {out}")
+    return 0
+
+
+def _add_held_posture(subparsers: argparse._SubParsersAction) -> None:
+    """Register `ioc dev held-posture`."""
+    p = add_command(
+        subparsers, "held-posture", "the posture an unobserved trunk or arm is held at, from the cohort",
+        "Average each upper-body joint's angle over the gait cycles of the cohort's normal walks and write "
+        "the table a lower-body marker set's unobserved trunk and arms are held at (models/held_posture.json).",
+        ("ioc dev held-posture", "ioc dev held-posture --out held.json"),
+    )
+    p.add_argument("--cohort", default="all", metavar="COHORT", help="the subjects averaged")
+    p.add_argument("--out", help="the JSON file written (default: the shipped models/held_posture.json)")
+    add_data_argument(p)
+    p.set_defaults(func=_cmd_held_posture)
 
 
 def _add_events(subparsers: argparse._SubParsersAction) -> None:

@@ -19,6 +19,8 @@ from ioc.mocap.c3d_check import check_c3d, damaged
 from ioc.mocap.marker_map import MarkerMap, relabel
 
 PELVIS_MARKERS = ("L_IAS", "R_IAS", "L_IPS", "R_IPS")
+# A sacral marker stands for the two PSIS (Plug-in Gait's SACR, at their midpoint).
+SACRAL_PELVIS = ("L_IAS", "R_IAS", "SACR")
 
 # Below this vertical force the COP (moment / force) is dominated by noise, so it is left NaN.
 COP_MIN_FORCE_N = 10.0
@@ -73,7 +75,7 @@ class Trial:
 
     def pelvis_travel_m(self) -> float:
         """The largest distance of the pelvis centre from where it is in the first frame it is seen."""
-        centre = _pelvis(self.markers, self.path).mean(axis=0)
+        centre = np.mean(list(_pelvis(self.markers, self.path).values()), axis=0)
         return float(np.linalg.norm(centre - centre[0], axis=1).max())
 
     def marker(self, name: str) -> np.ndarray:
@@ -129,7 +131,7 @@ def world_frame(markers_lab: dict[str, np.ndarray], path: Path) -> np.ndarray:
     up = _up_from_pelvis(markers_lab, path)
     forward = _walking_direction(markers_lab, up, path)
     world_from_lab = np.vstack([forward, np.cross(up, forward), up])
-    pelvis_z = np.nanmean(np.stack([markers_lab[m] @ world_from_lab[2] for m in PELVIS_MARKERS]))
+    pelvis_z = np.nanmean(np.stack([markers_lab[m] @ world_from_lab[2] for m in pelvis_markers(markers_lab)]))
     if pelvis_z <= 0.0:
         raise DataFileError(
             f"{path}: the pelvis markers are below the floor (mean height {pelvis_z:.2f} m) in "
@@ -214,9 +216,16 @@ def _check_plausible(trajectory: np.ndarray, missing: np.ndarray, name: str, pat
         )
 
 
+def pelvis_markers(markers: Mapping[str, object]) -> tuple[str, ...]:
+    """The pelvis markers a trial is read by: both ASIS and both PSIS, else both ASIS and the sacral marker."""
+    if "SACR" in markers and not {"L_IPS", "R_IPS"} <= set(markers):
+        return SACRAL_PELVIS
+    return PELVIS_MARKERS
+
+
 def visible_markers(markers: dict[str, np.ndarray], path: Path) -> dict[str, np.ndarray]:
     """The markers seen in at least one frame (one never seen, e.g. fallen off, counts as absent); a pelvis mostly unseen is refused."""
-    for name in PELVIS_MARKERS:
+    for name in pelvis_markers(markers):
         xyz = markers.get(name)
         missing = 0 if xyz is None else int(np.isnan(xyz).any(axis=1).sum())
         if missing > (1.0 - _MIN_PELVIS_VISIBLE) * (0 if xyz is None else len(xyz)):
@@ -292,30 +301,34 @@ def _plate_in_world(
     return ForcePlate(force_n=force, free_moment_nm=free, cop_m=centre + offset, corners_m=corners)
 
 
-def _pelvis(markers: dict[str, np.ndarray], path: Path) -> np.ndarray:
-    """The four pelvis markers (4, T', 3) at the frames where all four are visible."""
-    absent = [name for name in PELVIS_MARKERS if name not in markers]
+def _pelvis(markers: dict[str, np.ndarray], path: Path) -> dict[str, np.ndarray]:
+    """The pelvis markers (name -> (T', 3)) at the frames where all of them are visible."""
+    names = pelvis_markers(markers)
+    absent = [name for name in names if name not in markers]
     if absent:
         raise DataFileError(
             f"{path}: pelvis markers {', '.join(absent)} are absent; the walking direction and "
-            f"the vertical are found from {', '.join(PELVIS_MARKERS)}. Label them in the file."
+            f"the vertical are found from {', '.join(PELVIS_MARKERS)} (or SACR for the two PSIS). "
+            "Label them in the file."
         )
-    pelvis = np.stack([markers[name] for name in PELVIS_MARKERS])
+    pelvis = np.stack([markers[name] for name in names])
     visible = ~np.isnan(pelvis).any(axis=(0, 2))
     if not visible.any():
         raise DataFileError(
-            f"{path}: the four pelvis markers {', '.join(PELVIS_MARKERS)} are never visible in "
+            f"{path}: the pelvis markers {', '.join(names)} are never visible in "
             "the same frame, so the walking direction cannot be found. Fill their gaps first."
         )
-    return pelvis[:, visible]
+    return {name: xyz[visible] for name, xyz in zip(names, pelvis)}
 
 
-def _pelvis_axes(pelvis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _pelvis_axes(pelvis: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Mean right and forward directions of the pelvis (lab frame, not normalised)."""
-    left_ias, right_ias, left_ips, right_ips = pelvis
-    right = (right_ias + right_ips - left_ias - left_ips).mean(axis=0)
-    forward = (left_ias + right_ias - left_ips - right_ips).mean(axis=0)
-    return right, forward
+    front = pelvis["L_IAS"] + pelvis["R_IAS"]
+    back = 2.0 * pelvis["SACR"] if "SACR" in pelvis else pelvis["L_IPS"] + pelvis["R_IPS"]
+    right = pelvis["R_IAS"] - pelvis["L_IAS"]
+    if "R_IPS" in pelvis:
+        right = right + pelvis["R_IPS"] - pelvis["L_IPS"]
+    return right.mean(axis=0), (front - back).mean(axis=0)
 
 
 def _up_from_pelvis(markers: dict[str, np.ndarray], path: Path) -> np.ndarray:
@@ -333,7 +346,7 @@ def _up_from_pelvis(markers: dict[str, np.ndarray], path: Path) -> np.ndarray:
 def _walking_direction(markers: dict[str, np.ndarray], up: np.ndarray, path: Path) -> np.ndarray:
     """Unit horizontal direction of the pelvis travel, or of the pelvis facing if it stays put."""
     pelvis = _pelvis(markers, path)
-    centre = pelvis.mean(axis=0)
+    centre = np.mean(list(pelvis.values()), axis=0)
     direction = centre[-1] - centre[0]
     direction -= (direction @ up) * up
     if np.linalg.norm(direction) < STATIC_TRAVEL_M:

@@ -37,20 +37,21 @@ CUTOFF_HZ = 6.0
 MIN_STRIDE_S = 0.5
 
 HEEL = "{side}_FCC"
-TOE = "{side}_FM2"
-SACRUM = ("L_IPS", "R_IPS")
+# The toe: the second metatarsal head, else the fifth or the first (an offset along the foot
+# moves the extremum of its position relative to the sacrum by little).
+TOES = ("{side}_FM2", "{side}_FM5", "{side}_FM1")
 _SIDES = (("r", "R"), ("l", "L"))
 
 
 def detect_events(trial: Trial) -> list[GaitEvent]:
     """Foot strikes and foot offs of both feet from the plates and the markers, sorted by time."""
     markers = _filtered(trial)
-    sacrum_x = 0.5 * sum(markers[name][:, 0] for name in SACRUM)
+    sacrum_x = markers["sacrum"][:, 0]
     plate_strikes = _plate_strikes(trial, markers)
     events = list(plate_strikes)
     for side, prefix in _SIDES:
         heel = markers[HEEL.format(side=prefix)]
-        toe = markers[TOE.format(side=prefix)]
+        toe = markers[f"{prefix}_toe"]
         for t in _extrema(trial, heel[:, 0] - sacrum_x):
             strike = t + STRIKE_LEAD_S
             if all(e.side != side or abs(e.time_s - strike) > SAME_EVENT_S for e in plate_strikes):
@@ -62,8 +63,11 @@ def detect_events(trial: Trial) -> list[GaitEvent]:
 
 
 def _filtered(trial: Trial) -> dict[str, np.ndarray]:
-    """The heel, toe and sacrum markers, low-pass filtered, checked present and gap-free."""
-    names = [*SACRUM] + [pattern.format(side=p) for _, p in _SIDES for pattern in (HEEL, TOE)]
+    """The heels, toes ('R_toe', 'L_toe') and sacrum ('sacrum'), low-pass filtered, checked present and gap-free."""
+    sacrum = ["SACR"] if "SACR" in trial.markers and not {"L_IPS", "R_IPS"} <= set(trial.markers) else ["L_IPS", "R_IPS"]
+    toes = {p: next((t.format(side=p) for t in TOES if t.format(side=p) in trial.markers), TOES[0].format(side=p))
+            for _, p in _SIDES}
+    names = sacrum + [name for _, p in _SIDES for name in (HEEL.format(side=p), toes[p])]
     out = {}
     for name in names:
         xyz = trial.markers.get(name)
@@ -75,6 +79,9 @@ def _filtered(trial: Trial) -> dict[str, np.ndarray]:
                 "or mark the events in the capture software and use --events c3d."
             )
         out[name] = butter_zero_lag(xyz, trial.rate_hz, CUTOFF_HZ)
+    out["sacrum"] = np.mean([out[name] for name in sacrum], axis=0)
+    for _, p in _SIDES:
+        out[f"{p}_toe"] = out[toes[p]]
     return out
 
 
@@ -103,7 +110,7 @@ def _plate_strikes(trial: Trial, markers: dict[str, np.ndarray]) -> list[GaitEve
             cop = plate.cop_m[frame + 1, :2]
             for side, prefix in _SIDES:
                 heel = markers[HEEL.format(side=prefix)][frame + 1, :2]
-                toe = markers[TOE.format(side=prefix)][frame + 1, :2]
+                toe = markers[f"{prefix}_toe"][frame + 1, :2]
                 if distance_to_segment(cop, heel, toe) <= PLATE_REACH_M:
                     strikes.append(GaitEvent(float(time), side, "strike", "plate"))
     return strikes

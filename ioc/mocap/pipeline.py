@@ -18,14 +18,16 @@ from ioc.mocap.filtering import (
     filter_configurations,
     filter_plate,
 )
-from ioc.mocap.c3d import PELVIS_MARKERS, Trial
+from ioc.mocap.c3d import Trial, pelvis_markers
 from ioc.mocap.trial_files import read_trial
 from ioc.mocap.events import detect_events
 from ioc.mocap.ik import MarkerIK, rigidity_outliers
 from ioc.mocap.inverse_dynamics import assign_plates, inverse_dynamics, plate_delay_s
 from ioc.mocap.phases import detect_cycle
 from ioc.mocap.reference import Reference, ReferenceOptions, cache_key, load_reference, save_reference
-from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel, calibrate
+from ioc.mocap.held import held_motion
+from ioc.mocap.marker_map import LOWER_BODY_LANDMARKS, TRACKING_ONLY, held_joints
+from ioc.mocap.scaling import SubjectModel, calibrate
 from ioc.mocap.subjects import WALKING_TRIALS, Subject, get_subject
 
 # A standing subject sways a centimetre or two; a static trial beyond these is walking or moving.
@@ -50,10 +52,19 @@ def calibrate_subject(subject: Subject) -> tuple[SubjectModel, Trial]:
 
 
 def _check_mapped(subject: Subject, static: Trial) -> None:
-    """Refuse a marker map whose labels the static trial lacks: those markers could not be calibrated."""
+    """Refuse a marker map whose labels the static trial lacks: those markers could not be calibrated.
+
+    A label may be missing when another alternative of its need is there (a sacral marker for the
+    two PSIS, one metatarsal head for another) or when it names a wand or cluster marker, which
+    only helps the IK: a shipped map names them all, a lab's files carry some.
+    """
     if subject.marker_map is None:
         return
-    missing = {name: label for name, label in subject.marker_map.items() if name not in static.markers}
+    present = set(static.markers)
+    spare = {m for _, (needs, _) in LOWER_BODY_LANDMARKS.items() for need in needs
+             if any(set(alternative) <= present for alternative in need) for alternative in need for m in alternative}
+    missing = {name: label for name, label in subject.marker_map.items()
+               if name not in present and name not in spare and name not in TRACKING_ONLY}
     if missing:
         raise DataFileError(
             f"subject {subject.id}: the marker map's labels "
@@ -83,8 +94,9 @@ def _check_standing(subject: Subject, static: Trial) -> None:
 def _initial_pose(model: pin.Model, sm: SubjectModel, static: Trial, trial: Trial) -> np.ndarray:
     """The static pose moved and turned onto the pelvis of the trial's first frame."""
     q = np.array(sm.static_q)
-    first = np.nanmean([trial.markers[m][0] for m in PELVIS_MARKERS], axis=0)
-    standing = np.nanmean([static.markers[m][0] for m in PELVIS_MARKERS], axis=0)
+    names = pelvis_markers(trial.markers)
+    first = np.nanmean([trial.markers[m][0] for m in names], axis=0)
+    standing = np.nanmean([static.markers[m][0] for m in names], axis=0)
     if not np.isfinite(first).all():
         raise IocError(f"{trial.path.name}: the pelvis markers are missing in the first frame")
     q[:3] += first - standing
@@ -113,9 +125,9 @@ def track_markers(sm: SubjectModel, model: pin.Model, static: Trial, trial: Tria
     targets[excluded] = np.nan
     points = sm.point_targets(model, names)
     q0 = _initial_pose(model, sm, static, trial)
-    first = MarkerIK(model, points, LOCKED_JOINTS, max_iterations=200, tol=1e-9)
+    first = MarkerIK(model, points, sm.locked_joints, max_iterations=200, tol=1e-9)
     q0, _, _ = first.solve_frame(q0, targets[0])
-    ik = MarkerIK(model, points, LOCKED_JOINTS, tol=options.ik_tolerance_rad,
+    ik = MarkerIK(model, points, sm.locked_joints, tol=options.ik_tolerance_rad,
                   max_iterations=options.ik_max_iterations)
     start = time.perf_counter()
     result = ik.solve_trial(q0, targets)
@@ -179,7 +191,11 @@ def compute_reference(subject: Subject, trial_name: str, options: ReferenceOptio
     sm, static = calibrate_subject(subject)
     model = sm.build()
     tracked = track_markers(sm, model, static, trial, options)
-    q = filter_configurations(model, tracked["q"], trial.rate_hz, options.cutoff_hz)
+    q = tracked["q"]
+    if sm.held_segments:
+        strikes = {side: [e.time_s for e in trial.events if e.side == side and e.kind == "strike"] for side in "rl"}
+        q = held_motion(model, q, trial.time_s, strikes, held_joints(sm.held_segments))
+    q = filter_configurations(model, q, trial.rate_hz, options.cutoff_hz)
     v, a = configuration_derivatives(model, q, trial.rate_hz)
     points = contact_point_paths(model, q)
     cycle = detect_cycle(trial.time_s, trial.events, points, trial.plates,

@@ -78,6 +78,17 @@ class Reference:
         """The 8 phases of the cycle (name, start_s, end_s, contacts, phase-end targets)."""
         return self.cycle["phases"]
 
+    @property
+    def held_segments(self) -> list[str]:
+        """The upper-body groups no marker observed ('trunk', 'right_arm', 'left_arm'): given the cohort's motion."""
+        return list(self.subject_model.get("held_segments", []))
+
+    def held_joints(self) -> tuple[str, ...]:
+        """The model joints of the held segments."""
+        from ioc.mocap.marker_map import held_joints
+
+        return held_joints(self.held_segments)
+
     def cycle_mask(self) -> np.ndarray:
         """Frames inside the gait cycle."""
         return (self.time_s >= self.cycle["start_s"] - 1e-9) & (self.time_s <= self.cycle["end_s"] + 1e-9)
@@ -98,7 +109,7 @@ class Reference:
 
     def summary(self) -> dict:
         """The JSON summary printed by `ioc reference --json`."""
-        from forward.angles import TABLE_I
+        from forward.angles import TABLE_I, joint_angle_map
 
         frame_rms = np.sqrt(np.nanmean(self.marker_errors_m**2, axis=1)) * 1e3
         worst = int(np.argmax(np.max(np.nan_to_num(self.marker_errors_m, nan=-1.0), axis=0)))
@@ -119,6 +130,9 @@ class Reference:
             "worst_marker": self.marker_names[worst],
             "excluded_marker_frames": int(self.excluded_markers.sum()),
             "absent_markers": self.absent_markers,
+            # Segments no marker observed, moved by the cohort's mean pattern (ioc.mocap.held), and their angles.
+            "held_segments": self.held_segments,
+            "held_angles": [n for n, (joint, _) in joint_angle_map().items() if joint in self.held_joints()],
             "phases": [
                 {"name": p["name"], "start_s": p["start_s"], "end_s": p["end_s"], "contacts": p["contacts"]}
                 for p in self.phases

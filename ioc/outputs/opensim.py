@@ -124,7 +124,7 @@ def write_export(ref: Reference, folder: Path, units: str = "mm", solution=None,
 def write_reference_files(ref: Reference, folder: Path, units: str = "mm", model=None) -> None:
     """Every file of FILES for one reference, into folder (on `model`, the subject's by default; its toes held at zero)."""
     from forward.toes import has_toes, lift_configuration, lift_tangent, toe_joints
-    from ioc.mocap.scaling import LOCKED_JOINTS, SubjectModel
+    from ioc.mocap.scaling import SubjectModel
 
     sm = SubjectModel.from_dict(ref.subject_model)
     model = model or ref.model()
@@ -148,7 +148,7 @@ def write_reference_files(ref: Reference, folder: Path, units: str = "mm", model
     write_external_loads(folder / "external_loads.xml", "grf.mot",
                          {side: segment_of_contact(f"{side}_heel") for side in FEET})
     span = (float(ref.time_s[0]), float(ref.time_s[-1]))
-    held = tuple(n for n in coordinate_names(model) if n in LOCKED_JOINTS + tuple(model.names[j] for j in toe_joints(model)))
+    held = tuple(n for n in coordinate_names(model) if n in sm.locked_joints + tuple(model.names[j] for j in toe_joints(model)))
     write_ik_setup(folder / "ik_setup.xml", "model.osim", "markers.trc", "opensim_ik.mot", span,
                    {n: sm.markers[n]["weight"] for n in ref.marker_names}, held)
     write_id_setup(folder / "id_setup.xml", "model.osim", "ik.mot", "external_loads.xml", "opensim_id.sto", span)

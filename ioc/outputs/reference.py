@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from forward.angles import angle_names, moment_names
+from forward.angles import angle_names, joint_angle_map, moment_names
 from forward.phase_plan import DEFAULT_CONTACTS, contacts_of_phase
 from ioc.storage.atomic import write_directory
 from ioc.outputs.figures import (ANGLE_PANEL, DEFAULT_FIGURE_FORMAT, MOMENT_PANEL, SIDE_COLOURS, Series, figure,
@@ -23,6 +23,8 @@ G = 9.81
 SIDES = ("right", "left")
 # Six significant digits: well below the data's precision (0.1 mm, 0.01 deg, 1 N).
 FLOAT_FORMAT = "%.6g"
+# The suffix of an angle's or moment's column whose joint no marker observed: the cohort's motion it was given.
+HELD = "_held"
 
 
 def write_reference_outputs(ref: Reference, out_dir: Path, contacts: str = DEFAULT_CONTACTS,
@@ -54,7 +56,9 @@ def _angles_table(ref: Reference) -> pd.DataFrame:
     """time_s and every angle (deg), Table I's first."""
     known = angle_names()
     order = [n for n in known if n in ref.angles_deg] + [n for n in ref.angles_deg if n not in known]
-    return pd.DataFrame({"time_s": _time(ref), **{f"{n}_deg": ref.angles_deg[n] for n in order}})
+    held = {n for n, (joint, _) in joint_angle_map().items() if joint in ref.held_joints()}
+    return pd.DataFrame({"time_s": _time(ref), **{f"{n}{HELD if n in held else ''}_deg": ref.angles_deg[n]
+                                                  for n in order}})
 
 
 def _markers_table(ref: Reference) -> pd.DataFrame:
@@ -89,8 +93,10 @@ def _torques_table(ref: Reference) -> pd.DataFrame:
     model = ref.model()
     table = {"time_s": _time(ref), "in_cycle": ref.cycle_mask().astype(int),
              "all_measured": np.asarray(ref.all_measured).astype(int)}
+    held = ref.held_joints()
     for joint, (moment, sign) in moment_names(model).items():
-        table[f"{moment}_nm_per_kg"] = sign * ref.tau[:, model.idx_vs[model.getJointId(joint)]] / ref.body_mass_kg
+        name = f"{moment}{HELD if joint in held else ''}_nm_per_kg"
+        table[name] = sign * ref.tau[:, model.idx_vs[model.getJointId(joint)]] / ref.body_mass_kg
     for i, axis in enumerate("xyz"):
         table[f"residual_f{axis}_n"] = ref.residual_force_n[:, i]
     for i, axis in enumerate("xyz"):

@@ -206,4 +206,7 @@ def write_gait_view(path: Path, ref, model, solution=None, title: str = "") -> P
     idx = np.flatnonzero(ref.cycle_mask())
     markers = {name: xyz[idx] for name, xyz in reference_markers(ref).items()}
     commands = build_scene(meshes, walkers, markers, ref.time_s[idx] - ref.time_s[idx[0]], duration)
-    return write_view(path, commands, view_settings(ref, walkers, duration, title or f"{ref.subject} {ref.trial}"))
+    title = title or f"{ref.subject} {ref.trial}"
+    if ref.held_segments:  # the reference's trunk or arms move by the cohort's pattern: say so on the page
+        title += f" (no marker on the {', '.join(g.replace('_', ' ') for g in ref.held_segments)}: the cohort's motion)"
+    return write_view(path, commands, view_settings(ref, walkers, duration, title))

@@ -97,7 +97,8 @@ def test_cli_unknown_subject_and_trial():
     res = _ioc("reference", "--subject", "s99")
     assert res.returncode != 0 and "unknown subject 's99'" in res.stderr
     res = _ioc("reference", "--subject", "s02", "--trial", "slow")
-    assert res.returncode != 0 and "invalid choice: 'slow'" in res.stderr
+    assert res.returncode == 2 and "subject s02 has no trial 'slow': its walking trials are normal, fast" in res.stderr
+    assert "building" not in res.stderr  # refused before any work
 
 
 @pytest.fixture

@@ -69,7 +69,10 @@ def test_unknown_subject_message():
 def test_unknown_trial_message():
     with pytest.raises(UnknownTrialError) as info:
         get_subject("s01").trial_path("slow")
-    assert str(info.value) == "unknown trial 'slow': valid trials are static, normal, fast"
+    assert str(info.value) == ("subject s01 has no trial 'slow': its walking trials are normal, fast (a study names "
+                               "more in participants.csv, as <name>_trial columns, or in a trials.csv beside it)")
+    with pytest.raises(UnknownTrialError, match="has no trial 'fats': did you mean fast?"):
+        get_subject("s01").trial_path("fats")
 
 
 def test_missing_trial_file(tmp_path, monkeypatch):

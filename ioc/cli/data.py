@@ -8,14 +8,16 @@ import sys
 
 from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_figure_format_argument,
                             print_json, write_out)
-from ioc.cli.study_data import add_data_argument, add_own_trial_arguments
+from ioc.cli.study_data import TRIAL_HELP, add_data_argument, add_own_trial_arguments, trial_name
 from ioc.errors import IocError
 from ioc.mocap import EVENT_SOURCES
 from ioc.mocap.subjects import WALKING_TRIALS, Subject, cohort, get_subject
 
 
 def _format_table(subjects: list[Subject]) -> str:
-    header = ("id", "sex", "age", "height m", "mass kg", "cohort", "normal trial", "fast trial")
+    named = any(s.named_trials for s in subjects)
+    header = ("id", "sex", "age", "height m", "mass kg", "cohort", "normal trial", "fast trial",
+              *(("other trials",) if named else ()))
     rows = [
         (
             s.id,
@@ -26,6 +28,7 @@ def _format_table(subjects: list[Subject]) -> str:
             s.cohort,
             s.normal_trial,
             s.fast_trial,
+            *((", ".join(name for name, _ in s.named_trials),) if named else ()),
         )
         for s in subjects
     ]
@@ -117,8 +120,11 @@ def _cmd_reference(args: argparse.Namespace) -> int:
     from ioc.mocap.pipeline import build_reference
     from ioc.mocap.reference import ReferenceOptions
 
+    get_subject(args.subject).trial_file(args.trial)  # an unknown trial is refused before any work
+    if args.cycle == "all":
+        return _reference_cycles(args)
     print(f"building the reference of {args.subject} ({args.trial} trial)...", file=sys.stderr)
-    ref = build_reference(args.subject, args.trial, ReferenceOptions(events=args.events),
+    ref = build_reference(args.subject, args.trial, ReferenceOptions(events=args.events, cycle=int(args.cycle) - 1),
                           use_cache=not args.no_cache)
     summary = with_contact_plan(ref.summary(), args.contacts)
     if ref.cached_at:
@@ -131,6 +137,36 @@ def _cmd_reference(args: argparse.Namespace) -> int:
         from ioc.outputs.reference import write_reference_outputs
 
         write_out(args.out, lambda out: write_reference_outputs(ref, out, args.contacts, args.figure_format))
+    return 0
+
+
+def _reference_cycles(args: argparse.Namespace) -> int:
+    """`ioc reference --cycle all`: a reference per complete cycle the trial's events bound, and the ROM's mean ± SD."""
+    from ioc.mocap.c3d import GaitEvent
+    from ioc.mocap.phases import cycle_windows
+    from ioc.mocap.pipeline import build_reference
+    from ioc.mocap.reference import ReferenceOptions
+    from ioc.study.cycles import cycles_summary, write_cycle_outputs
+
+    first = build_reference(args.subject, args.trial, ReferenceOptions(events=args.events), use_cache=not args.no_cache)
+    events = [GaitEvent(**e) for e in first.cycle["events"]]
+    refs = [first] + [build_reference(args.subject, args.trial, ReferenceOptions(events=args.events, cycle=k),
+                                      use_cache=not args.no_cache) for k in range(1, len(cycle_windows(events)))]
+    print(f"{first.subject} {args.trial}: {len(refs)} complete cycle{'s' if len(refs) > 1 else ''} in its events",
+          file=sys.stderr)
+    summary = cycles_summary([with_contact_plan(r.summary(), args.contacts) for r in refs])
+    if args.json:
+        print_json(summary)
+    else:
+        for k, c in enumerate(summary["cycles"], start=1):
+            print(f"cycle {k}: {c['phases'][0]['start_s']:.3f} -> {c['phases'][-1]['end_s']:.3f} s, starting on the "
+                  f"{c['first_side']} foot, marker RMS median {c['marker_rms_mm']['median']:.1f} mm")
+        print(f"range of motion over the cycle{'s (deg, mean ± SD)' if len(refs) > 1 else ' (deg)'}:")
+        for name, mean in summary["rom_deg_mean"].items():
+            sd = summary["rom_deg_sd"][name]
+            print(f"    {name:<22} {mean:6.1f}" + (f" ± {sd:.1f}" if sd is not None else ""))
+    if args.out:
+        write_out(args.out, lambda out: write_cycle_outputs(refs, out, args.contacts, args.figure_format))
     return 0
 
 
@@ -181,15 +217,25 @@ def add_reference(subparsers: argparse._SubParsersAction) -> None:
     who.add_argument("--subject", help="subject id, e.g. s07")
     who.add_argument("--cohort", metavar="COHORT", help="every subject of a cohort, as Dask tasks (paper9, extra, all; with --data, all or a cohort of its participants.csv)")
     add_own_trial_arguments(p, who)
-    p.add_argument("--trial", default="normal", choices=(*WALKING_TRIALS, "both"),
-                   help="walking trial (both: normal and fast, with --cohort)")
+    p.add_argument("--trial", default="normal", type=lambda t: t if t == "both" else trial_name(t), metavar="NAME",
+                   help=f"{TRIAL_HELP} (both: normal and fast, with --cohort)")
     p.add_argument("--out", help="directory for CSV tables and figures (one subject)")
     add_figure_format_argument(p)
     p.add_argument("--json", action="store_true", help="print the summary as JSON (with --cohort, a list)")
     p.add_argument("--events", default="auto", choices=EVENT_SOURCES,
                    help="gait events: the c3d's marked ones, detected from the plates and markers, or auto "
                         "(the c3d's if it has any, else detected)")
+    p.add_argument("--cycle", default="1", type=cycle_choice, metavar="N|all",
+                   help="which complete gait cycle of the trial (1: the first the events bound), or all: each, "
+                        "with the ROM's mean ± SD")
     p.add_argument("--no-cache", action="store_true", help="recompute even if cached")
     add_contacts_argument(p)
     add_cluster_arguments(p)
     p.set_defaults(func=_cmd_reference)
+
+
+def cycle_choice(text: str) -> str:
+    """--cycle's value: a cycle number from 1, or all."""
+    if text == "all" or (text.isdigit() and int(text) >= 1):
+        return text
+    raise argparse.ArgumentTypeError(f"{text!r}: give a cycle number (1, 2, ...) or all")

@@ -7,7 +7,7 @@ import sys
 
 from ioc.cli.common import add_cluster_arguments, add_command, count, print_json, write_out
 from ioc.cli.simulate import add_simulate_arguments, cmd_simulate
-from ioc.cli.study_data import add_data_argument
+from ioc.cli.study_data import TRIAL_HELP, add_data_argument, trial_name
 from ioc.mocap.subjects import WALKING_TRIALS, get_subject
 
 
@@ -282,7 +282,7 @@ def _add_opensim_check(subparsers: argparse._SubParsersAction) -> None:
         ("ioc dev opensim-check", "ioc dev opensim-check --subjects s07 --out results/opensim"),
     )
     p.add_argument("--subjects", nargs="+", default=["s07", "s13"], metavar="SUBJECT", help="subjects checked")
-    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
+    p.add_argument("--trial", default="normal", type=trial_name, metavar="NAME", help=TRIAL_HELP)
     p.add_argument("--out", help="keep each subject's files and OpenSim's results in DIR/<subject>")
     p.add_argument("--json", action="store_true", help="print the numbers as JSON")
     p.set_defaults(func=_cmd_opensim_check)

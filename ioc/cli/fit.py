@@ -9,8 +9,8 @@ import sys
 from forward.weights import COST_NAMES, LIBRARY_NAMES
 from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_figure_format_argument,
                             add_model_argument, count, print_json, write_out)
-from ioc.cli.study_data import add_own_trial_arguments
-from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
+from ioc.cli.study_data import TRIAL_HELP, add_own_trial_arguments, trial_name, trial_names
+from ioc.mocap.subjects import cohort, get_subject
 from ioc.provenance import note_run
 from ioc.estimators.names import DEFAULT_OUTER, FIT_METHODS, HESSIANS, OUTERS, PHASE_SEARCHES, WEIGHTS_PER
 
@@ -78,6 +78,32 @@ def _print_fit(summary: dict) -> None:
     print("\n".join(lines))
 
 
+def _fit_trials(args: argparse.Namespace, options) -> int:
+    """`ioc fit --subject S --trial A,B`: one set of weights over several trials, scored on each (and --test-trial)."""
+    from ioc.study.trials_fit import check_trials, fit_trials, print_trials_fit
+
+    if not args.subject:
+        raise IocError(f"--trial {args.trial}: several trials are fitted for one subject (--subject or --c3d)")
+    trials = args.trial.split(",")
+    check_trials(trials, options, args.test_trial)
+    subject = get_subject(args.subject)
+    for trial in [*trials, *([args.test_trial] if args.test_trial else [])]:
+        subject.trial_file(trial)  # an unknown trial is refused before any work
+    quiet = args.json or args.quiet
+    if not quiet:
+        print(f"fitting {subject.id} to the {', '.join(trials)} trials, method kkt...", file=sys.stderr)
+    summary = fit_trials(subject.id, trials, options, args.test_trial, progress=not quiet, workers=args.workers)
+    note_run(weights=summary["weights"], paper_weights=summary["paper_weights"])
+    print_json(summary) if args.json else print_trials_fit(summary)
+    if args.out and summary["converged"]:
+        from ioc.outputs.fit import write_trials_fit_outputs
+
+        write_out(args.out, lambda out: write_trials_fit_outputs(summary, out))
+    elif args.out:
+        print(f"not writing {args.out}: a final solve did not converge", file=sys.stderr)
+    return 0 if summary["converged"] else 3
+
+
 def _verdict(entry: dict) -> str:
     """yes, or no with its cause (inactive, flat, uncertain)."""
     return "yes" if entry["identifiable"] else f"no ({entry['cause']})"
@@ -135,6 +161,8 @@ def _fit_one(subject_id: str, trial: str, options: dict, test_trial: str | None)
 
 def _cmd_fit(args: argparse.Namespace) -> int:
     options = _options(args)
+    if "," in args.trial:
+        return _fit_trials(args, options)
     if args.subject:
         from ioc.study.fit import fit_subject
 
@@ -193,11 +221,13 @@ def add_fit(subparsers: argparse._SubParsersAction) -> None:
     who.add_argument("--subject", help="subject id, e.g. s07")
     who.add_argument("--cohort", metavar="COHORT", help="fit every subject of a cohort, in parallel (paper9, extra, all; with --data, all or a cohort of its participants.csv)")
     add_own_trial_arguments(p, who)
-    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="the walking trial fitted")
+    p.add_argument("--trial", default="normal", type=trial_names, metavar="NAME[,NAME...]",
+                   help=f"the trial fitted: {TRIAL_HELP}; several (A,B), one set of weights fitted to all "
+                        "(--method kkt)")
     p.add_argument("--method", default="both", choices=FIT_METHODS,
                    help="KKT-residual QP, bilevel search, the search started from the KKT weights, or "
                         "single-level IOC (weights and gait as one problem)")
-    p.add_argument("--test-trial", choices=WALKING_TRIALS, help="predict this trial with the fitted weights")
+    p.add_argument("--test-trial", type=trial_name, metavar="NAME", help="predict this trial with the fitted weights")
     p.add_argument("--weights-per", default="cycle", choices=WEIGHTS_PER,
                    help="one set of six weights for the cycle, or one per contact phase (KKT per phase; "
                         "the bilevel search then moves each term's level over the KKT's phase profile)")

@@ -7,8 +7,8 @@ import sys
 
 from ioc.cli.common import (add_cluster_arguments, add_command, add_contacts_argument, add_figure_format_argument,
                             add_model_argument, count, knot_length_s, print_json, write_out)
-from ioc.cli.study_data import add_data_argument, add_subject_arguments
-from ioc.mocap.subjects import WALKING_TRIALS, cohort, get_subject
+from ioc.cli.study_data import TRIAL_HELP, add_data_argument, add_subject_arguments, trial_name
+from ioc.mocap.subjects import cohort, get_subject
 from ioc.provenance import note_run
 
 
@@ -181,7 +181,7 @@ def add_report(subparsers: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--cohort", default="paper9", metavar="COHORT", help="the subjects to simulate (paper9, extra, all; with --data, all or a cohort of its participants.csv)")
     p.add_argument("--subjects", nargs="+", metavar="SUBJECT", help="these subjects instead of a cohort")
-    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
+    p.add_argument("--trial", default="normal", type=trial_name, metavar="NAME", help=TRIAL_HELP)
     p.add_argument("--weights", default="paper", help="weight set or JSON file (as for simulate)")
     p.add_argument("--dt", type=knot_length_s, default=0.01, help="knot length in seconds")
     p.add_argument("--max-iterations", type=count(), default=1000, help="FDDP iteration budget per subject")

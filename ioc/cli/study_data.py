@@ -30,14 +30,32 @@ def _sex(text: str) -> str:
     return {"M": "m", "W": "f"}[sex]
 
 
-def add_subject_arguments(p: argparse.ArgumentParser, example: str = "s07") -> None:
-    """One trial: --subject or an own trial (--c3d/--trc and what it needs), and --trial normal|fast."""
-    from ioc.mocap.subjects import WALKING_TRIALS
+TRIAL_HELP = "walking trial: normal, fast, or one the study's participants.csv or trials.csv names"
 
+
+def trial_name(text: str) -> str:
+    """--trial's value: a trial name (which trials a subject has is checked once it is known)."""
+    from ioc.mocap.subjects import TRIAL_NAME
+
+    if not TRIAL_NAME.fullmatch(text):
+        raise argparse.ArgumentTypeError(f"{text!r} is no trial name: normal, fast, or a name of letters, digits, "
+                                         "'_', '.' and '-'")
+    return text
+
+
+def trial_names(text: str) -> str:
+    """--trial's value where several trials may be given: NAME or NAME,NAME,..."""
+    for name in text.split(","):
+        trial_name(name)
+    return text
+
+
+def add_subject_arguments(p: argparse.ArgumentParser, example: str = "s07") -> None:
+    """One trial: --subject or an own trial (--c3d/--trc and what it needs), and --trial NAME."""
     who = p.add_mutually_exclusive_group(required=True)
     who.add_argument("--subject", help=f"subject id, e.g. {example}")
     add_own_trial_arguments(p, who)
-    p.add_argument("--trial", default="normal", choices=WALKING_TRIALS, help="walking trial")
+    p.add_argument("--trial", default="normal", type=trial_name, metavar="NAME", help=TRIAL_HELP)
 
 
 def add_own_trial_arguments(p: argparse.ArgumentParser, who: argparse._MutuallyExclusiveGroup) -> None:

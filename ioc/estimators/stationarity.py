@@ -75,6 +75,26 @@ class Stationarity:
         return names, G
 
 
+def stacked(conditions: list[Stationarity]) -> Stationarity:
+    """The conditions of several demonstrations as one system: one set of weights, each its own costates.
+
+    Their rows are stacked and their costates and barrier multipliers kept apart (block-diagonal);
+    the phases are the union of theirs, in order of appearance.
+    """
+    names = conditions[0].names
+    if any(st.names != names for st in conditions):
+        raise FitError("the demonstrations' problems have different cost bases: build them with the same criteria")
+    phases = tuple(dict.fromkeys(p for st in conditions for p in st.phases))
+    phase = np.concatenate([np.array([phases.index(st.phases[i]) for i in st.phase], dtype=int) for st in conditions])
+    return Stationarity(np.vstack([st.G for st in conditions]), np.concatenate([st.e for st in conditions]),
+                        sp.block_diag([st.B for st in conditions], format="csr"),
+                        np.concatenate([st.component for st in conditions]),
+                        sp.block_diag([st.C for st in conditions], format="csc"),
+                        np.concatenate([st.barrier_weights for st in conditions]),
+                        max(st.dynamics_gap for st in conditions), sum(st.n_knots for st in conditions), phase,
+                        phases, names)
+
+
 def stationarity(problem: GaitProblem, xs: list[np.ndarray], us: list[np.ndarray],
                  backend: str = "crocoddyl") -> Stationarity:
     """Assemble the stationarity conditions of `problem` at (xs, us), per cost term.

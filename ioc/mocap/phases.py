@@ -94,10 +94,14 @@ def detect_cycle(
     *,
     heel_tolerance_m: float = HEEL_TOLERANCE_M,
     toe_tolerance_m: float = TOE_TOLERANCE_M,
+    cycle: int = 0,
 ) -> GaitCycle:
-    """Detect the 8 contact phases of side A's cycle from the c3d events and the heel/toe points."""
+    """Detect the 8 contact phases of side A's cycle from the c3d events and the heel/toe points.
+
+    cycle: which of the complete cycles the events bound (`cycle_windows`), 0 the first.
+    """
     time_s = np.asarray(time_s, dtype=float)
-    cycle_events = _cycle_events(events, time_s, source)
+    cycle_events = _cycle_events(events, time_s, source, cycle)
     strike_a1, off_b1, strike_b, off_a, strike_a2, off_b2, _ = cycle_events
     a, b = _SIDES[strike_a1.side], _SIDES[off_b1.side]
     z = _heights(points, time_s, strike_a1.time_s, source)
@@ -139,15 +143,30 @@ def detect_cycle(
     )
 
 
-def _cycle_events(events: Sequence[GaitEvent], time_s: np.ndarray, source: str) -> list[GaitEvent]:
-    """The first 7 consecutive events strike A, off B, strike B, off A, strike A, off B, strike B."""
+def cycle_windows(events: Sequence[GaitEvent]) -> list[int]:
+    """Where each complete cycle's 7 events start among the time-sorted events: one per foot strike
+    followed by off B, strike B, off A, strike A, off B, strike B (A its side, B the other)."""
     events = sorted(events, key=lambda event: event.time_s)
+    starts = []
     for first in range(len(events) - len(_PATTERN) + 1):
         window = events[first : first + len(_PATTERN)]
         side_of = {"A": window[0].side, "B": window[1].side}
         expected = [(side_of[role], kind) for role, kind in _PATTERN]
         if side_of["A"] != side_of["B"] and [(event.side, event.kind) for event in window] == expected:
-            break
+            starts.append(first)
+    return starts
+
+
+def _cycle_events(events: Sequence[GaitEvent], time_s: np.ndarray, source: str, cycle: int = 0) -> list[GaitEvent]:
+    """The 7 consecutive events strike A, off B, strike B, off A, strike A, off B, strike B of one cycle."""
+    events = sorted(events, key=lambda event: event.time_s)
+    starts = cycle_windows(events)
+    if starts and cycle >= len(starts):
+        raise PhaseDetectionError(
+            f"{source}: its events bound {len(starts)} complete cycle{'s' if len(starts) > 1 else ''}, so there "
+            f"is no cycle {cycle + 1}; use --cycle 1{f'..{len(starts)}' if len(starts) > 1 else ''} or all")
+    if starts:
+        window = events[starts[cycle] : starts[cycle] + len(_PATTERN)]
     else:
         found = ", ".join(f"{event.side} {event.kind} {event.time_s:.3f} s" for event in events) or "none"
         marked = all(event.source in ("c3d", "file") for event in events)

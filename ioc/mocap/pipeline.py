@@ -28,7 +28,7 @@ from ioc.mocap.reference import Reference, ReferenceOptions, cache_key, load_ref
 from ioc.mocap.held import held_motion
 from ioc.mocap.marker_map import LOWER_BODY_LANDMARKS, TRACKING_ONLY, held_joints
 from ioc.mocap.scaling import SubjectModel, calibrate
-from ioc.mocap.subjects import WALKING_TRIALS, Subject, get_subject
+from ioc.mocap.subjects import Subject, get_subject
 
 # A standing subject sways a centimetre or two; a static trial beyond these is walking or moving.
 STANDING_TRAVEL_M = 0.05
@@ -199,7 +199,7 @@ def compute_reference(subject: Subject, trial_name: str, options: ReferenceOptio
     v, a = configuration_derivatives(model, q, trial.rate_hz)
     points = contact_point_paths(model, q)
     cycle = detect_cycle(trial.time_s, trial.events, points, trial.plates,
-                         f"{subject.id} {trial_name} trial {path.name}")
+                         f"{subject.id} {trial_name} trial {path.name}", cycle=options.cycle)
     contact = stance_masks(trial.time_s, trial.events)
     # Forces filtered as the kinematics are, else impact peaks the smoothed motion lacks show as
     # residuals (Kristianslund et al. 2012).
@@ -231,8 +231,9 @@ def build_reference(subject_id: str, trial: str = "normal", options: ReferenceOp
     """The subject's reference for a trial, read from the cache when the inputs are unchanged."""
     options = options or ReferenceOptions()
     subject = get_subject(subject_id)
-    if trial not in WALKING_TRIALS:
-        raise UnknownTrialError(f"unknown walking trial {trial!r} for {subject_id}: use 'normal' or 'fast'")
+    if trial == "static":
+        raise UnknownTrialError(f"the static trial is no walking trial: use one of {', '.join(subject.walking_trials)}")
+    subject.trial_file(trial)  # an unknown name is refused here, naming the subject's trials
     key = cache_key(subject, trial, options)
     path = entry_path("reference", f"{subject.id}_{trial}_{key[:20]}.npz")
     cached = read_entry(path, load_reference) if use_cache else None

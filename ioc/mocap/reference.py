@@ -34,6 +34,7 @@ class ReferenceOptions:
     # 'c3d': the file's marked events; 'detect': found from plates and markers (ioc.mocap.events);
     # 'auto': the file's when it has them, else detected.
     events: str = "auto"
+    cycle: int = 0  # which complete cycle the events bound (0: the first; ioc.mocap.phases.cycle_windows)
 
     def __post_init__(self) -> None:
         if self.events not in EVENT_SOURCES:
@@ -173,8 +174,13 @@ def cache_key(subject: Subject, trial: str, options: ReferenceOptions) -> str:
 
     for path in trial_files(subject.trial_path("static")) + trial_files(subject.trial_path(trial)):
         h.update(hashlib.sha256(Path(path).read_bytes()).digest())
-    h.update(json.dumps([asdict(subject), trial, asdict(options), PIPELINE_VERSION],
-                        sort_keys=True).encode())
+    row, settings = asdict(subject), asdict(options)
+    # A subject without named trials, and the first cycle, keep the keys their references had.
+    if not row["named_trials"]:
+        del row["named_trials"]
+    if settings["cycle"] == 0:
+        del settings["cycle"]
+    h.update(json.dumps([row, trial, settings, PIPELINE_VERSION], sort_keys=True).encode())
     return h.hexdigest()
 
 

@@ -15,6 +15,11 @@ from ioc.paths import data_dir
 
 TRIALS = ("static", "normal", "fast")
 WALKING_TRIALS = TRIALS[1:]
+# A study names more walking trials: a `<name>_trial` column of participants.csv, or rows of a
+# long trials.csv beside it (subject, trial, file).
+TRIALS_FILE = "trials.csv"
+TRIAL_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,63}")
+_RESERVED = ("static", "both", "all")
 COHORTS = ("paper9", "extra", "all")
 
 _RESTORE_HINT = "restore data/ from the repository (git checkout -- data) or set IOC_DATA_DIR"
@@ -56,19 +61,31 @@ class Subject:
     normal_trial: str
     fast_trial: str  # '' when the study has no fast trial of this subject
     marker_map: dict[str, str] | None = None  # the study's marker_map.json (None: labels as in the set)
+    named_trials: tuple[tuple[str, str], ...] = ()  # (name, file) of the study's other walking trials
 
     @property
     def gender(self) -> str:
         """Return 'm' or 'f', the convention of example-robot-data's HumanLoader."""
         return "f" if self.sex == "W" else "m"
 
+    @property
+    def walking_trials(self) -> tuple[str, ...]:
+        """The walking trials this subject has: normal, fast (when its file is given), then the named ones."""
+        return tuple(t for t in WALKING_TRIALS if getattr(self, f"{t}_trial")) + tuple(n for n, _ in self.named_trials)
+
     def trial_file(self, trial: str) -> str:
-        """Return the c3d file name of a trial ('static', 'normal' or 'fast')."""
-        if trial not in TRIALS:
-            raise UnknownTrialError(
-                f"unknown trial {trial!r}: valid trials are {', '.join(TRIALS)}"
-            )
-        return getattr(self, f"{trial}_trial")
+        """Return the c3d file name of a trial ('static', 'normal', 'fast' or one the study names)."""
+        named = dict(self.named_trials)
+        if trial in TRIALS and (getattr(self, f"{trial}_trial") or trial not in named):
+            return getattr(self, f"{trial}_trial")
+        if trial in named:  # a trials.csv may give the normal and fast walks a participants.csv leaves empty
+            return named[trial]
+        close = difflib.get_close_matches(trial, self.walking_trials, n=1)
+        raise UnknownTrialError(
+            f"subject {self.id} has no trial {trial!r}: {f'did you mean {close[0]}? ' if close else ''}its walking "
+            f"trials are {', '.join(self.walking_trials) or 'none'} (a study names more in participants.csv, "
+            f"as <name>_trial columns, or in a {TRIALS_FILE} beside it)"
+        )
 
     def trial_path(self, trial: str) -> Path:
         """Return the path of a trial's c3d file (in c3d/<source_id>/, else beside participants.csv), checking that it exists."""
@@ -138,7 +155,39 @@ def _parse_row(row: dict[str, str], marker_map: dict[str, str] | None) -> Subjec
         normal_trial=row["normal_trial"],
         fast_trial=row["fast_trial"],
         marker_map=marker_map,
+        named_trials=tuple((column[: -len("_trial")], file.strip()) for column, file in row.items()
+                           if column.endswith("_trial") and column[: -len("_trial")] not in TRIALS
+                           and file and file.strip()),
     ))
+
+
+def _check_trial_name(name: str, where: str) -> str:
+    """A named trial's name, refused when it could not name outputs and cache entries or is reserved."""
+    if not TRIAL_NAME.fullmatch(name) or name in _RESERVED:
+        raise ValueError(f"{where}: trial name {name!r} must be up to 64 letters, digits, '_', '.' or '-', "
+                         f"starting with a letter or digit, and none of {', '.join(_RESERVED)}")
+    return name
+
+
+def _with_trials_file(subjects: tuple[Subject, ...], path: Path) -> tuple[Subject, ...]:
+    """The subjects with the walking trials a long trials.csv (subject, trial, file) adds to them."""
+    from dataclasses import replace
+
+    by_id = {s.id: s for s in subjects}
+    added: dict[str, list[tuple[str, str]]] = {s.id: list(s.named_trials) for s in subjects}
+    with path.open(newline="", encoding="utf-8") as f:
+        reader = csv.DictReader(f)
+        if not {"subject", "trial", "file"} <= set(reader.fieldnames or ()):
+            raise ValueError(f"{path} needs the columns subject, trial, file (it has {', '.join(reader.fieldnames or ())})")
+        for line, row in enumerate(reader, start=2):
+            where = f"{path} line {line}"
+            if row["subject"] not in by_id:
+                raise ValueError(f"{where}: subject {row['subject']!r} is not in participants.csv")
+            name = _check_trial_name(row["trial"].strip(), where)
+            if name in by_id[row["subject"]].walking_trials or name in dict(added[row["subject"]]):
+                raise ValueError(f"{where}: subject {row['subject']} already has a trial {name!r}")
+            added[row["subject"]].append((name, row["file"].strip()))
+    return tuple(replace(s, named_trials=tuple(added[s.id])) for s in subjects)
 
 
 @cache
@@ -149,7 +198,12 @@ def _load(csv_path: Path) -> tuple[Subject, ...]:
     marker_map = read_marker_map(map_path) if map_path.is_file() else None
     try:
         with csv_path.open(newline="", encoding="utf-8") as f:
-            return tuple(_parse_row(row, marker_map) for row in csv.DictReader(f))
+            subjects = tuple(_parse_row(row, marker_map) for row in csv.DictReader(f))
+        for subject in subjects:
+            for name, _ in subject.named_trials:
+                _check_trial_name(name, f"subject {subject.id}: column {name}_trial")
+        trials = csv_path.parent / TRIALS_FILE
+        return _with_trials_file(subjects, trials) if trials.is_file() else subjects
     except FileNotFoundError:
         raise DataFileError(f"participants table {csv_path} is missing; {_missing_hint()}") from None
     except KeyError as exc:

@@ -62,6 +62,23 @@ def write_fit_outputs(fit: SubjectFit, summary: dict, out_dir: Path,
     return write_directory(out_dir, fill)
 
 
+def write_trials_fit_outputs(summary: dict, out_dir: Path) -> list[Path]:
+    """A fit over several trials: weights.json, fit.json and trials.csv (each trial's RMSE, fitted and paper)."""
+    def fill(staging: Path) -> None:
+        weights = {"subject": summary["subject"], "trials": summary["trials"], "method": summary["method"],
+                   "weights": summary["weights"]}
+        (staging / "weights.json").write_text(json.dumps(weights, indent=2) + "\n")
+        (staging / "fit.json").write_text(json.dumps(json_safe(summary), indent=2) + "\n")
+        rows = [{"trial": trial, "fitted_on": True, **scores} for trial, scores in summary["per_trial"].items()]
+        if "test_trial" in summary:
+            rows.append({"trial": summary["test_trial"], "fitted_on": False,
+                         "rmse_deg_fitted": summary["rmse_deg_test_fitted"],
+                         "rmse_deg_paper": summary["rmse_deg_test_paper"]})
+        pd.DataFrame(rows).to_csv(staging / "trials.csv", index=False, float_format=FLOAT_FORMAT)
+
+    return write_directory(out_dir, fill)
+
+
 GAIT_STYLES = {"reference": ("reference (MoCap IK)", "--", 1.4), "paper": ("paper's weights", ":", 1.8),
                "fitted": ("fitted weights", "-", 2.0)}
 

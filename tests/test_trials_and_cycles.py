@@ -95,8 +95,10 @@ def test_every_cycle_the_events_bound() -> None:
     assert counts == [1] * 36  # each shipped trial marks one complete cycle
 
 
-def test_reference_cycle_all_and_a_cycle_past_the_last(capsys) -> None:
-    code = main(["reference", "--subject", "s07", "--cycle", "all", "--json"])
+def test_reference_cycle_all_and_a_cycle_past_the_last(capsys, tmp_path) -> None:
+    import pandas as pd
+
+    code = main(["reference", "--subject", "s07", "--cycle", "all", "--json", "--out", str(tmp_path / "cycles")])
     out, err = capsys.readouterr()
     assert code == 0, err
     summary = json.loads(out)
@@ -104,6 +106,10 @@ def test_reference_cycle_all_and_a_cycle_past_the_last(capsys) -> None:
     assert summary["rom_deg_mean"] == summary["cycles"][0]["rom_deg"]
     assert set(summary["rom_deg_sd"].values()) == {None}  # one cycle: no spread to report
     assert "s07 normal: 1 complete cycle in its events" in err
+    rom = pd.read_csv(tmp_path / "cycles" / "rom_cycles.csv")
+    assert list(rom["cycle"]) == [1] and rom["knee_r_flexion_rom_deg"][0] == pytest.approx(
+        summary["rom_deg_mean"]["knee_r_flexion"], abs=1e-5)
+    assert (tmp_path / "cycles" / "cycle_1" / "angles.csv").is_file()
     code = main(["reference", "--subject", "s07", "--cycle", "2"])
     err = capsys.readouterr().err
     assert code == 2 and "its events bound 1 complete cycle, so there is no cycle 2; use --cycle 1 or all" in err

@@ -146,7 +146,8 @@ def _reference_cycles(args: argparse.Namespace) -> int:
     from ioc.mocap.phases import cycle_windows
     from ioc.mocap.pipeline import build_reference
     from ioc.mocap.reference import ReferenceOptions
-    from ioc.study.cycles import cycles_summary, write_cycle_outputs
+    from ioc.outputs.cycles import write_cycle_outputs
+    from ioc.study.cycles import cycles_summary
 
     first = build_reference(args.subject, args.trial, ReferenceOptions(events=args.events), use_cache=not args.no_cache)
     events = [GaitEvent(**e) for e in first.cycle["events"]]

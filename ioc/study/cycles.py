@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -30,21 +29,3 @@ def rom_table(refs: Sequence[Reference]) -> pd.DataFrame:
                      "end_s": ref.cycle["end_s"] - ref.time_s[0], "first_side": ref.cycle["first_side"],
                      **{f"{n}_rom_deg": v for n, v in summary["rom_deg"].items()}})
     return pd.DataFrame(rows)
-
-
-def write_cycle_outputs(refs: Sequence[Reference], out: Path, contacts: str, figure_format: str) -> list[Path]:
-    """rom_cycles.csv and, per cycle, `cycle_<k>/` with `ioc reference --out`'s files; all or nothing."""
-    from ioc.outputs.reference import FLOAT_FORMAT, reference_tables, write_reference_figures
-    from ioc.storage.atomic import write_directory
-
-    def fill(staging: Path) -> None:
-        rom_table(refs).to_csv(staging / "rom_cycles.csv", index=False, float_format=FLOAT_FORMAT)
-        for k, ref in enumerate(refs, start=1):
-            folder = staging / f"cycle_{k}"
-            folder.mkdir()
-            tables = reference_tables(ref, contacts)
-            for name, table in tables.items():
-                table.to_csv(folder / name, index=False, float_format=FLOAT_FORMAT)
-            write_reference_figures(ref, folder, tables, figure_format)
-
-    return write_directory(out, fill)

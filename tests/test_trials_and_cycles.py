@@ -108,7 +108,7 @@ def test_reference_cycle_all_and_a_cycle_past_the_last(capsys, tmp_path) -> None
     assert "s07 normal: 1 complete cycle in its events" in err
     rom = pd.read_csv(tmp_path / "cycles" / "rom_cycles.csv")
     assert list(rom["cycle"]) == [1] and rom["knee_r_flexion_rom_deg"][0] == pytest.approx(
-        summary["rom_deg_mean"]["knee_r_flexion"], abs=1e-5)
+        summary["rom_deg_mean"]["knee_r_flexion"], abs=1e-3)  # written to 6 digits
     assert (tmp_path / "cycles" / "cycle_1" / "angles.csv").is_file()
     code = main(["reference", "--subject", "s07", "--cycle", "2"])
     err = capsys.readouterr().err

@@ -323,12 +323,13 @@ def _pelvis(markers: dict[str, np.ndarray], path: Path) -> dict[str, np.ndarray]
 
 def _pelvis_axes(pelvis: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     """Mean right and forward directions of the pelvis (lab frame, not normalised)."""
-    front = pelvis["L_IAS"] + pelvis["R_IAS"]
-    back = 2.0 * pelvis["SACR"] if "SACR" in pelvis else pelvis["L_IPS"] + pelvis["R_IPS"]
-    right = pelvis["R_IAS"] - pelvis["L_IAS"]
-    if "R_IPS" in pelvis:
-        right = right + pelvis["R_IPS"] - pelvis["L_IPS"]
-    return right.mean(axis=0), (front - back).mean(axis=0)
+    if "SACR" in pelvis:
+        right = pelvis["R_IAS"] - pelvis["L_IAS"]
+        forward = pelvis["L_IAS"] + pelvis["R_IAS"] - 2.0 * pelvis["SACR"]
+    else:  # summed in this order, the frame of every trial read before SACR was accepted, to the last bit
+        right = pelvis["R_IAS"] + pelvis["R_IPS"] - pelvis["L_IAS"] - pelvis["L_IPS"]
+        forward = pelvis["L_IAS"] + pelvis["R_IAS"] - pelvis["L_IPS"] - pelvis["R_IPS"]
+    return right.mean(axis=0), forward.mean(axis=0)
 
 
 def _up_from_pelvis(markers: dict[str, np.ndarray], path: Path) -> np.ndarray:

@@ -133,8 +133,9 @@ def _static_targets(model: pin.Model, lm: Landmarks, held: tuple[str, ...]):
         axes += [
             (f"{side}_hip_Y", [0, 0, 1], sign * unit(lm(f"{s}_FLE", "") - lm(f"{s}_FME", ""))),
             (f"{side}_knee_Z", [0, 0, 1], sign * unit(lm(f"{s}_FAL", "") - lm(f"{s}_TAM", ""))),
-            (f"{side}_ankle_X", [0, 1, 0], np.array([0.0, 0.0, 1.0])),
         ]
+        # In this order (the arms' between the knee's and the foot's): the same sums as before there
+        # were held arms, so a full marker set keeps its static pose to the last bit.
         if f"{side}_arm" not in held:
             axes += [
                 (f"{side}_shoulder_Y", [0, 0, 1], sign * unit(lm(f"{s}_HLE", "") - lm(f"{s}_HME", ""))),
@@ -142,6 +143,7 @@ def _static_targets(model: pin.Model, lm: Landmarks, held: tuple[str, ...]):
                 (f"{side}_wrist_X", [0, 1, 0],
                  unit(centres[f"{side}_wrist_Z"] - mid(lm(f"{s}_HM2", ""), lm(f"{s}_HM5", "")))),
             ]
+        axes.append((f"{side}_ankle_X", [0, 1, 0], np.array([0.0, 0.0, 1.0])))
         heel_to_toe = mid(lm(f"{s}_FM1", ""), lm(f"{s}_FM5", "")) - lm(f"{s}_FCC", "")
         heel_to_toe[2] = 0.0
         axes.append((f"{side}_ankle_X", [1, 0, 0], unit(heel_to_toe)))

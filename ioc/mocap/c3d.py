@@ -16,7 +16,7 @@ import numpy as np
 
 from ioc.errors import DataFileError
 from ioc.mocap.c3d_check import check_c3d, damaged
-from ioc.mocap.marker_map import MarkerMap, relabel
+from ioc.mocap.marker_map import MarkerMap, relabel, sacral
 
 PELVIS_MARKERS = ("L_IAS", "R_IAS", "L_IPS", "R_IPS")
 # A sacral marker stands for the two PSIS (Plug-in Gait's SACR, at their midpoint).
@@ -218,7 +218,7 @@ def _check_plausible(trajectory: np.ndarray, missing: np.ndarray, name: str, pat
 
 def pelvis_markers(markers: Mapping[str, object]) -> tuple[str, ...]:
     """The pelvis markers a trial is read by: both ASIS and both PSIS, else both ASIS and the sacral marker."""
-    if "SACR" in markers and not {"L_IPS", "R_IPS"} <= set(markers):
+    if sacral(markers):
         return SACRAL_PELVIS
     return PELVIS_MARKERS
 

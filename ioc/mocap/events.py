@@ -18,7 +18,7 @@ import numpy as np
 from scipy.signal import find_peaks
 
 from ioc.errors import DataFileError
-from ioc.mocap.c3d import GaitEvent, Trial
+from ioc.mocap.c3d import GaitEvent, Trial, pelvis_markers
 from ioc.mocap.filtering import butter_zero_lag
 from ioc.mocap.phases import PLATE_REACH_M, PLATE_THRESHOLD_N, crossing, distance_to_segment
 
@@ -64,7 +64,7 @@ def detect_events(trial: Trial) -> list[GaitEvent]:
 
 def _filtered(trial: Trial) -> dict[str, np.ndarray]:
     """The heels, toes ('R_toe', 'L_toe') and sacrum ('sacrum'), low-pass filtered, checked present and gap-free."""
-    sacrum = ["SACR"] if "SACR" in trial.markers and not {"L_IPS", "R_IPS"} <= set(trial.markers) else ["L_IPS", "R_IPS"]
+    sacrum = [name for name in pelvis_markers(trial.markers) if not name.endswith("_IAS")]
     toes = {p: next((t.format(side=p) for t in TOES if t.format(side=p) in trial.markers), TOES[0].format(side=p))
             for _, p in _SIDES}
     names = sacrum + [name for _, p in _SIDES for name in (HEEL.format(side=p), toes[p])]

@@ -38,10 +38,9 @@ def held_posture() -> dict[str, float]:
 def stride_fraction(time_s: np.ndarray, strikes: Sequence[float]) -> np.ndarray:
     """Each time's place in its stride (0..1) between successive strikes, carried on periodically past the first and last."""
     strikes = np.sort(np.asarray(strikes, dtype=float))
-    if len(strikes) >= 2:
-        stride = float(np.mean(np.diff(strikes)))
-    else:
+    if len(strikes) < 2:
         raise ValueError("a stride needs two strikes of one foot")
+    stride = float(np.mean(np.diff(strikes)))
     index = np.clip(np.searchsorted(strikes, time_s, side="right") - 1, 0, len(strikes) - 2)
     inside = (time_s >= strikes[0]) & (time_s <= strikes[-1])
     local = (time_s - strikes[index]) / (strikes[index + 1] - strikes[index])

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from ioc.errors import IocError
+from ioc.mocap.marker_map import held_groups, sacral
 
 SIDES = (("right", "R"), ("left", "L"))
 
@@ -42,7 +43,7 @@ class Landmarks:
 
     def posterior_pelvis(self) -> np.ndarray:
         """The midpoint of the two PSIS, or the sacral marker that stands for it."""
-        if "SACR" in self.markers and not {"R_IPS", "L_IPS"} <= set(self.markers):
+        if sacral(self.markers):
             return self.markers["SACR"]
         return mid(self("R_IPS", "pelvis"), self("L_IPS", "pelvis"))
 
@@ -104,6 +105,7 @@ def estimated_landmarks(markers: dict[str, np.ndarray], height_m: float, source:
     out: dict[str, np.ndarray] = {}
     hips = hip_centres(lm)
     _, pelvis, _, _ = pelvic_frame(lm)
+    held = held_groups(lm.markers)
 
     def medial(lateral_name: str, proximal: np.ndarray, axis: np.ndarray, width: float) -> np.ndarray:
         lateral = lm(lateral_name, "")
@@ -125,8 +127,7 @@ def estimated_landmarks(markers: dict[str, np.ndarray], height_m: float, source:
             out[f"{s}_FME"] = medial(f"{s}_FLE", hips[side], outward + foot, KNEE_WIDTH_PER_HEIGHT)
         if f"{s}_TAM" not in lm.markers:
             out[f"{s}_TAM"] = medial(f"{s}_FAL", lm(f"{s}_FLE", f"{side}_thigh"), foot, ANKLE_WIDTH_PER_HEIGHT)
-        arm = {f"{s}_{m}" for m in ("SAE", "HLE", "RSP", "UHE")} | {"CV7", "SJN", "SXS", "TV10"}
-        if f"{s}_HME" not in lm.markers and arm <= set(lm.markers):  # a held arm needs no elbow axis
+        if f"{s}_HME" not in lm.markers and f"{side}_arm" not in held:  # a held arm needs no elbow axis
             shoulder, elbow = lm(f"{s}_SAE", f"{side}_clavicle"), lm(f"{s}_HLE", f"{side}_upperarm")
             wrist = mid(lm(f"{s}_RSP", f"{side}_forearm"), lm(f"{s}_UHE", f"{side}_forearm"))
             _, thorax_right = thorax_axes(lm)

@@ -88,6 +88,12 @@ def unmet_needs(markers: Iterable[str]) -> list[tuple[str, Need, str]]:
             if not any(set(alternative) <= present for alternative in need)]
 
 
+def sacral(markers: Iterable[str]) -> bool:
+    """Whether the pelvis is read by its sacral marker: SACR there and not both PSIS (which it stands for)."""
+    present = set(markers)
+    return "SACR" in present and not {"R_IPS", "L_IPS"} <= present
+
+
 def said(need: Need) -> str:
     """A need in words: 'R_IPS and L_IPS, or SACR'."""
     return ", or ".join(" and ".join(alternative) for alternative in need)

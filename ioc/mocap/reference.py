@@ -90,6 +90,13 @@ class Reference:
 
         return held_joints(self.held_segments)
 
+    def held_angles(self) -> list[str]:
+        """The named angles of the held joints (their columns carry `_held`)."""
+        from forward.angles import joint_angle_map
+
+        held = self.held_joints()
+        return [name for name, (joint, _) in joint_angle_map().items() if joint in held]
+
     def cycle_mask(self) -> np.ndarray:
         """Frames inside the gait cycle."""
         return (self.time_s >= self.cycle["start_s"] - 1e-9) & (self.time_s <= self.cycle["end_s"] + 1e-9)
@@ -110,7 +117,7 @@ class Reference:
 
     def summary(self) -> dict:
         """The JSON summary printed by `ioc reference --json`."""
-        from forward.angles import TABLE_I, joint_angle_map
+        from forward.angles import TABLE_I
 
         frame_rms = np.sqrt(np.nanmean(self.marker_errors_m**2, axis=1)) * 1e3
         worst = int(np.argmax(np.max(np.nan_to_num(self.marker_errors_m, nan=-1.0), axis=0)))
@@ -133,7 +140,7 @@ class Reference:
             "absent_markers": self.absent_markers,
             # Segments no marker observed, moved by the cohort's mean pattern (ioc.mocap.held), and their angles.
             "held_segments": self.held_segments,
-            "held_angles": [n for n, (joint, _) in joint_angle_map().items() if joint in self.held_joints()],
+            "held_angles": self.held_angles(),
             "phases": [
                 {"name": p["name"], "start_s": p["start_s"], "end_s": p["end_s"], "contacts": p["contacts"]}
                 for p in self.phases

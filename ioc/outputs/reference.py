@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from forward.angles import angle_names, joint_angle_map, moment_names
+from forward.angles import angle_names, moment_names
 from forward.phase_plan import DEFAULT_CONTACTS, contacts_of_phase
 from ioc.storage.atomic import write_directory
 from ioc.outputs.figures import (ANGLE_PANEL, DEFAULT_FIGURE_FORMAT, MOMENT_PANEL, SIDE_COLOURS, Series, figure,
@@ -56,7 +56,7 @@ def _angles_table(ref: Reference) -> pd.DataFrame:
     """time_s and every angle (deg), Table I's first."""
     known = angle_names()
     order = [n for n in known if n in ref.angles_deg] + [n for n in ref.angles_deg if n not in known]
-    held = {n for n, (joint, _) in joint_angle_map().items() if joint in ref.held_joints()}
+    held = set(ref.held_angles())
     return pd.DataFrame({"time_s": _time(ref), **{f"{n}{HELD if n in held else ''}_deg": ref.angles_deg[n]
                                                   for n in order}})
 

@@ -57,12 +57,11 @@ def fit_trials(subject_id: str, trials: Sequence[str], options: FitOptions, test
             stacked(conditions), f"{subject_id} {', '.join(trials)} reconstructions")
     per_trial, solves = {}, {}
     with reported(f"{subject_id}: the fitted weights on each trial", enabled=progress):
-        for state in states:
+        for state, alone in zip(states, conditions):
             (fitted,) = cached_solves(state.simulation, [kkt.weights_], workers, options.ipopt_finish)
             per_trial[state.trial] = {"rmse_deg_fitted": state.simulation.report(fitted)["rmse_deg"],
                                       "rmse_deg_paper": state.simulation.report(state.paper_solution)["rmse_deg"],
-                                      "kkt_residual_alone": KKTResidualIOC(start=paper).fit_stationarity(
-                                          conditions[states.index(state)]).residual_}
+                                      "kkt_residual_alone": KKTResidualIOC(start=paper).fit_stationarity(alone).residual_}
             solves[state.trial] = solve_status(fitted)
     summary = {
         "subject": states[0].simulation.reference.subject, "trials": list(trials), "method": "kkt",
